@@ -1,0 +1,14 @@
+//! Shapes, host tensors, op parameters and errors: the vocabulary every gastereo backend shares.
+//!
+//! Tensors are row-major (C order) like PyTorch's contiguous tensors: NCHW for 2D feature maps,
+//! NCDHW for cost volumes.
+
+mod error;
+mod params;
+mod random;
+mod tensor;
+
+pub use error::{Error, Result};
+pub use params::*;
+pub use random::SeededRng;
+pub use tensor::{Real, Tensor};

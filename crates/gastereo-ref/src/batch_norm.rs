@@ -1,0 +1,201 @@
+//! `BatchNorm2d` / `BatchNorm3d` (affine) with the official `sync_bn` semantics.
+//!
+//! Inference uses the running statistics, with the official formula
+//! `std = sqrt((running_var + mean²) − mean² + eps)`. Training uses the batch statistics over
+//! (N, spatial) with the biased variance, and updates the running statistics with that biased
+//! variance (stock PyTorch would use the unbiased one).
+
+use crate::layout::same_shape;
+use gastereo_core::{BatchNormParams, Error, Real, Result, Tensor};
+
+/// Per-channel parameters and statistics of one batch-norm layer.
+#[derive(Clone, Debug)]
+pub struct BatchNormState<T> {
+    pub weight: Tensor<T>,
+    pub bias: Tensor<T>,
+    pub running_mean: Tensor<T>,
+    pub running_var: Tensor<T>,
+}
+
+/// The batch statistics a training forward used, kept for its backward.
+#[derive(Clone, Debug)]
+pub struct BatchStats<T> {
+    pub mean: Vec<T>,
+    /// Biased variance.
+    pub var: Vec<T>,
+}
+
+/// (N, C, spatial) of an NC… tensor, checked against a state with C channels.
+fn dims<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<(usize, usize, usize)> {
+    if x.shape().len() < 2 {
+        return Err(Error::shape(
+            "batch_norm",
+            format!("input must be N, C, …; got {:?}", x.shape()),
+        ));
+    }
+    let c = x.dim(1);
+    for (name, t) in [
+        ("weight", &st.weight),
+        ("bias", &st.bias),
+        ("running_mean", &st.running_mean),
+        ("running_var", &st.running_var),
+    ] {
+        same_shape("batch_norm", name, t.shape(), &[c])?;
+    }
+    Ok((x.dim(0), c, x.shape()[2..].iter().product()))
+}
+
+fn inference_std<T: Real>(mean: T, var: T, eps: f64) -> T {
+    let exs = var + mean * mean;
+    (exs - mean * mean + T::of(eps)).sqrt()
+}
+
+/// `y = γ (x − μ) / σ + β` per channel.
+fn normalize<T: Real>(
+    x: &Tensor<T>,
+    st: &BatchNormState<T>,
+    mean: &[T],
+    std: &[T],
+) -> Result<Tensor<T>> {
+    let (n, c, s) = dims(x, st)?;
+    let mut y = Tensor::zeros(x.shape());
+    for b in 0..n {
+        for ch in 0..c {
+            let (g, be) = (st.weight.data()[ch], st.bias.data()[ch]);
+            let base = (b * c + ch) * s;
+            for i in base..base + s {
+                y.data_mut()[i] = g * (x.data()[i] - mean[ch]) / std[ch] + be;
+            }
+        }
+    }
+    Ok(y)
+}
+
+pub fn batch_norm_inference<T: Real>(
+    x: &Tensor<T>,
+    st: &BatchNormState<T>,
+    p: BatchNormParams,
+) -> Result<Tensor<T>> {
+    let mean = st.running_mean.data();
+    let std: Vec<T> = mean
+        .iter()
+        .zip(st.running_var.data())
+        .map(|(&m, &v)| inference_std(m, v, p.eps))
+        .collect();
+    normalize(x, st, mean, &std)
+}
+
+/// Gradients of [`batch_norm_inference`] for the input, γ and β.
+pub fn batch_norm_inference_backward<T: Real>(
+    x: &Tensor<T>,
+    st: &BatchNormState<T>,
+    gy: &Tensor<T>,
+    p: BatchNormParams,
+) -> Result<(Tensor<T>, Tensor<T>, Tensor<T>)> {
+    let (n, c, s) = dims(x, st)?;
+    same_shape(
+        "batch_norm_inference_backward",
+        "output gradient",
+        gy.shape(),
+        x.shape(),
+    )?;
+    let mut gx = Tensor::zeros(x.shape());
+    let (mut gg, mut gb) = (Tensor::zeros(&[c]), Tensor::zeros(&[c]));
+    for ch in 0..c {
+        let (m, v) = (st.running_mean.data()[ch], st.running_var.data()[ch]);
+        let std = inference_std(m, v, p.eps);
+        let scale = st.weight.data()[ch] / std;
+        let (mut sg, mut sb) = (T::zero(), T::zero());
+        for b in 0..n {
+            let base = (b * c + ch) * s;
+            for i in base..base + s {
+                let g = gy.data()[i];
+                gx.data_mut()[i] = g * scale;
+                sg = sg + g * (x.data()[i] - m) / std;
+                sb = sb + g;
+            }
+        }
+        gg.data_mut()[ch] = sg;
+        gb.data_mut()[ch] = sb;
+    }
+    Ok((gx, gg, gb))
+}
+
+/// Training forward: normalizes with the batch statistics and returns them with the updated
+/// running statistics `(1 − m)·running + m·batch`.
+pub fn batch_norm_train<T: Real>(
+    x: &Tensor<T>,
+    st: &BatchNormState<T>,
+    p: BatchNormParams,
+) -> Result<(Tensor<T>, BatchStats<T>, Tensor<T>, Tensor<T>)> {
+    let stats = batch_stats(x, st)?;
+    let std: Vec<T> = stats
+        .var
+        .iter()
+        .map(|&v| (v + T::of(p.eps)).sqrt())
+        .collect();
+    let y = normalize(x, st, &stats.mean, &std)?;
+    let m = T::of(p.momentum);
+    let blend = |run: &Tensor<T>, batch: &[T]| {
+        Tensor::from_vec(
+            run.shape(),
+            run.data()
+                .iter()
+                .zip(batch)
+                .map(|(&r, &b)| (T::one() - m) * r + m * b)
+                .collect(),
+        )
+    };
+    let (rm, rv) = (
+        blend(&st.running_mean, &stats.mean),
+        blend(&st.running_var, &stats.var),
+    );
+    Ok((y, stats, rm, rv))
+}
+
+fn batch_stats<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<BatchStats<T>> {
+    let (n, c, s) = dims(x, st)?;
+    let count = T::of((n * s) as f64);
+    let mut mean = vec![T::zero(); c];
+    let mut var = vec![T::zero(); c];
+    for ch in 0..c {
+        let values = || (0..n).flat_map(move |b| x.data()[(b * c + ch) * s..][..s].iter().copied());
+        mean[ch] = values().sum::<T>() / count;
+        var[ch] = values().map(|v| (v - mean[ch]) * (v - mean[ch])).sum::<T>() / count;
+    }
+    Ok(BatchStats { mean, var })
+}
+
+/// Gradients of [`batch_norm_train`] for the input, γ and β, through the batch statistics.
+pub fn batch_norm_train_backward<T: Real>(
+    x: &Tensor<T>,
+    st: &BatchNormState<T>,
+    stats: &BatchStats<T>,
+    gy: &Tensor<T>,
+    p: BatchNormParams,
+) -> Result<(Tensor<T>, Tensor<T>, Tensor<T>)> {
+    let (n, c, s) = dims(x, st)?;
+    same_shape(
+        "batch_norm_train_backward",
+        "output gradient",
+        gy.shape(),
+        x.shape(),
+    )?;
+    let count = T::of((n * s) as f64);
+    let mut gx = Tensor::zeros(x.shape());
+    let (mut gg, mut gb) = (Tensor::zeros(&[c]), Tensor::zeros(&[c]));
+    for ch in 0..c {
+        let std = (stats.var[ch] + T::of(p.eps)).sqrt();
+        let xhat = |i: usize| (x.data()[i] - stats.mean[ch]) / std;
+        let idx = || (0..n).flat_map(move |b| (b * c + ch) * s..(b * c + ch + 1) * s);
+        let sum_g: T = idx().map(|i| gy.data()[i]).sum();
+        let sum_gx: T = idx().map(|i| gy.data()[i] * xhat(i)).sum();
+        let scale = st.weight.data()[ch] / std;
+        for i in idx() {
+            gx.data_mut()[i] = scale * (gy.data()[i] - sum_g / count - xhat(i) * sum_gx / count);
+        }
+        gg.data_mut()[ch] = sum_gx;
+        gb.data_mut()[ch] = sum_g;
+    }
+    Ok((gx, gg, gb))
+}

@@ -1,0 +1,102 @@
+//! Bilinear (NCHW) and trilinear (NCDHW) resizing to an explicit output size, as
+//! `F.interpolate(mode=…linear, align_corners=False, size=…)`.
+//!
+//! Per axis, with `scale = in / out`: `src = max(0, (dst + 0.5)·scale − 0.5)`, `i0 = floor(src)`,
+//! `i1 = min(i0 + 1, in − 1)`, `λ = src − i0`; the 3D weights are the product of the axes'.
+
+use gastereo_core::{spatial3, Error, Real, Result, Tensor};
+
+/// Source taps (i0, i1, λ) of every output position along one axis.
+pub fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f64)> {
+    let scale = input as f64 / output as f64;
+    (0..output)
+        .map(|dst| {
+            // PyTorch computes the source coordinate in float32.
+            let src = (((dst as f32 + 0.5) * scale as f32) - 0.5).max(0.0) as f64;
+            let i0 = (src.floor() as usize).min(input - 1);
+            (i0, (i0 + 1).min(input - 1), src - i0 as f64)
+        })
+        .collect()
+}
+
+/// The output spatial size as (D, H, W), from `size` of the input's spatial rank.
+fn out_dims(
+    op: &'static str,
+    x: &[usize],
+    size: &[usize],
+) -> Result<(usize, usize, [usize; 3], [usize; 3])> {
+    let (n, c, input) = spatial3(x)
+        .ok_or_else(|| Error::shape(op, format!("input must be 4D or 5D, got {x:?}")))?;
+    let out = match (x.len(), size) {
+        (4, &[h, w]) => [1, h, w],
+        (5, &[d, h, w]) => [d, h, w],
+        _ => {
+            return Err(Error::shape(
+                op,
+                format!("size {size:?} does not match input {x:?}"),
+            ))
+        }
+    };
+    if out.contains(&0) {
+        return Err(Error::shape(op, format!("empty output size {size:?}")));
+    }
+    Ok((n, c, input, out))
+}
+
+/// Every (output index, input index, weight) of the separable interpolation.
+fn weights(input: [usize; 3], out: [usize; 3]) -> Vec<(usize, usize, f64)> {
+    let t: Vec<_> = (0..3).map(|a| axis_taps(input[a], out[a])).collect();
+    let mut w = Vec::new();
+    for (od, &(d0, d1, ld)) in t[0].iter().enumerate() {
+        for (oh, &(h0, h1, lh)) in t[1].iter().enumerate() {
+            for (ow, &(w0, w1, lw)) in t[2].iter().enumerate() {
+                let o = (od * out[1] + oh) * out[2] + ow;
+                for (d, fd) in [(d0, 1.0 - ld), (d1, ld)] {
+                    for (h, fh) in [(h0, 1.0 - lh), (h1, lh)] {
+                        for (x, fw) in [(w0, 1.0 - lw), (w1, lw)] {
+                            w.push((o, (d * input[1] + h) * input[2] + x, fd * fh * fw));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    w
+}
+
+pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
+    let (n, c, input, out) = out_dims("resize", x.shape(), size)?;
+    let (si, so) = (
+        input.iter().product::<usize>(),
+        out.iter().product::<usize>(),
+    );
+    let mut shape = x.shape()[..2].to_vec();
+    shape.extend_from_slice(size);
+    let mut y = Tensor::zeros(&shape);
+    let w = weights(input, out);
+    for nc in 0..n * c {
+        for &(o, i, f) in &w {
+            let v = &mut y.data_mut()[nc * so + o];
+            *v = *v + T::of(f) * x.data()[nc * si + i];
+        }
+    }
+    Ok(y)
+}
+
+/// Gradient of [`resize`] for its input: each output gradient flows back along its taps.
+pub fn resize_backward<T: Real>(x_shape: &[usize], gy: &Tensor<T>) -> Result<Tensor<T>> {
+    let (n, c, input, out) = out_dims("resize_backward", x_shape, &gy.shape()[2..])?;
+    let (si, so) = (
+        input.iter().product::<usize>(),
+        out.iter().product::<usize>(),
+    );
+    let mut gx = Tensor::zeros(x_shape);
+    let w = weights(input, out);
+    for nc in 0..n * c {
+        for &(o, i, f) in &w {
+            let v = &mut gx.data_mut()[nc * si + i];
+            *v = *v + T::of(f) * gy.data()[nc * so + o];
+        }
+    }
+    Ok(gx)
+}

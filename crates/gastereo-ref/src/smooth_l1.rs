@@ -1,0 +1,76 @@
+//! `F.smooth_l1_loss(pred[mask], target[mask])` with beta 1, the mask being `target < max_disp`
+//! as in the official training: the mean over valid pixels of `0.5·e²` (|e| < 1) or `|e| − 0.5`.
+//! With no valid pixel the loss is 0 (PyTorch would give NaN).
+
+use crate::layout::same_shape;
+use gastereo_core::{Real, Result, Tensor};
+
+fn valid<T: Real>(target: T, max_disp: f64) -> bool {
+    target < T::of(max_disp)
+}
+
+fn count_valid<T: Real>(target: &Tensor<T>, max_disp: f64) -> usize {
+    target
+        .data()
+        .iter()
+        .filter(|&&t| valid(t, max_disp))
+        .count()
+}
+
+pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -> Result<T> {
+    same_shape(
+        "smooth_l1",
+        "prediction and target",
+        pred.shape(),
+        target.shape(),
+    )?;
+    let count = count_valid(target, max_disp);
+    let sum: T = pred
+        .data()
+        .iter()
+        .zip(target.data())
+        .filter(|&(_, &t)| valid(t, max_disp))
+        .map(|(&p, &t)| {
+            let e = (p - t).abs();
+            if e < T::one() {
+                T::of(0.5) * e * e
+            } else {
+                e - T::of(0.5)
+            }
+        })
+        .sum();
+    Ok(if count == 0 {
+        T::zero()
+    } else {
+        sum / T::of(count as f64)
+    })
+}
+
+/// Gradient for the prediction, scaled by the loss gradient `g`: `g · clamp(e, −1, 1) / count`.
+pub fn smooth_l1_backward<T: Real>(
+    pred: &Tensor<T>,
+    target: &Tensor<T>,
+    max_disp: f64,
+    g: T,
+) -> Result<Tensor<T>> {
+    same_shape(
+        "smooth_l1_backward",
+        "prediction and target",
+        pred.shape(),
+        target.shape(),
+    )?;
+    let count = T::of(count_valid(target, max_disp).max(1) as f64);
+    let data = pred
+        .data()
+        .iter()
+        .zip(target.data())
+        .map(|(&p, &t)| {
+            if valid(t, max_disp) {
+                g * (p - t).max(-T::one()).min(T::one()) / count
+            } else {
+                T::zero()
+            }
+        })
+        .collect();
+    Ok(Tensor::from_vec(pred.shape(), data))
+}

@@ -1,0 +1,76 @@
+use crate::common::{gradcheck, uniform};
+use gastereo_core::Tensor;
+use gastereo_ref::l1_normalize::l1_normalize;
+use gastereo_ref::sga::*;
+
+/// Random guidance (N, 20·C, H, W), L1-normalized over each group of 5 like `SGABlock`.
+pub fn guidance(seed: u64, n: usize, c: usize, h: usize, w: usize) -> Tensor<f64> {
+    let raw = uniform(seed, &[n, 4 * c, 5, h, w], -1.0, 1.0);
+    l1_normalize(&raw, 2).unwrap().reshape(&[n, 20 * c, h, w])
+}
+
+#[test]
+fn sga_gradcheck() {
+    for [n, c, d, h, w] in [
+        [1, 2, 4, 3, 5],
+        [2, 1, 1, 2, 3],
+        [1, 1, 3, 1, 4],
+        [1, 1, 2, 4, 1],
+    ] {
+        let cost = uniform(26, &[n, c, d, h, w], -1.0, 1.0);
+        let g = guidance(27, n, c, h, w);
+        gradcheck(
+            &format!("sga {:?}", [n, c, d, h, w]),
+            &[cost, g],
+            |t| sga(&t[0], &t[1]).unwrap().0,
+            |t, gy| {
+                let (_, mask) = sga(&t[0], &t[1]).unwrap();
+                let (gc, gg) = sga_backward(&t[0], &t[1], &mask, gy).unwrap();
+                vec![gc, gg]
+            },
+            1e-7,
+        );
+    }
+}
+
+/// The clean recurrence of the official kernel for one direction, written out for a single column.
+#[test]
+fn sga_down_matches_the_written_recurrence() {
+    let (d, h) = (3, 3);
+    let cost = uniform(28, &[1, 1, d, h, 1], -1.0, 1.0);
+    let mut g = guidance(29, 1, 1, h, 1);
+    // Make "down" win everywhere by making the other directions' weights tiny.
+    for ch in 5..20 {
+        for y in 0..h {
+            g.data_mut()[ch * h + y] = 0.0;
+        }
+    }
+    let c = |d: usize, y: usize| cost.data()[d * h + y];
+    let w = |k: usize, y: usize| g.data()[k * h + y];
+    let mut a = vec![vec![0.0; d]; h];
+    for y in 0..h {
+        for z in 0..d {
+            a[y][z] = if y == 0 {
+                c(z, 0) * (0..5).map(|k| w(k, 0)).sum::<f64>()
+            } else {
+                let prev = &a[y - 1];
+                let kmax = (0..d).fold(0, |b, i| if prev[b] < prev[i] { i } else { b });
+                w(0, y) * c(z, y)
+                    + w(1, y) * prev[z]
+                    + w(2, y) * if z >= 1 { prev[z - 1] } else { c(z, y) }
+                    + w(3, y) * if z + 1 < d { prev[z + 1] } else { c(z, y) }
+                    + w(4, y) * prev[kmax]
+            };
+        }
+    }
+    let (out, mask) = sga(&cost, &g).unwrap();
+    for y in 0..h {
+        for z in 0..d {
+            let (o, m) = (out.data()[z * h + y], mask[z * h + y]);
+            // With zero weights the other directions give 0; down wins where it is positive.
+            let expect = if a[y][z] > 0.0 { a[y][z] } else { 0.0 };
+            assert!((o - expect).abs() < 1e-12, "y {y} d {z}: {o} vs {expect}");
+            assert_eq!(m == 0, a[y][z] >= 0.0);
+        }
+    }
+}
