@@ -62,3 +62,61 @@ pub fn gradcheck(
 pub fn uniform(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f64> {
     SeededRng::new(seed).uniform(shape, lo, hi).to_f64()
 }
+
+use gastereo_gpu::{Gpu, GpuOptions};
+use std::sync::OnceLock;
+
+/// Storage-binding limit of the second device: every test tensor above 2 KiB is split.
+pub const TINY_BINDING: u64 = 2 << 10;
+
+/// The GPU cross-checks run twice: on the device as it is, and with bindings limited to
+/// [`TINY_BINDING`] so that the same inputs take the split paths for big tensors.
+pub fn gpus() -> [&'static Gpu; 2] {
+    static FULL: OnceLock<Gpu> = OnceLock::new();
+    static TINY: OnceLock<Gpu> = OnceLock::new();
+    let open = |max| {
+        Gpu::new(&GpuOptions {
+            adapter: None,
+            max_binding_bytes: max,
+        })
+        .expect("a GPU adapter (lavapipe)")
+    };
+    [
+        FULL.get_or_init(|| open(None)),
+        TINY.get_or_init(|| open(Some(TINY_BINDING))),
+    ]
+}
+
+/// Asserts `|gpu − cpu| ≤ atol + rtol·|cpu|` everywhere and reports the largest absolute error.
+pub fn assert_close(
+    name: &str,
+    gpu: &Gpu,
+    got: &Tensor<f32>,
+    want: &Tensor<f32>,
+    atol: f32,
+    rtol: f32,
+) -> f32 {
+    assert_eq!(got.shape(), want.shape(), "{name}: shape");
+    let mut worst = 0.0f32;
+    for (i, (&g, &w)) in got.data().iter().zip(want.data()).enumerate() {
+        let err = (g - w).abs();
+        assert!(
+            err <= atol + rtol * w.abs(),
+            "{name} on {} (binding {} B): element {i} is {g}, CPU says {w}",
+            gpu.name(),
+            gpu.max_binding_bytes()
+        );
+        worst = worst.max(err);
+    }
+    println!(
+        "GPUCHECK {name}: max abs error {worst:.3e} (atol {atol:e}, rtol {rtol:e}; {} elements; binding {} B)",
+        want.numel(),
+        gpu.max_binding_bytes()
+    );
+    worst
+}
+
+/// Seeded uniform f32 tensor.
+pub fn uniform32(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f32> {
+    SeededRng::new(seed).uniform(shape, lo, hi)
+}

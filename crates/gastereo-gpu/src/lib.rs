@@ -1,1 +1,12 @@
-//! gpu
+//! The wgpu runtime and the WGSL kernels of every gastereo op.
+//!
+//! Each op module mirrors the module of the same name in `gastereo-ref` and loads
+//! `shaders/<module>.wgsl`. Tensors may be larger than one storage binding: every op splits its
+//! work into dispatches whose windows fit, along an axis where the split is exact.
+
+pub mod runtime;
+
+pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};
+pub mod conv;
+pub mod conv_transpose;
+pub mod elementwise;

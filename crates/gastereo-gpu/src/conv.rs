@@ -1,0 +1,209 @@
+//! Convolutions without bias (see `gastereo_ref::conv`), and the kernels a transposed convolution
+//! shares with them.
+//!
+//! A convolution and a transposed one relate a "small" side (conv output, transposed input) to a
+//! "big" side through the same taps `big = small·s − p + k`, with a weight laid out (a, b, K…): a
+//! channels on the small side, b on the big side. Three kernels cover both ops, forward and backward:
+//! gather to the small side (`conv_forward`), phase-gather to the big side (`conv_transpose_forward`)
+//! and the weight gradient (`conv_weight_grad`).
+
+use crate::conv_transpose::to_big;
+use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
+use crate::shader;
+use gastereo_core::{ConvGeometry, ConvParams, Error, Result};
+
+shader!("conv");
+
+const WG: usize = 64;
+const OB: usize = 4;
+const WB: usize = 4;
+
+/// The tap relation of a (transposed) convolution in small/big terms.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Taps {
+    pub batch: usize,
+    pub a: usize,
+    pub b: usize,
+    pub small: [usize; 3],
+    pub big: [usize; 3],
+    pub kernel: [usize; 3],
+    pub stride: [usize; 3],
+    pub padding: [usize; 3],
+    /// Rank of the tensors (4 or 5), for their shapes.
+    pub rank: usize,
+}
+
+impl Taps {
+    pub fn small_shape(&self) -> Vec<usize> {
+        self.shape(self.a, self.small)
+    }
+
+    pub fn big_shape(&self) -> Vec<usize> {
+        self.shape(self.b, self.big)
+    }
+
+    pub fn weight_shape(&self) -> Vec<usize> {
+        let mut s = vec![self.a, self.b];
+        s.extend_from_slice(&self.kernel[3 - (self.rank - 2)..]);
+        s
+    }
+
+    fn shape(&self, c: usize, dims: [usize; 3]) -> Vec<usize> {
+        let mut s = vec![self.batch, c];
+        s.extend_from_slice(&dims[3 - (self.rank - 2)..]);
+        s
+    }
+
+    pub fn kvol(&self) -> usize {
+        self.kernel.iter().product()
+    }
+
+    fn small_slab(&self) -> usize {
+        self.small.iter().product()
+    }
+
+    fn big_slab(&self) -> usize {
+        self.big.iter().product()
+    }
+
+    /// Chunk sizes over a (bounded by the small side and the weight rows) and over b.
+    pub(crate) fn chunk_plan(&self, gpu: &Gpu, op: &str) -> Result<(usize, usize)> {
+        let a = gpu
+            .units_per_window(self.small_slab(), op)?
+            .min(gpu.units_per_window(self.b * self.kvol(), &format!("{op} weight"))?);
+        Ok((a, gpu.units_per_window(self.big_slab(), op)?))
+    }
+
+    /// The uniform words shared by both shaders' `Geometry` up to the bases.
+    pub fn words(&self, (a0, a_len): (usize, usize), (b0, b_len): (usize, usize)) -> Vec<u32> {
+        let mut v = vec![self.a, self.b, a0, a_len, b0, b_len];
+        v.extend(self.small);
+        v.extend(self.big);
+        v.extend(self.kernel);
+        v.extend(self.stride);
+        v.extend(self.padding);
+        v.into_iter().map(|x| x as u32).collect()
+    }
+
+    pub(crate) fn check(
+        &self,
+        op: &'static str,
+        what: &str,
+        t: &GpuTensor,
+        want: &[usize],
+    ) -> Result<()> {
+        if t.shape() != want {
+            return Err(Error::shape(
+                op,
+                format!("{what} is {:?}, expected {want:?}", t.shape()),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernel).
+pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
+    let out = gpu.empty(&t.small_shape());
+    let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
+    let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
+    for n in 0..t.batch {
+        for a in pieces(t.a, a_per) {
+            let (wy, base_y) = out.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
+            let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
+            for (j, b) in pieces(t.b, b_per).enumerate() {
+                let (wx, base_x) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
+                let invocations =
+                    a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
+                let mut p = t.words(a, b);
+                p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
+                let windows = [wx, ww, wy];
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "conv_forward",
+                    },
+                    &p,
+                    &windows,
+                    grid(invocations.div_ceil(WG)),
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]` (the `conv_weight_grad` kernel).
+pub(crate) fn weight_grad(
+    gpu: &Gpu,
+    t: &Taps,
+    small: &GpuTensor,
+    big: &GpuTensor,
+) -> Result<GpuTensor> {
+    if t.kernel[2] > 8 {
+        return Err(Error::shape(
+            "conv_backward",
+            format!("kernel width {} > 8", t.kernel[2]),
+        ));
+    }
+    let gw = gpu.empty(&t.weight_shape());
+    let (a_per, b_per) = t.chunk_plan(gpu, "conv weight gradient")?;
+    let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
+    for a in pieces(t.a, a_per) {
+        let (wg, base_w) = gw.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
+        for b in pieces(t.b, b_per) {
+            for n in 0..t.batch {
+                let (ws, base_s) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
+                let (wb, base_b) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
+                let invocations = a.1 * b.1 * t.kernel[0] * t.kernel[1];
+                let mut p = t.words(a, b);
+                p.extend([base_b, base_w, base_s, (n > 0) as u32, invocations as u32]);
+                let windows = [ws, wb, wg];
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "conv_weight_grad",
+                    },
+                    &p,
+                    &windows,
+                    grid(invocations.div_ceil(WG)),
+                );
+            }
+        }
+    }
+    Ok(gw)
+}
+
+fn conv_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
+    let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
+    Ok(Taps {
+        batch: g.batch,
+        a: g.out_channels,
+        b: g.in_channels,
+        small: g.out_dims,
+        big: g.in_dims,
+        kernel: g.kernel,
+        stride: g.stride,
+        padding: g.padding,
+        rank: x.shape().len(),
+    })
+}
+
+/// `Conv2d` / `Conv3d` without bias; weight (Co, Ci, k…).
+pub fn conv(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
+    let t = conv_taps(x, w, p)?;
+    to_small(gpu, &t, x, w)
+}
+
+/// Gradients of [`conv`] for its input and its weight.
+pub fn conv_backward(
+    gpu: &Gpu,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<(GpuTensor, GpuTensor)> {
+    let t = conv_taps(x, w, p)?;
+    t.check("conv_backward", "output gradient", gy, &t.small_shape())?;
+    Ok((to_big(gpu, &t, gy, w)?, weight_grad(gpu, &t, gy, x)?))
+}

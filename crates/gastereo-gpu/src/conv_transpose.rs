@@ -1,0 +1,82 @@
+//! Transposed convolutions without bias (see `gastereo_ref::conv_transpose`), computed as stride-1
+//! phase convolutions: every output element gathers the taps of its phase, nothing is scattered.
+
+use crate::conv::{to_small, weight_grad, Taps};
+use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
+use crate::shader;
+use gastereo_core::{ConvGeometry, ConvParams, Result};
+
+shader!("conv_transpose");
+
+const WG: usize = 64;
+const OB: usize = 4;
+
+/// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
+pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
+    let out = gpu.empty(&t.big_shape());
+    let (a_per, b_per) = t.chunk_plan(gpu, "conv_transpose")?;
+    let (ss, bs, kv): (usize, usize, usize) =
+        (t.small.iter().product(), t.big.iter().product(), t.kvol());
+    for n in 0..t.batch {
+        for (j, a) in pieces(t.a, a_per).enumerate() {
+            let (wx, base_x) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
+            let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
+            for b in pieces(t.b, b_per) {
+                let (wy, base_y) = out.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
+                let invocations = b.1.div_ceil(OB) * bs;
+                let mut p = t.words(a, b);
+                p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
+                let windows = [wx, ww, wy];
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "conv_transpose_forward",
+                    },
+                    &p,
+                    &windows,
+                    grid(invocations.div_ceil(WG)),
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn transpose_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
+    let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
+    Ok(Taps {
+        batch: g.batch,
+        a: g.in_channels,
+        b: g.out_channels,
+        small: g.in_dims,
+        big: g.out_dims,
+        kernel: g.kernel,
+        stride: g.stride,
+        padding: g.padding,
+        rank: x.shape().len(),
+    })
+}
+
+/// `ConvTranspose2d` / `ConvTranspose3d` without bias; weight (Ci, Co, k…).
+pub fn conv_transpose(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
+    let t = transpose_taps(x, w, p)?;
+    to_big(gpu, &t, x, w)
+}
+
+/// Gradients of [`conv_transpose`] for its input and its weight.
+pub fn conv_transpose_backward(
+    gpu: &Gpu,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<(GpuTensor, GpuTensor)> {
+    let t = transpose_taps(x, w, p)?;
+    t.check(
+        "conv_transpose_backward",
+        "output gradient",
+        gy,
+        &t.big_shape(),
+    )?;
+    Ok((to_small(gpu, &t, gy, w)?, weight_grad(gpu, &t, x, gy)?))
+}

@@ -1,0 +1,136 @@
+use super::pipelines::PipelineCache;
+use super::pool::BufferPool;
+use super::timing::Timing;
+use gastereo_core::{Error, Result};
+use std::sync::{Arc, Mutex};
+
+/// How to pick and configure the device.
+#[derive(Clone, Debug, Default)]
+pub struct GpuOptions {
+    /// Case-insensitive part of the adapter's name (e.g. "llvmpipe", "nvidia"); `GASTEREO_ADAPTER`
+    /// gives it too. Without one, a discrete GPU is preferred, then integrated, virtual, CPU.
+    pub adapter: Option<String>,
+    /// Use at most this many bytes per storage binding, below the device's own limit. Tests set a
+    /// few KiB to run every op on tensors far larger than one binding.
+    pub max_binding_bytes: Option<u64>,
+}
+
+/// A wgpu device with everything the kernels need.
+pub struct Gpu {
+    pub(crate) device: wgpu::Device,
+    pub(crate) queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    max_binding: u64,
+    pub(crate) offset_alignment: u64,
+    pub(crate) pipelines: PipelineCache,
+    pub(crate) pool: Arc<Mutex<BufferPool>>,
+    pub(crate) encoder: Mutex<Option<wgpu::CommandEncoder>>,
+    pub(crate) timing: Mutex<Option<Timing>>,
+    timestamps: bool,
+}
+
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::PRIMARY,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    })
+}
+
+/// Every adapter wgpu finds, as (name, device type, backend).
+pub fn adapters() -> Vec<wgpu::AdapterInfo> {
+    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY))
+        .iter()
+        .map(|a| a.get_info())
+        .collect()
+}
+
+fn preference(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+impl Gpu {
+    pub fn new(options: &GpuOptions) -> Result<Gpu> {
+        let wanted = options
+            .adapter
+            .clone()
+            .or_else(|| std::env::var("GASTEREO_ADAPTER").ok());
+        let mut found = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+        let names: Vec<String> = found.iter().map(|a| a.get_info().name).collect();
+        if let Some(w) = &wanted {
+            found.retain(|a| a.get_info().name.to_lowercase().contains(&w.to_lowercase()));
+        }
+        found.sort_by_key(|a| preference(a.get_info().device_type));
+        let adapter = found.into_iter().next().ok_or_else(|| {
+            Error::Gpu(match &wanted {
+                Some(w) => format!("no adapter matches {w:?}; found {names:?}"),
+                None => "no GPU adapter found (on Linux without a GPU, install mesa-vulkan-drivers for lavapipe)".into(),
+            })
+        })?;
+        let supported = adapter.features();
+        let timestamps = supported.contains(wgpu::Features::TIMESTAMP_QUERY);
+        let features = if timestamps {
+            wgpu::Features::TIMESTAMP_QUERY
+        } else {
+            wgpu::Features::empty()
+        };
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gastereo"),
+            required_features: features,
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", adapter.get_info().name)))?;
+        let device_max =
+            (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let max_binding = options
+            .max_binding_bytes
+            .map_or(device_max, |m| m.min(device_max));
+        Ok(Gpu {
+            device,
+            queue,
+            info: adapter.get_info(),
+            max_binding,
+            offset_alignment: limits.min_storage_buffer_offset_alignment as u64,
+            pipelines: PipelineCache::default(),
+            pool: Arc::new(Mutex::new(BufferPool::default())),
+            encoder: Mutex::new(None),
+            timing: Mutex::new(None),
+            timestamps,
+        })
+    }
+
+    /// The adapter's name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub fn name(&self) -> &str {
+        &self.info.name
+    }
+
+    pub fn info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    /// Bytes one storage binding may hold here.
+    pub fn max_binding_bytes(&self) -> u64 {
+        self.max_binding
+    }
+
+    pub fn has_timestamps(&self) -> bool {
+        self.timestamps
+    }
+
+    /// The largest number of f32 elements a binding window can hold, whatever its start.
+    pub fn max_window_elems(&self) -> usize {
+        ((self.max_binding - self.offset_alignment) / 4) as usize
+    }
+
+    /// Peak bytes the buffer pool has held at once.
+    pub fn peak_bytes(&self) -> u64 {
+        self.pool.lock().unwrap().peak_bytes()
+    }
+}
