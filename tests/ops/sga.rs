@@ -74,3 +74,71 @@ fn sga_down_matches_the_written_recurrence() {
         }
     }
 }
+
+mod gpu {
+    use super::guidance;
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::sga as g;
+    use gastereo_ref::sga as r;
+
+    /// Tolerances: forward 1e-5 abs + 1e-5 rel (same operation order as the reference); gradients
+    /// 1e-4 abs + 1e-4 rel (sums over D in another order).
+    fn check(shape: [usize; 5], seed: u64) {
+        let [n, c, d, h, w] = shape;
+        let cost = uniform32(seed, &shape, -1.0, 1.0);
+        let guid = guidance(seed + 1, n, c, h, w).to_f32();
+        let (out, mask) = r::sga(&cost, &guid).unwrap();
+        let gy = uniform32(seed + 2, &shape, -1.0, 1.0);
+        let (gc, gg) = r::sga_backward(&cost, &guid, &mask, &gy).unwrap();
+        let mask_f =
+            gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
+        let name = format!("sga {shape:?}");
+        for gpu in gpus() {
+            let (cd, gd, gyd) = (gpu.upload(&cost), gpu.upload(&guid), gpu.upload(&gy));
+            let (od, md) = g::sga(gpu, &cd, &gd).unwrap();
+            assert_close(
+                &format!("{name} forward"),
+                gpu,
+                &gpu.download(&od).unwrap(),
+                &out,
+                1e-5,
+                1e-5,
+            );
+            assert_close(
+                &format!("{name} mask"),
+                gpu,
+                &gpu.download(&md).unwrap(),
+                &mask_f,
+                0.0,
+                0.0,
+            );
+            let (gcd, ggd) = g::sga_backward(gpu, &cd, &gd, &md, &gyd).unwrap();
+            assert_close(
+                &format!("{name} cost grad"),
+                gpu,
+                &gpu.download(&gcd).unwrap(),
+                &gc,
+                1e-4,
+                1e-4,
+            );
+            assert_close(
+                &format!("{name} guidance grad"),
+                gpu,
+                &gpu.download(&ggd).unwrap(),
+                &gg,
+                1e-4,
+                1e-4,
+            );
+        }
+    }
+
+    #[test]
+    fn sga_gpu_matches_ref() {
+        check([1, 2, 4, 3, 5], 60);
+        check([2, 3, 7, 5, 9], 61);
+        check([1, 1, 1, 4, 3], 62);
+        check([1, 2, 3, 1, 6], 63);
+        check([1, 2, 2, 5, 1], 64);
+        check([1, 1, 70, 2, 3], 65);
+    }
+}

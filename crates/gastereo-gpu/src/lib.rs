@@ -10,3 +10,4 @@ pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};
 pub mod conv;
 pub mod conv_transpose;
 pub mod elementwise;
+pub mod sga;

@@ -22,6 +22,9 @@ pub struct Window<'a> {
     pub(crate) size: u64,
 }
 
+/// Uniform words every dispatch provides at least.
+const PARAM_WORDS: usize = 32;
+
 /// Workgroups per grid dimension that every adapter accepts.
 const MAX_GROUPS: u32 = 65535;
 
@@ -64,8 +67,9 @@ impl Gpu {
         groups: [u32; 3],
     ) {
         let pipeline = self.pipelines.get(&self.device, kernel);
+        // Kernels may declare more words than an entry point fills (unused bases): pad with zeros.
         let mut words = params.to_vec();
-        words.resize(params.len().div_ceil(4).max(1) * 4, 0);
+        words.resize(params.len().max(PARAM_WORDS).div_ceil(4) * 4, 0);
         let uniform = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("params"),
             size: (words.len() * 4) as u64,

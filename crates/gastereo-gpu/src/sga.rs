@@ -1,0 +1,182 @@
+//! Semi-global guided aggregation (see `gastereo_ref::sga`): one dispatch per direction and
+//! channel chunk, one workgroup per (channel, path), the scan inside the shader.
+
+use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
+use crate::shader;
+use gastereo_core::{Error, Result, SGA_DIRECTIONS, SGA_WEIGHTS};
+
+shader!("sga");
+
+/// Disparities one workgroup handles (64 invocations × 4).
+const MAX_D: usize = 256;
+
+#[derive(Clone, Copy)]
+struct Dims {
+    n: usize,
+    c: usize,
+    d: usize,
+    h: usize,
+    w: usize,
+}
+
+impl Dims {
+    fn of(cost: &GpuTensor, guidance: &GpuTensor) -> Result<Dims> {
+        let &[n, c, d, h, w] = cost.shape() else {
+            return Err(Error::shape(
+                "sga",
+                format!("cost must be N, C, D, H, W; got {:?}", cost.shape()),
+            ));
+        };
+        if guidance.shape() != [n, SGA_DIRECTIONS * SGA_WEIGHTS * c, h, w] {
+            return Err(Error::shape(
+                "sga",
+                format!(
+                    "guidance is {:?}, expected {:?}",
+                    guidance.shape(),
+                    [n, 20 * c, h, w]
+                ),
+            ));
+        }
+        if d > MAX_D {
+            return Err(Error::shape("sga", format!("{d} disparities > {MAX_D}")));
+        }
+        Ok(Dims { n, c, d, h, w })
+    }
+
+    fn slab(&self) -> usize {
+        self.d * self.h * self.w
+    }
+
+    fn hw(&self) -> usize {
+        self.h * self.w
+    }
+
+    /// Channels per dispatch, bounded by the cost slabs and the guidance slabs.
+    fn per_chunk(&self, gpu: &Gpu) -> Result<usize> {
+        Ok(gpu
+            .units_per_window(self.slab(), "sga cost")?
+            .min(gpu.units_per_window(SGA_WEIGHTS * self.hw(), "sga guidance")?))
+    }
+
+    /// Workgroups of one dispatch: one per (channel, path).
+    fn groups(&self, channels: usize, dir: usize) -> [u32; 3] {
+        grid(channels * if dir < 2 { self.w } else { self.h })
+    }
+
+    /// Element range of direction `dir`'s weights for channels `c0..c0+len` of sample `n`.
+    fn guidance_range(&self, n: usize, dir: usize, (c0, len): (usize, usize)) -> (usize, usize) {
+        let chan = n * SGA_DIRECTIONS * SGA_WEIGHTS * self.c + (dir * self.c + c0) * SGA_WEIGHTS;
+        (chan * self.hw(), len * SGA_WEIGHTS * self.hw())
+    }
+}
+
+/// The uniform words: sizes, then the bases of up to 7 windows in binding order.
+fn params(dims: &Dims, channels: usize, dir: usize, accumulate: bool, bases: &[u32]) -> Vec<u32> {
+    let mut p = vec![
+        channels as u32,
+        dims.d as u32,
+        dims.h as u32,
+        dims.w as u32,
+        dir as u32,
+        accumulate as u32,
+    ];
+    p.extend(bases);
+    p
+}
+
+/// Forward: the aggregated cost and the winning direction of each element (as f32 0..3).
+pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
+    let dims = Dims::of(cost, guidance)?;
+    let out = gpu.empty(cost.shape());
+    let mask = gpu.empty(cost.shape());
+    let per = dims.per_chunk(gpu)?;
+    for n in 0..dims.n {
+        for chunk in pieces(dims.c, per) {
+            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
+            let (wc, bc) = cost.window(gpu, range.0, range.1)?;
+            let (wo, bo) = out.window(gpu, range.0, range.1)?;
+            let (wm, bm) = mask.window(gpu, range.0, range.1)?;
+            for dir in 0..SGA_DIRECTIONS {
+                let (g0, gl) = dims.guidance_range(n, dir, chunk);
+                let (wg, bg) = guidance.window(gpu, g0, gl)?;
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "sga_forward",
+                    },
+                    &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
+                    &[wc, wg, wo, wm],
+                    dims.groups(chunk.1, dir),
+                );
+            }
+        }
+    }
+    Ok((out, mask))
+}
+
+/// Exact gradients of [`sga`] for the cost and the guidance. Each direction's A is recomputed into
+/// a chunk-sized scratch tensor, then walked backwards.
+pub fn sga_backward(
+    gpu: &Gpu,
+    cost: &GpuTensor,
+    guidance: &GpuTensor,
+    mask: &GpuTensor,
+    gy: &GpuTensor,
+) -> Result<(GpuTensor, GpuTensor)> {
+    let dims = Dims::of(cost, guidance)?;
+    for (what, t) in [("mask", mask), ("output gradient", gy)] {
+        if t.shape() != cost.shape() {
+            return Err(Error::shape(
+                "sga_backward",
+                format!("{what} is {:?}, cost {:?}", t.shape(), cost.shape()),
+            ));
+        }
+    }
+    let gcost = gpu.empty(cost.shape());
+    let gguid = gpu.empty(guidance.shape());
+    let per = dims.per_chunk(gpu)?;
+    for n in 0..dims.n {
+        for chunk in pieces(dims.c, per) {
+            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
+            let agg = gpu.empty(&[chunk.1, dims.d, dims.h, dims.w]);
+            let (wc, bc) = cost.window(gpu, range.0, range.1)?;
+            let (wa, ba) = agg.window(gpu, 0, range.1)?;
+            let (wm, bm) = mask.window(gpu, range.0, range.1)?;
+            let (wy, by) = gy.window(gpu, range.0, range.1)?;
+            let (wgc, bgc) = gcost.window(gpu, range.0, range.1)?;
+            for dir in 0..SGA_DIRECTIONS {
+                let (g0, gl) = dims.guidance_range(n, dir, chunk);
+                let (wg, bg) = guidance.window(gpu, g0, gl)?;
+                let (wgg, bgg) = gguid.window(gpu, g0, gl)?;
+                // The scan shares its code with sga_forward, so the layout has the mask binding too;
+                // in this mode the shader never writes it.
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "sga_aggregate",
+                    },
+                    &params(&dims, chunk.1, dir, false, &[bc, bg, ba, bm]),
+                    &[wc, wg, wa, wm],
+                    dims.groups(chunk.1, dir),
+                );
+                let windows: [Window; 7] = [wc, wg, wa, wm, wy, wgc, wgg];
+                gpu.dispatch(
+                    Kernel {
+                        shader: &SHADER,
+                        entry: "sga_backward",
+                    },
+                    &params(
+                        &dims,
+                        chunk.1,
+                        dir,
+                        dir > 0,
+                        &[bc, bg, ba, bm, by, bgc, bgg],
+                    ),
+                    &windows,
+                    dims.groups(chunk.1, dir),
+                );
+            }
+        }
+    }
+    Ok((gcost, gguid))
+}
