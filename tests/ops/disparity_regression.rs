@@ -12,3 +12,42 @@ fn disparity_regression_gradcheck() {
         1e-8,
     );
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::disparity_regression as g;
+    use gastereo_ref::disparity_regression as r;
+
+    /// Tolerance 1e-5 abs + 1e-5 rel.
+    #[test]
+    fn disparity_regression_gpu_matches_ref() {
+        for shape in [vec![3, 5, 4, 9], vec![2, 13, 7, 11]] {
+            let p = uniform32(74, &shape, 0.0, 1.0);
+            let gy = uniform32(75, &[shape[0], shape[2], shape[3]], -1.0, 1.0);
+            let (disp, gp) = (
+                r::disparity_regression(&p).unwrap(),
+                r::disparity_regression_backward(&shape, &gy).unwrap(),
+            );
+            for gpu in gpus() {
+                let dd = g::disparity_regression(gpu, &gpu.upload(&p)).unwrap();
+                assert_close(
+                    &format!("disparity_regression {shape:?}"),
+                    gpu,
+                    &gpu.download(&dd).unwrap(),
+                    &disp,
+                    1e-5,
+                    1e-5,
+                );
+                let gpd = g::disparity_regression_backward(gpu, &shape, &gpu.upload(&gy)).unwrap();
+                assert_close(
+                    &format!("disparity_regression_backward {shape:?}"),
+                    gpu,
+                    &gpu.download(&gpd).unwrap(),
+                    &gp,
+                    1e-5,
+                    1e-5,
+                );
+            }
+        }
+    }
+}

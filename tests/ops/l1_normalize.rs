@@ -29,3 +29,52 @@ fn l1_normalize_keeps_sign_and_sums_abs_to_one() {
         assert!((0..5).all(|k| y.data()[k * 4 + p].signum() == x.data()[k * 4 + p].signum()));
     }
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::l1_normalize as g;
+    use gastereo_ref::l1_normalize as r;
+
+    /// Tolerance 1e-6 abs + 1e-5 rel: the same sums in the same order.
+    #[test]
+    fn l1_normalize_gpu_matches_ref() {
+        // SGA's 5 weights (axis 2), LGA's 75 taps and the disparities (axis 1, slices over one binding).
+        for (shape, axis) in [
+            (vec![2, 8, 5, 3, 7], 2),
+            (vec![1, 75, 3, 5], 1),
+            (vec![2, 9, 7, 11], 1),
+        ] {
+            let x = uniform32(70, &shape, -1.0, 1.0);
+            let gy = uniform32(71, &shape, -1.0, 1.0);
+            let (y, gx) = (
+                r::l1_normalize(&x, axis).unwrap(),
+                r::l1_normalize_backward(&x, &gy, axis).unwrap(),
+            );
+            for gpu in gpus() {
+                let (xd, gyd) = (gpu.upload(&x), gpu.upload(&gy));
+                let yd = gpu
+                    .download(&g::l1_normalize(gpu, &xd, axis).unwrap())
+                    .unwrap();
+                assert_close(
+                    &format!("l1_normalize {shape:?} axis {axis}"),
+                    gpu,
+                    &yd,
+                    &y,
+                    1e-6,
+                    1e-5,
+                );
+                let gxd = gpu
+                    .download(&g::l1_normalize_backward(gpu, &xd, &gyd, axis).unwrap())
+                    .unwrap();
+                assert_close(
+                    &format!("l1_normalize_backward {shape:?} axis {axis}"),
+                    gpu,
+                    &gxd,
+                    &gx,
+                    1e-5,
+                    1e-5,
+                );
+            }
+        }
+    }
+}

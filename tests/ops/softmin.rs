@@ -12,3 +12,40 @@ fn softmin_gradcheck() {
         1e-8,
     );
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::softmin as g;
+    use gastereo_ref::softmin as r;
+
+    /// Tolerance 1e-6 abs + 1e-5 rel (exp differs by a few ulp).
+    #[test]
+    fn softmin_gpu_matches_ref() {
+        for shape in [vec![3, 5, 4, 9], vec![2, 9, 7, 11], vec![1, 1, 3, 5]] {
+            let x = uniform32(72, &shape, -3.0, 3.0);
+            let gy = uniform32(73, &shape, -1.0, 1.0);
+            let p = r::softmin(&x).unwrap();
+            let gx = r::softmin_backward(&p, &gy).unwrap();
+            for gpu in gpus() {
+                let pd = g::softmin(gpu, &gpu.upload(&x)).unwrap();
+                assert_close(
+                    &format!("softmin {shape:?}"),
+                    gpu,
+                    &gpu.download(&pd).unwrap(),
+                    &p,
+                    1e-6,
+                    1e-5,
+                );
+                let gxd = g::softmin_backward(gpu, &gpu.upload(&p), &gpu.upload(&gy)).unwrap();
+                assert_close(
+                    &format!("softmin_backward {shape:?}"),
+                    gpu,
+                    &gpu.download(&gxd).unwrap(),
+                    &gx,
+                    1e-6,
+                    1e-5,
+                );
+            }
+        }
+    }
+}

@@ -6,6 +6,11 @@
 
 pub mod runtime;
 
+mod axis;
+pub mod disparity_regression;
+pub mod l1_normalize;
+pub mod softmin;
+
 pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};
 pub mod conv;
 pub mod conv_transpose;

@@ -12,4 +12,4 @@ mod timing;
 pub use device::{adapters, Gpu, GpuOptions};
 pub use dispatch::{grid, Kernel, Shader, Window};
 pub use split::pieces;
-pub use tensor::GpuTensor;
+pub use tensor::{Blocks, GpuTensor};

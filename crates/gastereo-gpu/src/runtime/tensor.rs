@@ -191,3 +191,45 @@ impl Gpu {
         }
     }
 }
+
+/// `count` blocks of `len` elements, block j starting at `start + j·stride`: one sample's rows
+/// `y0..y1` of every plane, for example.
+#[derive(Clone, Copy, Debug)]
+pub struct Blocks {
+    pub start: usize,
+    pub stride: usize,
+    pub count: usize,
+    pub len: usize,
+}
+
+impl Blocks {
+    /// The blocks packed one after another.
+    pub fn packed(count: usize, len: usize) -> Blocks {
+        Blocks {
+            start: 0,
+            stride: len,
+            count,
+            len,
+        }
+    }
+}
+
+impl Gpu {
+    /// Copies block j of `from` in `src` to block j of `to` in `dst` (one copy command each). This is
+    /// how ops that need a strip of every plane of a tensor too big for one binding gather it.
+    pub fn copy_blocks(&self, src: &GpuTensor, from: Blocks, dst: &GpuTensor, to: Blocks) {
+        assert!(
+            from.count == to.count && from.len == to.len,
+            "copy_blocks {from:?} to {to:?}"
+        );
+        for j in 0..from.count {
+            self.copy(
+                src,
+                from.start + j * from.stride,
+                dst,
+                to.start + j * to.stride,
+                from.len,
+            );
+        }
+    }
+}
