@@ -64,7 +64,7 @@ pub fn uniform(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f64> {
 }
 
 use gastereo_gpu::{Gpu, GpuOptions};
-use std::sync::OnceLock;
+use std::sync::Mutex;
 
 /// Storage-binding limit of the second device: every test tensor above 2 KiB is split.
 pub const TINY_BINDING: u64 = 2 << 10;
@@ -72,19 +72,27 @@ pub const TINY_BINDING: u64 = 2 << 10;
 /// The GPU cross-checks run twice: on the device as it is, and with bindings limited to
 /// [`TINY_BINDING`] so that the same inputs take the split paths for big tensors.
 pub fn gpus() -> [&'static Gpu; 2] {
-    static FULL: OnceLock<Gpu> = OnceLock::new();
-    static TINY: OnceLock<Gpu> = OnceLock::new();
-    let open = |max| {
-        Gpu::new(&GpuOptions {
+    gpus_binding(TINY_BINDING)
+}
+
+/// As [`gpus`], with another limit for the second device (LGA needs 75 filter planes × 5 rows).
+pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
+    static OPEN: Mutex<Vec<(Option<u64>, &'static Gpu)>> = Mutex::new(Vec::new());
+    let get = |max: Option<u64>| {
+        let mut open = OPEN.lock().unwrap();
+        if let Some(&(_, g)) = open.iter().find(|(m, _)| *m == max) {
+            return g;
+        }
+        let gpu = Gpu::new(&GpuOptions {
             adapter: None,
             max_binding_bytes: max,
         })
-        .expect("a GPU adapter (lavapipe)")
+        .expect("a GPU adapter (lavapipe)");
+        let gpu: &'static Gpu = Box::leak(Box::new(gpu));
+        open.push((max, gpu));
+        gpu
     };
-    [
-        FULL.get_or_init(|| open(None)),
-        TINY.get_or_init(|| open(Some(TINY_BINDING))),
-    ]
+    [get(None), get(Some(tiny))]
 }
 
 /// Asserts `|gpu − cpu| ≤ atol + rtol·|cpu|` everywhere and reports the largest absolute error.

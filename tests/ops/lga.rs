@@ -29,3 +29,52 @@ fn lga_gradcheck() {
         );
     }
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus_binding, uniform32};
+    use gastereo_gpu::lga as g;
+    use gastereo_ref::lga as r;
+
+    /// Tolerance 1e-5 abs + 1e-5 rel for 75-tap sums (twice for LGA2).
+    #[test]
+    fn lga_gpu_matches_ref() {
+        // With an 8 KiB binding the filters of the last two shapes (75 × H × W per sample) take strips of rows.
+        for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1]] {
+            let [n, _, h, w] = shape;
+            let x = uniform32(80, &shape, -1.0, 1.0);
+            let f = uniform32(81, &[n, 75, h, w], -0.1, 0.1);
+            let gy = uniform32(82, &shape, -1.0, 1.0);
+            let y = r::lga2(&x, &f).unwrap();
+            let (gx, gf) = r::lga2_backward(&x, &f, &gy).unwrap();
+            for gpu in gpus_binding(8 << 10) {
+                let (xd, fd, gyd) = (gpu.upload(&x), gpu.upload(&f), gpu.upload(&gy));
+                let yd = g::lga2(gpu, &xd, &fd).unwrap();
+                assert_close(
+                    &format!("lga2 {shape:?}"),
+                    gpu,
+                    &gpu.download(&yd).unwrap(),
+                    &y,
+                    1e-5,
+                    1e-5,
+                );
+                let (gxd, gfd) = g::lga2_backward(gpu, &xd, &fd, &gyd).unwrap();
+                assert_close(
+                    &format!("lga2 input grad {shape:?}"),
+                    gpu,
+                    &gpu.download(&gxd).unwrap(),
+                    &gx,
+                    1e-5,
+                    1e-5,
+                );
+                assert_close(
+                    &format!("lga2 filter grad {shape:?}"),
+                    gpu,
+                    &gpu.download(&gfd).unwrap(),
+                    &gf,
+                    1e-5,
+                    1e-5,
+                );
+            }
+        }
+    }
+}

@@ -9,6 +9,7 @@ pub mod runtime;
 mod axis;
 pub mod disparity_regression;
 pub mod l1_normalize;
+pub mod lga;
 pub mod softmin;
 
 pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};

@@ -8,11 +8,11 @@ use gastereo_core::{spatial3, Error, Real, Result, Tensor};
 
 /// Source taps (i0, i1, λ) of every output position along one axis.
 pub fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f64)> {
-    let scale = input as f64 / output as f64;
+    // PyTorch computes the scale and the source coordinate in float32.
+    let scale = input as f32 / output as f32;
     (0..output)
         .map(|dst| {
-            // PyTorch computes the source coordinate in float32.
-            let src = (((dst as f32 + 0.5) * scale as f32) - 0.5).max(0.0) as f64;
+            let src = ((dst as f32 + 0.5) * scale - 0.5).max(0.0) as f64;
             let i0 = (src.floor() as usize).min(input - 1);
             (i0, (i0 + 1).min(input - 1), src - i0 as f64)
         })
