@@ -43,3 +43,51 @@ fn resize_disparity_axis_65_to_193() {
     assert_eq!(taps[0], (0, 1, 0.0));
     assert_eq!((taps[192].0, taps[192].1), (64, 64));
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::resize as g;
+    use gastereo_ref::resize as r;
+
+    /// Tolerance 1e-5 abs + 1e-5 rel (the source coordinate is computed in f32 on both sides).
+    fn check(shape: &[usize], size: &[usize], seed: u64) {
+        let x = uniform32(seed, shape, -1.0, 1.0);
+        let y = r::resize(&x, size).unwrap();
+        let gy = uniform32(seed + 1, y.shape(), -1.0, 1.0);
+        let gx = r::resize_backward(shape, &gy).unwrap();
+        for gpu in gpus() {
+            let yd = g::resize(gpu, &gpu.upload(&x), size).unwrap();
+            assert_close(
+                &format!("resize {shape:?} -> {size:?}"),
+                gpu,
+                &gpu.download(&yd).unwrap(),
+                &y,
+                1e-5,
+                1e-5,
+            );
+            let gxd = g::resize_backward(gpu, shape, &gpu.upload(&gy)).unwrap();
+            assert_close(
+                &format!("resize_backward {shape:?} -> {size:?}"),
+                gpu,
+                &gpu.download(&gxd).unwrap(),
+                &gx,
+                1e-5,
+                1e-5,
+            );
+        }
+    }
+
+    #[test]
+    fn resize_gpu_bilinear_matches_ref() {
+        check(&[2, 3, 4, 5], &[12, 15], 90);
+        check(&[1, 2, 5, 7], &[3, 4], 91);
+        check(&[1, 1, 1, 4], &[3, 11], 92);
+    }
+
+    #[test]
+    fn resize_gpu_trilinear_matches_ref() {
+        // The disparity axis of GA-Net's heads: 65 → 193 (here with small H, W).
+        check(&[1, 1, 65, 2, 3], &[193, 6, 9], 93);
+        check(&[2, 2, 3, 4, 5], &[5, 8, 10], 94);
+    }
+}

@@ -4,6 +4,7 @@
 //! `shaders/<module>.wgsl`. Tensors may be larger than one storage binding: every op splits its
 //! work into dispatches whose windows fit, along an axis where the split is exact.
 
+pub mod resize;
 pub mod runtime;
 
 mod axis;
