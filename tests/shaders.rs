@@ -40,3 +40,35 @@ fn shaders_validate_with_naga() {
         failures.join("\n")
     );
 }
+
+/// One name per op family: `shaders/<op>.wgsl`, `gastereo-gpu/src/<op>.rs`, `gastereo-ref/src/<op>.rs`
+/// and `tests/ops/<op>.rs` all exist together.
+#[test]
+fn every_shader_has_its_reference_gpu_module_and_tests() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut names: Vec<String> = std::fs::read_dir(root.join("shaders"))
+        .unwrap()
+        .filter_map(|e| {
+            e.unwrap()
+                .path()
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+        })
+        .collect();
+    names.sort();
+    for name in &names {
+        for place in [
+            "crates/gastereo-gpu/src",
+            "crates/gastereo-ref/src",
+            "tests/ops",
+        ] {
+            let file = root.join(place).join(format!("{name}.rs"));
+            assert!(
+                file.exists(),
+                "shaders/{name}.wgsl has no {}",
+                file.display()
+            );
+        }
+    }
+    assert_eq!(names.len(), 12, "op families: {names:?}");
+}

@@ -88,3 +88,133 @@ fn batch_norm_running_update_uses_biased_variance() {
     assert!((rm.data()[0] - 0.3).abs() < 1e-12);
     assert!((rv.data()[0] - (0.9 + 0.35)).abs() < 1e-12);
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_core::{BatchNormParams, Tensor};
+    use gastereo_gpu::batch_norm as g;
+    use gastereo_gpu::{Gpu, GpuTensor};
+    use gastereo_ref::batch_norm as r;
+
+    fn state(c: usize, seed: u64) -> r::BatchNormState<f32> {
+        r::BatchNormState {
+            weight: uniform32(seed, &[c], -1.5, 1.5),
+            bias: uniform32(seed + 1, &[c], -0.5, 0.5),
+            running_mean: uniform32(seed + 2, &[c], -0.5, 0.5),
+            running_var: uniform32(seed + 3, &[c], 0.2, 2.0),
+        }
+    }
+
+    fn upload(gpu: &Gpu, st: &r::BatchNormState<f32>) -> [GpuTensor; 4] {
+        [&st.weight, &st.bias, &st.running_mean, &st.running_var].map(|t| gpu.upload(t))
+    }
+
+    fn tensors(t: &[GpuTensor; 4]) -> g::BatchNormTensors<'_> {
+        g::BatchNormTensors {
+            weight: &t[0],
+            bias: &t[1],
+            running_mean: &t[2],
+            running_var: &t[3],
+        }
+    }
+
+    fn down(gpu: &Gpu, t: &GpuTensor) -> Tensor<f32> {
+        gpu.download(t).unwrap()
+    }
+
+    /// Tolerances: inference 1e-5 abs + 1e-5 rel (x·scale + shift instead of γ(x − μ)/σ + β);
+    /// training and gradients 1e-4 abs + 1e-4 rel (tree-ordered sums over N × spatial).
+    #[test]
+    fn batch_norm_gpu_matches_ref() {
+        let p = BatchNormParams::default();
+        // The 3D shape exceeds the tiny binding (3 × 4 × 3 × 5 × 7 values); a 2D one with W = 1.
+        for shape in [vec![3, 4, 3, 5, 7], vec![2, 5, 9, 1], vec![1, 3, 17, 23]] {
+            let st = state(shape[1], 110);
+            let x = uniform32(111, &shape, -2.0, 3.0);
+            let gy = uniform32(112, &shape, -1.0, 1.0);
+            let y_inf = r::batch_norm_inference(&x, &st, p).unwrap();
+            let (gx_inf, gg_inf, gb_inf) =
+                r::batch_norm_inference_backward(&x, &st, &gy, p).unwrap();
+            let (y_tr, stats, rm, rv) = r::batch_norm_train(&x, &st, p).unwrap();
+            let (gx_tr, gg_tr, gb_tr) =
+                r::batch_norm_train_backward(&x, &st, &stats, &gy, p).unwrap();
+            for gpu in gpus() {
+                let held = upload(gpu, &st);
+                let bn = tensors(&held);
+                let (xd, gyd) = (gpu.upload(&x), gpu.upload(&gy));
+                let name = |what: &str| format!("batch_norm {what} {shape:?}");
+                let y = g::batch_norm_inference(gpu, &xd, &bn, p).unwrap();
+                assert_close(&name("inference"), gpu, &down(gpu, &y), &y_inf, 1e-5, 1e-5);
+                let (gx, gg, gb) =
+                    g::batch_norm_inference_backward(gpu, &xd, &bn, &gyd, p).unwrap();
+                assert_close(
+                    &name("inference input grad"),
+                    gpu,
+                    &down(gpu, &gx),
+                    &gx_inf,
+                    1e-5,
+                    1e-5,
+                );
+                assert_close(
+                    &name("inference weight grad"),
+                    gpu,
+                    &down(gpu, &gg),
+                    &gg_inf,
+                    1e-4,
+                    1e-4,
+                );
+                assert_close(
+                    &name("inference bias grad"),
+                    gpu,
+                    &down(gpu, &gb),
+                    &gb_inf,
+                    1e-4,
+                    1e-4,
+                );
+                let (y, nm, nv) = g::batch_norm_train(gpu, &xd, &bn, p).unwrap();
+                assert_close(&name("train"), gpu, &down(gpu, &y), &y_tr, 1e-4, 1e-4);
+                assert_close(
+                    &name("train running_mean"),
+                    gpu,
+                    &down(gpu, &nm),
+                    &rm,
+                    1e-5,
+                    1e-5,
+                );
+                assert_close(
+                    &name("train running_var"),
+                    gpu,
+                    &down(gpu, &nv),
+                    &rv,
+                    1e-5,
+                    1e-5,
+                );
+                let (gx, gg, gb) = g::batch_norm_train_backward(gpu, &xd, &bn, &gyd, p).unwrap();
+                assert_close(
+                    &name("train input grad"),
+                    gpu,
+                    &down(gpu, &gx),
+                    &gx_tr,
+                    1e-4,
+                    1e-4,
+                );
+                assert_close(
+                    &name("train weight grad"),
+                    gpu,
+                    &down(gpu, &gg),
+                    &gg_tr,
+                    1e-4,
+                    1e-4,
+                );
+                assert_close(
+                    &name("train bias grad"),
+                    gpu,
+                    &down(gpu, &gb),
+                    &gb_tr,
+                    1e-4,
+                    1e-4,
+                );
+            }
+        }
+    }
+}

@@ -32,3 +32,51 @@ fn cost_volume_zero_where_x_below_disparity() {
     assert_eq!(at(0, 2, 2), l.data()[2]);
     assert_eq!(at(1, 2, 3), r.data()[1]);
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::cost_volume as g;
+    use gastereo_ref::cost_volume as r;
+
+    /// Forward exact (copies); backward 1e-6 abs + 1e-6 rel (sums over ≤ D planes).
+    #[test]
+    fn cost_volume_gpu_matches_ref() {
+        for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1)] {
+            let (l, rt) = (
+                uniform32(100, &shape, -1.0, 1.0),
+                uniform32(101, &shape, -1.0, 1.0),
+            );
+            let cv = r::cost_volume(&l, &rt, planes).unwrap();
+            let gy = uniform32(102, cv.shape(), -1.0, 1.0);
+            let (gl, gr) = r::cost_volume_backward(&shape, &gy).unwrap();
+            for gpu in gpus() {
+                let cd = g::cost_volume(gpu, &gpu.upload(&l), &gpu.upload(&rt), planes).unwrap();
+                assert_close(
+                    &format!("cost_volume {shape:?} D={planes}"),
+                    gpu,
+                    &gpu.download(&cd).unwrap(),
+                    &cv,
+                    0.0,
+                    0.0,
+                );
+                let (gld, grd) = g::cost_volume_backward(gpu, &shape, &gpu.upload(&gy)).unwrap();
+                assert_close(
+                    &format!("cost_volume left grad {shape:?}"),
+                    gpu,
+                    &gpu.download(&gld).unwrap(),
+                    &gl,
+                    1e-6,
+                    1e-6,
+                );
+                assert_close(
+                    &format!("cost_volume right grad {shape:?}"),
+                    gpu,
+                    &gpu.download(&grd).unwrap(),
+                    &gr,
+                    1e-6,
+                    1e-6,
+                );
+            }
+        }
+    }
+}

@@ -24,3 +24,44 @@ fn smooth_l1_means_over_valid_pixels_only() {
     let loss = smooth_l1(&pred, &target, 192.0).unwrap();
     assert!((loss - (0.125 + 1.5) / 3.0).abs() < 1e-12);
 }
+
+mod gpu {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_core::Tensor;
+    use gastereo_gpu::smooth_l1 as g;
+    use gastereo_ref::smooth_l1 as r;
+
+    /// Tolerance: loss 1e-5 rel (tree sum of up to 3000 terms), gradient 1e-6 abs + 1e-5 rel.
+    #[test]
+    fn smooth_l1_gpu_matches_ref() {
+        for shape in [vec![2, 31, 47], vec![1, 1, 5]] {
+            let pred = uniform32(120, &shape, 0.0, 10.0);
+            let target = uniform32(121, &shape, 0.0, 12.0);
+            let loss = r::smooth_l1(&pred, &target, 9.0).unwrap();
+            let count = target.data().iter().filter(|&&t| t < 9.0).count() as f32;
+            let grad = r::smooth_l1_backward(&pred, &target, 9.0, 0.6).unwrap();
+            for gpu in gpus() {
+                let (pd, td) = (gpu.upload(&pred), gpu.upload(&target));
+                let total = g::smooth_l1(gpu, &pd, &td, 9.0).unwrap();
+                let want = Tensor::from_vec(&[2], vec![loss, count]);
+                assert_close(
+                    &format!("smooth_l1 {shape:?}"),
+                    gpu,
+                    &gpu.download(&total).unwrap(),
+                    &want,
+                    0.0,
+                    1e-5,
+                );
+                let gd = g::smooth_l1_backward(gpu, &pd, &td, &total, 9.0, 0.6).unwrap();
+                assert_close(
+                    &format!("smooth_l1_backward {shape:?}"),
+                    gpu,
+                    &gpu.download(&gd).unwrap(),
+                    &grad,
+                    1e-6,
+                    1e-5,
+                );
+            }
+        }
+    }
+}

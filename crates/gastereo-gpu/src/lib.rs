@@ -11,10 +11,13 @@ mod axis;
 pub mod disparity_regression;
 pub mod l1_normalize;
 pub mod lga;
+pub mod smooth_l1;
 pub mod softmin;
 
 pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};
+pub mod batch_norm;
 pub mod conv;
 pub mod conv_transpose;
+pub mod cost_volume;
 pub mod elementwise;
 pub mod sga;

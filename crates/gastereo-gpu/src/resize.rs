@@ -81,9 +81,9 @@ fn run(
     let (src_plane, dst_plane) = (src_dims[1] * src_dims[2], dst_dims[1] * dst_dims[2]);
     let (src_slab, dst_slab) = (src_dims[0] * src_plane, dst_dims[0] * dst_plane);
     let max = gpu.max_window_elems();
-    let mut dispatch = |(s0, len): (usize, usize),
-                        (p0, p1): (usize, usize),
-                        (q0, q1): (usize, usize)|
+    let dispatch = |(s0, len): (usize, usize),
+                    (p0, p1): (usize, usize),
+                    (q0, q1): (usize, usize)|
      -> Result<()> {
         let (ws, bs) = src.window(
             gpu,

@@ -49,6 +49,11 @@ impl GpuTensor {
         self
     }
 
+    /// A binding over the whole tensor (small tensors: weights, per-channel state).
+    pub fn whole(&self, gpu: &Gpu) -> Result<Window<'_>> {
+        Ok(self.window(gpu, 0, self.numel().max(1))?.0)
+    }
+
     /// A binding over elements `start .. start + len`. Binding offsets must be aligned, so the window
     /// may begin a little earlier: the kernel adds the returned element offset to its indices.
     pub fn window(&self, gpu: &Gpu, start: usize, len: usize) -> Result<(Window<'_>, u32)> {
