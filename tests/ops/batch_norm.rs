@@ -218,3 +218,92 @@ mod gpu {
         }
     }
 }
+
+fn fixture_state(case: &crate::common::TorchCase) -> BatchNormState<f64> {
+    BatchNormState {
+        weight: case.get("weight").clone(),
+        bias: case.get("bias").clone(),
+        running_mean: case.get("running_mean").clone(),
+        running_var: case.get("running_var").clone(),
+    }
+}
+
+#[test]
+fn batch_norm_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    let p = BatchNormParams::default();
+    for case in torch_cases("batch_norm_inference") {
+        let (x, st) = (case.get("x"), fixture_state(&case));
+        assert_close64(
+            &case.name,
+            &batch_norm_inference(x, &st, p).unwrap(),
+            case.get("out"),
+            1e-12,
+            1e-12,
+        );
+        let (gx, gg, gb) = batch_norm_inference_backward(x, &st, case.get("grad_out"), p).unwrap();
+        assert_close64(
+            &format!("{} input grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-12,
+            1e-12,
+        );
+        assert_close64(
+            &format!("{} weight grad", case.name),
+            &gg,
+            case.get("grad_weight"),
+            1e-12,
+            1e-12,
+        );
+        assert_close64(
+            &format!("{} bias grad", case.name),
+            &gb,
+            case.get("grad_bias"),
+            1e-12,
+            1e-12,
+        );
+    }
+    for case in torch_cases("batch_norm_train") {
+        let (x, st) = (case.get("x"), fixture_state(&case));
+        let (y, stats, rm, rv) = batch_norm_train(x, &st, p).unwrap();
+        assert_close64(&case.name, &y, case.get("out"), 1e-12, 1e-12);
+        assert_close64(
+            &format!("{} running_mean", case.name),
+            &rm,
+            case.get("new_running_mean"),
+            1e-12,
+            1e-12,
+        );
+        assert_close64(
+            &format!("{} running_var (biased)", case.name),
+            &rv,
+            case.get("new_running_var"),
+            1e-12,
+            1e-12,
+        );
+        let (gx, gg, gb) =
+            batch_norm_train_backward(x, &st, &stats, case.get("grad_out"), p).unwrap();
+        assert_close64(
+            &format!("{} input grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-11,
+            1e-11,
+        );
+        assert_close64(
+            &format!("{} weight grad", case.name),
+            &gg,
+            case.get("grad_weight"),
+            1e-12,
+            1e-12,
+        );
+        assert_close64(
+            &format!("{} bias grad", case.name),
+            &gb,
+            case.get("grad_bias"),
+            1e-12,
+            1e-12,
+        );
+    }
+}

@@ -64,7 +64,7 @@ pub fn uniform(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f64> {
 }
 
 use gastereo_gpu::{Gpu, GpuOptions};
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 
 /// Storage-binding limit of the second device: every test tensor above 2 KiB is split.
 pub const TINY_BINDING: u64 = 2 << 10;
@@ -127,4 +127,106 @@ pub fn assert_close(
 /// Seeded uniform f32 tensor.
 pub fn uniform32(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f32> {
     SeededRng::new(seed).uniform(shape, lo, hi)
+}
+
+/// One case of `tests/fixtures/torch_ops.safetensors` (written by `gen_torch_fixtures.py`).
+pub struct TorchCase {
+    pub name: String,
+    params: std::collections::HashMap<String, String>,
+    tensors: std::collections::HashMap<String, Tensor<f64>>,
+}
+
+impl TorchCase {
+    pub fn get(&self, key: &str) -> &Tensor<f64> {
+        self.tensors
+            .get(key)
+            .unwrap_or_else(|| panic!("fixture {} has no tensor {key}", self.name))
+    }
+
+    pub fn param(&self, key: &str) -> usize {
+        self.params[key]
+            .parse()
+            .unwrap_or_else(|_| panic!("fixture {}: parameter {key}", self.name))
+    }
+
+    pub fn size(&self) -> Vec<usize> {
+        self.params["size"]
+            .split('x')
+            .map(|v| v.parse().unwrap())
+            .collect()
+    }
+}
+
+/// The fixture cases of one op, in name order; the file must hold at least one.
+pub fn torch_cases(op: &str) -> Vec<TorchCase> {
+    use safetensors::SafeTensors;
+    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
+    let bytes = BYTES.get_or_init(|| {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/torch_ops.safetensors"
+        );
+        std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"))
+    });
+    let (_, header) = SafeTensors::read_metadata(bytes).expect("fixture header");
+    let st = SafeTensors::deserialize(bytes).expect("fixture tensors");
+    let meta = header.metadata().clone().unwrap_or_default();
+    let mut names: Vec<&String> = meta.keys().collect();
+    names.sort();
+    let mut cases = Vec::new();
+    for name in names {
+        let mut fields = meta[name].split(';');
+        if fields.next() != Some(op) {
+            continue;
+        }
+        let params = fields
+            .filter_map(|f| f.split_once('='))
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        let mut tensors = std::collections::HashMap::new();
+        for full in st.names() {
+            if let Some(key) = full.strip_prefix(&format!("{name}/")) {
+                let view = st.tensor(full).unwrap();
+                assert_eq!(view.dtype(), safetensors::Dtype::F64, "{full}");
+                let data: Vec<f64> = bytemuck_f64(view.data());
+                tensors.insert(key.to_string(), Tensor::from_vec(view.shape(), data));
+            }
+        }
+        cases.push(TorchCase {
+            name: name.clone(),
+            params,
+            tensors,
+        });
+    }
+    assert!(!cases.is_empty(), "no PyTorch fixture for {op}");
+    cases
+}
+
+fn bytemuck_f64(bytes: &[u8]) -> Vec<f64> {
+    bytes
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
+        .collect()
+}
+
+/// Asserts two f64 tensors agree within `atol + rtol·|want|` and reports the largest error.
+pub fn assert_close64(
+    name: &str,
+    got: &Tensor<f64>,
+    want: &Tensor<f64>,
+    atol: f64,
+    rtol: f64,
+) -> f64 {
+    assert_eq!(got.shape(), want.shape(), "{name}: shape");
+    let mut worst = 0.0f64;
+    for (i, (&g, &w)) in got.data().iter().zip(want.data()).enumerate() {
+        let err = (g - w).abs();
+        assert!(
+            err <= atol + rtol * w.abs(),
+            "{name}: element {i} is {g}, PyTorch says {w}"
+        );
+        worst = worst.max(err);
+    }
+    println!("TORCHCHECK {name}: max abs error {worst:.3e} (atol {atol:e}, rtol {rtol:e})");
+    worst
 }

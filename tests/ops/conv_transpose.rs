@@ -118,3 +118,39 @@ mod gpu {
         );
     }
 }
+
+#[test]
+fn conv_transpose_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    for case in torch_cases("conv_transpose") {
+        let (x, w) = (case.get("x"), case.get("w"));
+        let p = if x.shape().len() == 4 {
+            ConvParams::conv2d(case.param("stride"), case.param("padding"))
+        } else {
+            ConvParams::conv3d(case.param("stride"), case.param("padding"))
+        };
+        let y = conv_transpose(x, w, p).unwrap();
+        assert_close64(
+            &format!("{} forward", case.name),
+            &y,
+            case.get("out"),
+            1e-12,
+            1e-12,
+        );
+        let (gx, gw) = conv_transpose_backward(x, w, case.get("grad_out"), p).unwrap();
+        assert_close64(
+            &format!("{} input grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-12,
+            1e-12,
+        );
+        assert_close64(
+            &format!("{} weight grad", case.name),
+            &gw,
+            case.get("grad_w"),
+            1e-12,
+            1e-12,
+        );
+    }
+}

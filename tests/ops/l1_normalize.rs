@@ -78,3 +78,26 @@ mod gpu {
         }
     }
 }
+
+#[test]
+fn l1_normalize_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    for case in torch_cases("l1_normalize") {
+        let (x, axis) = (case.get("x"), case.param("axis"));
+        assert_close64(
+            &case.name,
+            &l1_normalize(x, axis).unwrap(),
+            case.get("out"),
+            1e-12,
+            1e-12,
+        );
+        let gx = l1_normalize_backward(x, case.get("grad_out"), axis).unwrap();
+        assert_close64(
+            &format!("{} grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-12,
+            1e-12,
+        );
+    }
+}

@@ -35,11 +35,11 @@ fn resize_gradcheck_trilinear() {
 #[test]
 fn resize_disparity_axis_65_to_193() {
     // bin 3i samples source ≈ 1.0104·i − 0.33, not i: the network learned with this misalignment.
-    let taps = axis_taps(65, 193);
+    let taps = axis_taps::<f32>(65, 193);
     let (i0, i1, lambda) = taps[30];
     let src = (30.0f64 + 0.5) * 65.0 / 193.0 - 0.5;
     assert_eq!((i0, i1), (src.floor() as usize, src.floor() as usize + 1));
-    assert!((lambda - src.fract()).abs() < 1e-6);
+    assert!((lambda as f64 - src.fract()).abs() < 1e-6);
     assert_eq!(taps[0], (0, 1, 0.0));
     assert_eq!((taps[192].0, taps[192].1), (64, 64));
 }
@@ -89,5 +89,23 @@ mod gpu {
         // The disparity axis of GA-Net's heads: 65 → 193 (here with small H, W).
         check(&[1, 1, 65, 2, 3], &[193, 6, 9], 93);
         check(&[2, 2, 3, 4, 5], &[5, 8, 10], 94);
+    }
+}
+
+#[test]
+fn resize_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    for case in torch_cases("resize") {
+        let x = case.get("x");
+        let y = resize(x, &case.size()).unwrap();
+        assert_close64(&case.name, &y, case.get("out"), 1e-12, 1e-12);
+        let gx = resize_backward(x.shape(), case.get("grad_out")).unwrap();
+        assert_close64(
+            &format!("{} grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-12,
+            1e-12,
+        );
     }
 }

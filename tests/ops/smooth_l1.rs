@@ -65,3 +65,25 @@ mod gpu {
         }
     }
 }
+
+#[test]
+fn smooth_l1_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    for case in torch_cases("smooth_l1") {
+        let (pred, target, max_disp) = (
+            case.get("pred"),
+            case.get("target"),
+            case.param("max_disp") as f64,
+        );
+        let loss = Tensor::from_vec(&[1], vec![smooth_l1(pred, target, max_disp).unwrap()]);
+        assert_close64(&case.name, &loss, case.get("out"), 1e-12, 1e-12);
+        let g = smooth_l1_backward(pred, target, max_disp, case.get("grad_out").data()[0]).unwrap();
+        assert_close64(
+            &format!("{} grad", case.name),
+            &g,
+            case.get("grad_pred"),
+            1e-12,
+            1e-12,
+        );
+    }
+}

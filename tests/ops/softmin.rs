@@ -49,3 +49,20 @@ mod gpu {
         }
     }
 }
+
+#[test]
+fn softmin_matches_pytorch() {
+    use crate::common::{assert_close64, torch_cases};
+    for case in torch_cases("softmin") {
+        let p = softmin(case.get("x")).unwrap();
+        assert_close64(&case.name, &p, case.get("out"), 1e-14, 1e-12);
+        let gx = softmin_backward(&p, case.get("grad_out")).unwrap();
+        assert_close64(
+            &format!("{} grad", case.name),
+            &gx,
+            case.get("grad_x"),
+            1e-14,
+            1e-12,
+        );
+    }
+}

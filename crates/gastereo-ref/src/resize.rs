@@ -6,15 +6,16 @@
 
 use gastereo_core::{spatial3, Error, Real, Result, Tensor};
 
-/// Source taps (i0, i1, λ) of every output position along one axis.
-pub fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f64)> {
-    // PyTorch computes the scale and the source coordinate in float32.
-    let scale = input as f32 / output as f32;
+/// Source taps (i0, i1, λ) of every output position along one axis. Like PyTorch, the scale and
+/// the source coordinate are computed in the tensor's precision (float32 for float32 tensors).
+pub fn axis_taps<T: Real>(input: usize, output: usize) -> Vec<(usize, usize, T)> {
+    let scale = T::of(input as f64) / T::of(output as f64);
+    let half = T::of(0.5);
     (0..output)
         .map(|dst| {
-            let src = ((dst as f32 + 0.5) * scale - 0.5).max(0.0) as f64;
-            let i0 = (src.floor() as usize).min(input - 1);
-            (i0, (i0 + 1).min(input - 1), src - i0 as f64)
+            let src = ((T::of(dst as f64) + half) * scale - half).max(T::zero());
+            let i0 = src.floor().to_usize().unwrap().min(input - 1);
+            (i0, (i0 + 1).min(input - 1), src - T::of(i0 as f64))
         })
         .collect()
 }
@@ -44,16 +45,17 @@ fn out_dims(
 }
 
 /// Every (output index, input index, weight) of the separable interpolation.
-fn weights(input: [usize; 3], out: [usize; 3]) -> Vec<(usize, usize, f64)> {
-    let t: Vec<_> = (0..3).map(|a| axis_taps(input[a], out[a])).collect();
+fn weights<T: Real>(input: [usize; 3], out: [usize; 3]) -> Vec<(usize, usize, T)> {
+    let t: Vec<Vec<(usize, usize, T)>> = (0..3).map(|a| axis_taps(input[a], out[a])).collect();
     let mut w = Vec::new();
     for (od, &(d0, d1, ld)) in t[0].iter().enumerate() {
         for (oh, &(h0, h1, lh)) in t[1].iter().enumerate() {
             for (ow, &(w0, w1, lw)) in t[2].iter().enumerate() {
                 let o = (od * out[1] + oh) * out[2] + ow;
-                for (d, fd) in [(d0, 1.0 - ld), (d1, ld)] {
-                    for (h, fh) in [(h0, 1.0 - lh), (h1, lh)] {
-                        for (x, fw) in [(w0, 1.0 - lw), (w1, lw)] {
+                let one = T::one();
+                for (d, fd) in [(d0, one - ld), (d1, ld)] {
+                    for (h, fh) in [(h0, one - lh), (h1, lh)] {
+                        for (x, fw) in [(w0, one - lw), (w1, lw)] {
                             w.push((o, (d * input[1] + h) * input[2] + x, fd * fh * fw));
                         }
                     }
@@ -73,11 +75,11 @@ pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
     let mut shape = x.shape()[..2].to_vec();
     shape.extend_from_slice(size);
     let mut y = Tensor::zeros(&shape);
-    let w = weights(input, out);
+    let w = weights::<T>(input, out);
     for nc in 0..n * c {
         for &(o, i, f) in &w {
             let v = &mut y.data_mut()[nc * so + o];
-            *v = *v + T::of(f) * x.data()[nc * si + i];
+            *v = *v + f * x.data()[nc * si + i];
         }
     }
     Ok(y)
@@ -91,11 +93,11 @@ pub fn resize_backward<T: Real>(x_shape: &[usize], gy: &Tensor<T>) -> Result<Ten
         out.iter().product::<usize>(),
     );
     let mut gx = Tensor::zeros(x_shape);
-    let w = weights(input, out);
+    let w = weights::<T>(input, out);
     for nc in 0..n * c {
         for &(o, i, f) in &w {
             let v = &mut gx.data_mut()[nc * si + i];
-            *v = *v + T::of(f) * gy.data()[nc * so + o];
+            *v = *v + f * gy.data()[nc * so + o];
         }
     }
     Ok(gx)
