@@ -6,7 +6,7 @@ fn resize_gradcheck_bilinear() {
     let x = uniform(12, &[2, 2, 3, 4], -1.0, 1.0);
     gradcheck(
         "bilinear 3x4 -> 9x12",
-        &[x.clone()],
+        std::slice::from_ref(&x),
         |t| resize(&t[0], &[9, 12]).unwrap(),
         |t, g| vec![resize_backward(t[0].shape(), g).unwrap()],
         1e-8,

@@ -84,7 +84,7 @@ mod gpu {
     /// Tolerances: forward 1e-5 abs + 1e-5 rel (same operation order as the reference); gradients
     /// 1e-4 abs + 1e-4 rel (sums over D in another order).
     fn check(shape: [usize; 5], seed: u64) {
-        let [n, c, d, h, w] = shape;
+        let [n, c, _, h, w] = shape;
         let cost = uniform32(seed, &shape, -1.0, 1.0);
         let guid = guidance(seed + 1, n, c, h, w).to_f32();
         let (out, mask) = r::sga(&cost, &guid).unwrap();

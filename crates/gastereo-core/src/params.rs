@@ -66,7 +66,7 @@ impl ConvGeometry {
     pub fn conv(x: &[usize], w: &[usize], p: ConvParams) -> Result<Self> {
         let g = Self::checked("conv", x, w, p, w.get(1), w.first())?;
         let mut out = [0; 3];
-        for a in 0..3 {
+        for (a, o) in out.iter_mut().enumerate() {
             let padded = g.in_dims[a] + 2 * p.padding[a];
             if padded < g.kernel[a] {
                 return Err(Error::shape(
@@ -77,7 +77,7 @@ impl ConvGeometry {
                     ),
                 ));
             }
-            out[a] = (padded - g.kernel[a]) / p.stride[a] + 1;
+            *o = (padded - g.kernel[a]) / p.stride[a] + 1;
         }
         Ok(ConvGeometry { out_dims: out, ..g })
     }
@@ -86,7 +86,7 @@ impl ConvGeometry {
     pub fn conv_transpose(x: &[usize], w: &[usize], p: ConvParams) -> Result<Self> {
         let g = Self::checked("conv_transpose", x, w, p, w.first(), w.get(1))?;
         let mut out = [0; 3];
-        for a in 0..3 {
+        for (a, o) in out.iter_mut().enumerate() {
             let full = (g.in_dims[a] - 1) * p.stride[a] + g.kernel[a];
             if full <= 2 * p.padding[a] {
                 return Err(Error::shape(
@@ -94,7 +94,7 @@ impl ConvGeometry {
                     format!("padding {:?} removes the whole output", p.padding),
                 ));
             }
-            out[a] = full - 2 * p.padding[a];
+            *o = full - 2 * p.padding[a];
         }
         Ok(ConvGeometry { out_dims: out, ..g })
     }

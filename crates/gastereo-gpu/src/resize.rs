@@ -51,9 +51,8 @@ fn reach(i: usize, insz: usize, outsz: usize) -> (usize, usize) {
         centre.saturating_sub(outsz / insz + 3),
         (centre + outsz / insz + 3).min(outsz - 1),
     );
-    let mut hit = (from..=to).filter(|&o| reads(o));
-    let lo = hit.next().unwrap_or(from);
-    (lo, hit.last().unwrap_or(lo))
+    let lo = (from..=to).find(|&o| reads(o)).unwrap_or(from);
+    (lo, (from..=to).rev().find(|&o| reads(o)).unwrap_or(lo))
 }
 
 /// Source planes (first axis) that destination planes `p0..p1` read.

@@ -121,13 +121,22 @@ pub fn batch_norm_inference_backward<T: Real>(
     Ok((gx, gg, gb))
 }
 
-/// Training forward: normalizes with the batch statistics and returns them with the updated
-/// running statistics `(1 − m)·running + m·batch`.
+/// What a training forward gives: the output, the batch statistics it used and the updated running
+/// statistics `(1 − m)·running + m·batch`.
+#[derive(Clone, Debug)]
+pub struct BatchNormTrain<T> {
+    pub y: Tensor<T>,
+    pub stats: BatchStats<T>,
+    pub running_mean: Tensor<T>,
+    pub running_var: Tensor<T>,
+}
+
+/// Training forward: normalizes with the batch statistics.
 pub fn batch_norm_train<T: Real>(
     x: &Tensor<T>,
     st: &BatchNormState<T>,
     p: BatchNormParams,
-) -> Result<(Tensor<T>, BatchStats<T>, Tensor<T>, Tensor<T>)> {
+) -> Result<BatchNormTrain<T>> {
     let stats = batch_stats(x, st)?;
     let std: Vec<T> = stats
         .var
@@ -146,11 +155,8 @@ pub fn batch_norm_train<T: Real>(
                 .collect(),
         )
     };
-    let (rm, rv) = (
-        blend(&st.running_mean, &stats.mean),
-        blend(&st.running_var, &stats.var),
-    );
-    Ok((y, stats, rm, rv))
+    let (running_mean, running_var) = (blend(&st.running_mean, &stats.mean), blend(&st.running_var, &stats.var));
+    Ok(BatchNormTrain { y, stats, running_mean, running_var })
 }
 
 fn batch_stats<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<BatchStats<T>> {

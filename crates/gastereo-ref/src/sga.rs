@@ -271,8 +271,8 @@ pub fn sga_backward<T: Real>(
                         + k,
                 )
             }) {
-                for p in 0..hw {
-                    gguid.data_mut()[chan * hw + p] = gw[p][k];
+                for (p, w) in gw.iter().enumerate() {
+                    gguid.data_mut()[chan * hw + p] = w[k];
                 }
             }
         }
