@@ -33,8 +33,8 @@ struct Geometry {
 
 const WG: u32 = 64u;
 // Register block of conv_forward: OB output channels × WB consecutive output columns.
-const OB: u32 = 4u;
-const WB: u32 = 4u;
+const OB: u32 = 8u;
+const WB: u32 = 8u;
 
 fn linear(wg: vec3<u32>, n: vec3<u32>, li: u32) -> u32 {
     return (wg.x + wg.y * n.x) * WG + li;
@@ -44,6 +44,11 @@ fn linear(wg: vec3<u32>, n: vec3<u32>, li: u32) -> u32 {
 fn src(o: u32, k: u32, s: u32, pad: u32, size: u32) -> i32 {
     let v = i32(o * s + k) - i32(pad);
     return select(-1, v, v >= 0 && v < i32(size));
+}
+
+// x at column `iw` of a row, or 0 outside: a clamped load and a select, no branch.
+fn x_at(row: u32, iw: i32) -> f32 {
+    return select(0.0, big[row + u32(clamp(iw, 0, i32(g.big_w) - 1))], iw >= 0 && iw < i32(g.big_w));
 }
 
 @compute @workgroup_size(WG)
@@ -59,7 +64,36 @@ fn conv_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     let o_first = r * OB;
     let kvol = g.k_d * g.k_h * g.k_w;
     let big_slab = g.big_d * g.big_h * g.big_w;
-    var acc: array<vec4<f32>, OB>;
+    // Weight rows of the OB output channels; past the chunk they repeat the last one, and their
+    // results are dropped.
+    let o_stride = g.b_total * kvol;
+    let w0 = min(o_first, g.a_len - 1u) * o_stride;
+    let w1 = min(o_first + 1u, g.a_len - 1u) * o_stride;
+    let w2 = min(o_first + 2u, g.a_len - 1u) * o_stride;
+    let w3 = min(o_first + 3u, g.a_len - 1u) * o_stride;
+    let w4 = min(o_first + 4u, g.a_len - 1u) * o_stride;
+    let w5 = min(o_first + 5u, g.a_len - 1u) * o_stride;
+    let w6 = min(o_first + 6u, g.a_len - 1u) * o_stride;
+    let w7 = min(o_first + 7u, g.a_len - 1u) * o_stride;
+    // Input column of output column ow0 + j at tap 0.
+    let c0 = i32(ow0 * g.s_w) - i32(g.p_w);
+    let sw = i32(g.s_w);
+    var a0 = vec4<f32>(0.0);
+    var b0 = vec4<f32>(0.0);
+    var a1 = vec4<f32>(0.0);
+    var b1 = vec4<f32>(0.0);
+    var a2 = vec4<f32>(0.0);
+    var b2 = vec4<f32>(0.0);
+    var a3 = vec4<f32>(0.0);
+    var b3 = vec4<f32>(0.0);
+    var a4 = vec4<f32>(0.0);
+    var b4 = vec4<f32>(0.0);
+    var a5 = vec4<f32>(0.0);
+    var b5 = vec4<f32>(0.0);
+    var a6 = vec4<f32>(0.0);
+    var b6 = vec4<f32>(0.0);
+    var a7 = vec4<f32>(0.0);
+    var b7 = vec4<f32>(0.0);
     for (var i = 0u; i < g.b_len; i++) {
         let x_chan = g.base_big + i * big_slab;
         let w_chan = g.base_w + (g.b0 + i) * kvol;
@@ -70,31 +104,51 @@ fn conv_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 let ih = src(oh, kh, g.s_h, g.p_h, g.big_h);
                 if ih < 0 { continue; }
                 let row = x_chan + (u32(id) * g.big_h + u32(ih)) * g.big_w;
+                let k_row = w_chan + (kd * g.k_h + kh) * g.k_w;
                 for (var kw = 0u; kw < g.k_w; kw++) {
-                    var xv = vec4<f32>(0.0);
-                    for (var j = 0u; j < WB; j++) {
-                        let iw = src(ow0 + j, kw, g.s_w, g.p_w, g.big_w);
-                        if iw >= 0 && ow0 + j < g.small_w { xv[j] = big[row + u32(iw)]; }
-                    }
-                    let k = (kd * g.k_h + kh) * g.k_w + kw;
-                    for (var oo = 0u; oo < OB; oo++) {
-                        let o = o_first + oo;
-                        if o < g.a_len {
-                            acc[oo] += w[w_chan + o * g.b_total * kvol + k] * xv;
-                        }
-                    }
+                    let c = c0 + i32(kw);
+                    let xv = vec4<f32>(x_at(row, c), x_at(row, c + sw), x_at(row, c + 2 * sw), x_at(row, c + 3 * sw));
+                    let xu = vec4<f32>(x_at(row, c + 4 * sw), x_at(row, c + 5 * sw), x_at(row, c + 6 * sw), x_at(row, c + 7 * sw));
+                    let k = k_row + kw;
+                    let v0 = w[w0 + k];
+                    a0 += v0 * xv;
+                    b0 += v0 * xu;
+                    let v1 = w[w1 + k];
+                    a1 += v1 * xv;
+                    b1 += v1 * xu;
+                    let v2 = w[w2 + k];
+                    a2 += v2 * xv;
+                    b2 += v2 * xu;
+                    let v3 = w[w3 + k];
+                    a3 += v3 * xv;
+                    b3 += v3 * xu;
+                    let v4 = w[w4 + k];
+                    a4 += v4 * xv;
+                    b4 += v4 * xu;
+                    let v5 = w[w5 + k];
+                    a5 += v5 * xv;
+                    b5 += v5 * xu;
+                    let v6 = w[w6 + k];
+                    a6 += v6 * xv;
+                    b6 += v6 * xu;
+                    let v7 = w[w7 + k];
+                    a7 += v7 * xv;
+                    b7 += v7 * xu;
                 }
             }
         }
     }
     let small_slab = g.small_d * g.small_h * g.small_w;
+    let lo = array<vec4<f32>, OB>(a0, a1, a2, a3, a4, a5, a6, a7);
+    let hi = array<vec4<f32>, OB>(b0, b1, b2, b3, b4, b5, b6, b7);
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.a_len { break; }
         let at = g.base_small + o * small_slab + (od * g.small_h + oh) * g.small_w + ow0;
         for (var j = 0u; j < WB; j++) {
             if ow0 + j < g.small_w {
-                small_out[at + j] = acc[oo][j] + select(0.0, small_out[at + j], g.accumulate != 0u);
+                let v = select(hi[oo][j % 4u], lo[oo][j % 4u], j < 4u);
+                small_out[at + j] = v + select(0.0, small_out[at + j], g.accumulate != 0u);
             }
         }
     }

@@ -82,8 +82,12 @@ fn batch_norm_running_update_uses_biased_variance() {
         running_mean: Tensor::from_vec(&[1], vec![0.0]),
         running_var: Tensor::from_vec(&[1], vec![1.0]),
     };
-    let BatchNormTrain { stats, running_mean: rm, running_var: rv, .. } =
-        batch_norm_train(&x, &st, BatchNormParams::default()).unwrap();
+    let BatchNormTrain {
+        stats,
+        running_mean: rm,
+        running_var: rv,
+        ..
+    } = batch_norm_train(&x, &st, BatchNormParams::default()).unwrap();
     // mean 3, biased variance (4 + 1 + 0 + 9) / 4 = 3.5 (the unbiased one would be 14/3).
     assert!((stats.mean[0] - 3.0).abs() < 1e-12 && (stats.var[0] - 3.5).abs() < 1e-12);
     assert!((rm.data()[0] - 0.3).abs() < 1e-12);
@@ -136,8 +140,12 @@ mod gpu {
             let y_inf = r::batch_norm_inference(&x, &st, p).unwrap();
             let (gx_inf, gg_inf, gb_inf) =
                 r::batch_norm_inference_backward(&x, &st, &gy, p).unwrap();
-            let r::BatchNormTrain { y: y_tr, stats, running_mean: rm, running_var: rv } =
-                r::batch_norm_train(&x, &st, p).unwrap();
+            let r::BatchNormTrain {
+                y: y_tr,
+                stats,
+                running_mean: rm,
+                running_var: rv,
+            } = r::batch_norm_train(&x, &st, p).unwrap();
             let (gx_tr, gg_tr, gb_tr) =
                 r::batch_norm_train_backward(&x, &st, &stats, &gy, p).unwrap();
             for gpu in gpus() {
@@ -268,7 +276,12 @@ fn batch_norm_matches_pytorch() {
     }
     for case in torch_cases("batch_norm_train") {
         let (x, st) = (case.get("x"), fixture_state(&case));
-        let BatchNormTrain { y, stats, running_mean: rm, running_var: rv } = batch_norm_train(x, &st, p).unwrap();
+        let BatchNormTrain {
+            y,
+            stats,
+            running_mean: rm,
+            running_var: rv,
+        } = batch_norm_train(x, &st, p).unwrap();
         assert_close64(&case.name, &y, case.get("out"), 1e-12, 1e-12);
         assert_close64(
             &format!("{} running_mean", case.name),

@@ -15,8 +15,8 @@ use gastereo_core::{ConvGeometry, ConvParams, Error, Result};
 shader!("conv");
 
 const WG: usize = 64;
-const OB: usize = 4;
-const WB: usize = 4;
+const OB: usize = 8;
+const WB: usize = 8;
 
 /// The tap relation of a (transposed) convolution in small/big terms.
 #[derive(Clone, Copy, Debug)]

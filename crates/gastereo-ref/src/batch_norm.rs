@@ -155,8 +155,16 @@ pub fn batch_norm_train<T: Real>(
                 .collect(),
         )
     };
-    let (running_mean, running_var) = (blend(&st.running_mean, &stats.mean), blend(&st.running_var, &stats.var));
-    Ok(BatchNormTrain { y, stats, running_mean, running_var })
+    let (running_mean, running_var) = (
+        blend(&st.running_mean, &stats.mean),
+        blend(&st.running_var, &stats.var),
+    );
+    Ok(BatchNormTrain {
+        y,
+        stats,
+        running_mean,
+        running_var,
+    })
 }
 
 fn batch_stats<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<BatchStats<T>> {

@@ -243,7 +243,9 @@ impl Gpu {
     /// Submits the recorded work and waits for the device to finish it.
     pub fn finish(&self) -> Result<()> {
         self.flush();
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
         Ok(())
     }
 }
