@@ -30,7 +30,8 @@ const WG: u32 = 64u;
 const PER: u32 = 4u;
 const MAX_D: u32 = 256u;
 
-var<workgroup> prev: array<f32, MAX_D>;
+var<workgroup> rows: array<f32, 2 * MAX_D>;
+var<workgroup> maxes: array<f32, 2 * WG>;
 var<workgroup> red: array<f32, WG>;
 var<workgroup> red4: array<vec4<f32>, WG>;
 var<workgroup> redv: array<f32, WG>;
@@ -64,8 +65,8 @@ fn weight(c: u32, k: u32, p: u32) -> f32 {
     return guid[s.base_guid + (c * 5u + k) * s.h * s.w + p];
 }
 
-// A(p,d) from the previous pixel's row in `prev` and its max.
-fn aggregate(c: u32, p: u32, d: u32, first: bool, prev_max: f32) -> f32 {
+// A(p,d) from the previous pixel's row (at `rows[before..]`) and its max.
+fn aggregate(c: u32, p: u32, d: u32, first: bool, prev_max: f32, before: u32) -> f32 {
     let hw = s.h * s.w;
     let cst = cost[s.base_cost + (c * s.d + d) * hw + p];
     let w0 = weight(c, 0u, p);
@@ -76,22 +77,26 @@ fn aggregate(c: u32, p: u32, d: u32, first: bool, prev_max: f32) -> f32 {
     if first {
         return cst * (w0 + w1 + w2 + w3 + w4);
     }
-    let lower = select(cst, prev[max(d, 1u) - 1u], d >= 1u);
-    let upper = select(cst, prev[min(d + 1u, s.d - 1u)], d + 1u < s.d);
-    return w0 * cst + w1 * prev[d] + w2 * lower + w3 * upper + w4 * prev_max;
+    let lower = select(cst, rows[before + max(d, 1u) - 1u], d >= 1u);
+    let upper = select(cst, rows[before + min(d + 1u, s.d - 1u)], d + 1u < s.d);
+    return w0 * cst + w1 * rows[before + d] + w2 * lower + w3 * upper + w4 * prev_max;
 }
 
-fn reduce_max(li: u32, v: f32) -> f32 {
-    red[li] = v;
+// Max over the workgroup in half `now` of `maxes`; the other half may still be read.
+fn reduce_max(li: u32, v: f32, now: u32) -> f32 {
+    let r = now * WG;
+    maxes[r + li] = v;
     workgroupBarrier();
     for (var stride = WG / 2u; stride > 0u; stride = stride / 2u) {
-        if li < stride { red[li] = max(red[li], red[li + stride]); }
+        if li < stride { maxes[r + li] = max(maxes[r + li], maxes[r + li + stride]); }
         workgroupBarrier();
     }
-    return red[0];
+    return maxes[r];
 }
 
 // Scans one path; `store` writes this direction's A instead of folding it into the max.
+// The previous pixel's row and the reduction are double-buffered by step parity, so a step needs
+// no barrier before it writes: only those of the tree reduction of its max.
 fn scan(wg: vec3<u32>, nwg: vec3<u32>, li: u32, store: bool) {
     let l = line_of(wg, nwg);
     if !l.valid { return; }
@@ -99,29 +104,25 @@ fn scan(wg: vec3<u32>, nwg: vec3<u32>, li: u32, store: bool) {
     var prev_max = 0.0;
     for (var t = 0u; t < l.len; t++) {
         let p = pixel(l.line, t);
-        var cur: array<f32, PER>;
-        for (var j = 0u; j < PER; j++) {
-            let d = li + j * WG;
-            if d < s.d { cur[j] = aggregate(l.c, p, d, t == 0u, prev_max); }
-        }
-        workgroupBarrier();
+        let now = t % 2u;
+        let before = (1u - now) * MAX_D;
         var m = -3.4e38;
         for (var j = 0u; j < PER; j++) {
             let d = li + j * WG;
-            if d < s.d {
-                prev[d] = cur[j];
-                m = max(m, cur[j]);
-                let at = (l.c * s.d + d) * hw + p;
-                if store {
-                    out[s.base_agg + at] = cur[j];
-                } else if s.dir == 0u || out[s.base_agg + at] < cur[j] {
-                    // Strictly greater: ties keep the earlier direction.
-                    out[s.base_agg + at] = cur[j];
-                    mask[s.base_mask + at] = f32(s.dir);
-                }
+            if d >= s.d { continue; }
+            let a = aggregate(l.c, p, d, t == 0u, prev_max, before);
+            rows[now * MAX_D + d] = a;
+            m = max(m, a);
+            let at = (l.c * s.d + d) * hw + p;
+            if store {
+                out[s.base_agg + at] = a;
+            } else if s.dir == 0u || out[s.base_agg + at] < a {
+                // Strictly greater: ties keep the earlier direction.
+                out[s.base_agg + at] = a;
+                mask[s.base_mask + at] = f32(s.dir);
             }
         }
-        prev_max = reduce_max(li, m);
+        prev_max = reduce_max(li, m, now);
     }
 }
 

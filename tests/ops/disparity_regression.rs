@@ -21,7 +21,7 @@ mod gpu {
     /// Tolerance 1e-5 abs + 1e-5 rel.
     #[test]
     fn disparity_regression_gpu_matches_ref() {
-        for shape in [vec![3, 5, 4, 9], vec![2, 13, 7, 11]] {
+        for shape in [vec![3, 5, 4, 9], vec![2, 13, 7, 11], vec![1, 1, 3, 1]] {
             let p = uniform32(74, &shape, 0.0, 1.0);
             let gy = uniform32(75, &[shape[0], shape[2], shape[3]], -1.0, 1.0);
             let (disp, gp) = (
