@@ -28,13 +28,7 @@ fn shapes() -> Shapes {
             sga: [1, 32, 65, 128, 416],
             samples: 20,
         },
-        _ => Shapes {
-            label: "small",
-            conv: [1, 32, 17, 32, 64],
-            conv_out: 32,
-            sga: [1, 8, 33, 32, 64],
-            samples: 15,
-        },
+        _ => Shapes { label: "small", conv: [1, 32, 17, 32, 64], conv_out: 32, sga: [1, 8, 33, 32, 64], samples: 15 },
     }
 }
 
@@ -65,22 +59,14 @@ fn time(gpu: &Gpu, samples: usize, mut work: impl FnMut()) -> (f64, &'static str
 fn main() {
     let gpu = Gpu::new(&GpuOptions::default()).expect("a GPU adapter");
     let s = shapes();
-    println!(
-        "adapter: {} ({:?}, {:?}); shapes: {}",
-        gpu.name(),
-        gpu.info().device_type,
-        gpu.info().backend,
-        s.label
-    );
+    println!("adapter: {} ({:?}, {:?}); shapes: {}", gpu.name(), gpu.info().device_type, gpu.info().backend, s.label);
     let mut rng = SeededRng::new(1);
 
     let [n, c, d, h, w] = s.conv;
     let x = gpu.upload(&rng.uniform(&s.conv, -1.0, 1.0));
     let wt = gpu.upload(&rng.uniform(&[s.conv_out, c, 3, 3, 3], -0.1, 0.1));
     let p = ConvParams::conv3d(1, 1);
-    let (secs, clock) = time(&gpu, s.samples, || {
-        drop(conv::conv(&gpu, &x, &wt, p).unwrap())
-    });
+    let (secs, clock) = time(&gpu, s.samples, || drop(conv::conv(&gpu, &x, &wt, p).unwrap()));
     let flops = 2.0 * (n * s.conv_out * c * 27 * d * h * w) as f64;
     println!(
         "conv3d {:?} -> {} ch, k3 s1 p1: {:.3} ms, {:.1} GFLOP/s ({clock}, median of {})",
@@ -94,9 +80,7 @@ fn main() {
     let [n, c, d, h, w] = s.sga;
     let cost = gpu.upload(&rng.uniform(&s.sga, -1.0, 1.0));
     let guidance = gpu.upload(&rng.uniform(&[n, 20 * c, h, w], -0.2, 0.2));
-    let (secs, clock) = time(&gpu, s.samples, || {
-        drop(sga::sga(&gpu, &cost, &guidance).unwrap())
-    });
+    let (secs, clock) = time(&gpu, s.samples, || drop(sga::sga(&gpu, &cost, &guidance).unwrap()));
     // Per direction: the cost read, the running max read and written, the mask written, 5 weights.
     let bytes = 4.0 * 4.0 * (n * c * h * w) as f64 * (4.0 * d as f64 + 5.0);
     println!(

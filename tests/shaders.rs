@@ -6,10 +6,7 @@ use std::path::Path;
 #[test]
 fn shaders_validate_with_naga() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     files.retain(|p| p.extension().is_some_and(|e| e == "wgsl"));
     files.sort();
     assert!(!files.is_empty(), "no shaders in {dir:?}");
@@ -24,21 +21,14 @@ fn shaders_validate_with_naga() {
                 continue;
             }
         };
-        let mut validator = naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::empty(),
-        );
+        let mut validator =
+            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
         if let Err(e) = validator.validate(&module) {
             failures.push(e.emit_to_string_with_path(&source, &name));
         }
         println!("validated {name}");
     }
-    assert!(
-        failures.is_empty(),
-        "{} shader(s) failed:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert!(failures.is_empty(), "{} shader(s) failed:\n{}", failures.len(), failures.join("\n"));
 }
 
 /// One name per op family: `shaders/<op>.wgsl`, `gastereo-gpu/src/<op>.rs`, `gastereo-ref/src/<op>.rs`
@@ -48,26 +38,13 @@ fn every_shader_has_its_reference_gpu_module_and_tests() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut names: Vec<String> = std::fs::read_dir(root.join("shaders"))
         .unwrap()
-        .filter_map(|e| {
-            e.unwrap()
-                .path()
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-        })
+        .filter_map(|e| e.unwrap().path().file_stem().map(|s| s.to_string_lossy().into_owned()))
         .collect();
     names.sort();
     for name in &names {
-        for place in [
-            "crates/gastereo-gpu/src",
-            "crates/gastereo-ref/src",
-            "tests/ops",
-        ] {
+        for place in ["crates/gastereo-gpu/src", "crates/gastereo-ref/src", "tests/ops"] {
             let file = root.join(place).join(format!("{name}.rs"));
-            assert!(
-                file.exists(),
-                "shaders/{name}.wgsl has no {}",
-                file.display()
-            );
+            assert!(file.exists(), "shaders/{name}.wgsl has no {}", file.display());
         }
     }
     assert_eq!(names.len(), 12, "op families: {names:?}");

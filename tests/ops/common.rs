@@ -15,28 +15,13 @@ pub fn gradcheck(
     let out = forward(inputs);
     let probe = SeededRng::new(99).uniform(out.shape(), -1.0, 1.0).to_f64();
     let analytic = backward(inputs, &probe);
-    assert_eq!(
-        analytic.len(),
-        inputs.len(),
-        "{name}: one gradient per input"
-    );
-    let loss = |xs: &[Tensor<f64>]| -> f64 {
-        forward(xs)
-            .data()
-            .iter()
-            .zip(probe.data())
-            .map(|(a, b)| a * b)
-            .sum()
-    };
+    assert_eq!(analytic.len(), inputs.len(), "{name}: one gradient per input");
+    let loss = |xs: &[Tensor<f64>]| -> f64 { forward(xs).data().iter().zip(probe.data()).map(|(a, b)| a * b).sum() };
     let h = 1e-6;
     let max_probes = 300;
     let mut worst: f64 = 0.0;
     for (which, x) in inputs.iter().enumerate() {
-        assert_eq!(
-            analytic[which].shape(),
-            x.shape(),
-            "{name}: gradient {which} shape"
-        );
+        assert_eq!(analytic[which].shape(), x.shape(), "{name}: gradient {which} shape");
         let stride = (x.numel() / max_probes).max(1);
         for i in (0..x.numel()).step_by(stride) {
             let mut xs = inputs.to_vec();
@@ -63,7 +48,8 @@ pub fn uniform(seed: u64, shape: &[usize], lo: f32, hi: f32) -> Tensor<f64> {
     SeededRng::new(seed).uniform(shape, lo, hi).to_f64()
 }
 
-use gastereo_gpu::{Gpu, GpuOptions};
+use gastereo_core::ConvParams;
+use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
 use std::sync::{Mutex, OnceLock};
 
 /// Storage-binding limit of the second device: every test tensor above 2 KiB is split.
@@ -83,11 +69,7 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
         if let Some(&(_, g)) = open.iter().find(|(m, _)| *m == max) {
             return g;
         }
-        let gpu = Gpu::new(&GpuOptions {
-            adapter: None,
-            max_binding_bytes: max,
-        })
-        .expect("a GPU adapter (lavapipe)");
+        let gpu = Gpu::new(&GpuOptions { adapter: None, max_binding_bytes: max }).expect("a GPU adapter (lavapipe)");
         let gpu: &'static Gpu = Box::leak(Box::new(gpu));
         open.push((max, gpu));
         gpu
@@ -96,14 +78,7 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
 }
 
 /// Asserts `|gpu − cpu| ≤ atol + rtol·|cpu|` everywhere and reports the largest absolute error.
-pub fn assert_close(
-    name: &str,
-    gpu: &Gpu,
-    got: &Tensor<f32>,
-    want: &Tensor<f32>,
-    atol: f32,
-    rtol: f32,
-) -> f32 {
+pub fn assert_close(name: &str, gpu: &Gpu, got: &Tensor<f32>, want: &Tensor<f32>, atol: f32, rtol: f32) -> f32 {
     assert_eq!(got.shape(), want.shape(), "{name}: shape");
     let mut worst = 0.0f32;
     for (i, (&g, &w)) in got.data().iter().zip(want.data()).enumerate() {
@@ -138,22 +113,15 @@ pub struct TorchCase {
 
 impl TorchCase {
     pub fn get(&self, key: &str) -> &Tensor<f64> {
-        self.tensors
-            .get(key)
-            .unwrap_or_else(|| panic!("fixture {} has no tensor {key}", self.name))
+        self.tensors.get(key).unwrap_or_else(|| panic!("fixture {} has no tensor {key}", self.name))
     }
 
     pub fn param(&self, key: &str) -> usize {
-        self.params[key]
-            .parse()
-            .unwrap_or_else(|_| panic!("fixture {}: parameter {key}", self.name))
+        self.params[key].parse().unwrap_or_else(|_| panic!("fixture {}: parameter {key}", self.name))
     }
 
     pub fn size(&self) -> Vec<usize> {
-        self.params["size"]
-            .split('x')
-            .map(|v| v.parse().unwrap())
-            .collect()
+        self.params["size"].split('x').map(|v| v.parse().unwrap()).collect()
     }
 }
 
@@ -162,10 +130,7 @@ pub fn torch_cases(op: &str) -> Vec<TorchCase> {
     use safetensors::SafeTensors;
     static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
     let bytes = BYTES.get_or_init(|| {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/fixtures/torch_ops.safetensors"
-        );
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/torch_ops.safetensors");
         std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"))
     });
     let (_, header) = SafeTensors::read_metadata(bytes).expect("fixture header");
@@ -179,10 +144,7 @@ pub fn torch_cases(op: &str) -> Vec<TorchCase> {
         if fields.next() != Some(op) {
             continue;
         }
-        let params = fields
-            .filter_map(|f| f.split_once('='))
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
+        let params = fields.filter_map(|f| f.split_once('=')).map(|(k, v)| (k.to_string(), v.to_string())).collect();
         let mut tensors = std::collections::HashMap::new();
         for full in st.names() {
             if let Some(key) = full.strip_prefix(&format!("{name}/")) {
@@ -192,41 +154,93 @@ pub fn torch_cases(op: &str) -> Vec<TorchCase> {
                 tensors.insert(key.to_string(), Tensor::from_vec(view.shape(), data));
             }
         }
-        cases.push(TorchCase {
-            name: name.clone(),
-            params,
-            tensors,
-        });
+        cases.push(TorchCase { name: name.clone(), params, tensors });
     }
     assert!(!cases.is_empty(), "no PyTorch fixture for {op}");
     cases
 }
 
 fn bytemuck_f64(bytes: &[u8]) -> Vec<f64> {
-    bytes
-        .chunks_exact(8)
-        .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
-        .collect()
+    bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect()
 }
 
 /// Asserts two f64 tensors agree within `atol + rtol·|want|` and reports the largest error.
-pub fn assert_close64(
-    name: &str,
-    got: &Tensor<f64>,
-    want: &Tensor<f64>,
-    atol: f64,
-    rtol: f64,
-) -> f64 {
+pub fn assert_close64(name: &str, got: &Tensor<f64>, want: &Tensor<f64>, atol: f64, rtol: f64) -> f64 {
     assert_eq!(got.shape(), want.shape(), "{name}: shape");
     let mut worst = 0.0f64;
     for (i, (&g, &w)) in got.data().iter().zip(want.data()).enumerate() {
         let err = (g - w).abs();
-        assert!(
-            err <= atol + rtol * w.abs(),
-            "{name}: element {i} is {g}, PyTorch says {w}"
-        );
+        assert!(err <= atol + rtol * w.abs(), "{name}: element {i} is {g}, PyTorch says {w}");
         worst = worst.max(err);
     }
     println!("TORCHCHECK {name}: max abs error {worst:.3e} (atol {atol:e}, rtol {rtol:e})");
     worst
+}
+
+type Fwd<T> = fn(&Tensor<T>, &Tensor<T>, ConvParams) -> gastereo_core::Result<Tensor<T>>;
+type Bwd<T> = fn(&Tensor<T>, &Tensor<T>, &Tensor<T>, ConvParams) -> gastereo_core::Result<(Tensor<T>, Tensor<T>)>;
+type GpuFwd = fn(&Gpu, &GpuTensor, &GpuTensor, ConvParams) -> gastereo_core::Result<GpuTensor>;
+type GpuBwd = fn(&Gpu, &GpuTensor, &GpuTensor, &GpuTensor, ConvParams) -> gastereo_core::Result<(GpuTensor, GpuTensor)>;
+
+/// A convolution-like op (conv, conv_transpose) on both backends, in both precisions, so that its
+/// three kinds of checks are written once.
+pub struct ConvFamily {
+    pub fwd32: Fwd<f32>,
+    pub bwd32: Bwd<f32>,
+    pub fwd64: Fwd<f64>,
+    pub bwd64: Bwd<f64>,
+    pub gpu_fwd: GpuFwd,
+    pub gpu_bwd: GpuBwd,
+}
+
+impl ConvFamily {
+    /// The reference's input and weight gradients against central finite differences.
+    pub fn gradcheck(&self, name: &str, x: &[usize], w: &[usize], p: ConvParams) {
+        let inputs = [uniform(1, x, -1.0, 1.0), uniform(2, w, -1.0, 1.0)];
+        gradcheck(
+            name,
+            &inputs,
+            |t| (self.fwd64)(&t[0], &t[1], p).unwrap(),
+            |t, g| {
+                let (gx, gw) = (self.bwd64)(&t[0], &t[1], g, p).unwrap();
+                vec![gx, gw]
+            },
+            1e-7,
+        );
+    }
+
+    /// Forward and both gradients on the GPU against the reference in f32. Tolerance 1e-4 absolute
+    /// + 1e-4 relative, for sums of up to a few hundred products in another order.
+    pub fn gpu_check(&self, name: &str, x: &[usize], w: &[usize], p: ConvParams, seed: u64) {
+        let (xh, wh) = (uniform32(seed, x, -1.0, 1.0), uniform32(seed + 1, w, -1.0, 1.0));
+        let y = (self.fwd32)(&xh, &wh, p).unwrap();
+        let gy = uniform32(seed + 2, y.shape(), -1.0, 1.0);
+        let (gx, gw) = (self.bwd32)(&xh, &wh, &gy, p).unwrap();
+        for gpu in gpus() {
+            let (xd, wd, gyd) = (gpu.upload(&xh), gpu.upload(&wh), gpu.upload(&gy));
+            let yd = (self.gpu_fwd)(gpu, &xd, &wd, p).unwrap();
+            assert_close(&format!("{name} forward"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-4, 1e-4);
+            let (gxd, gwd) = (self.gpu_bwd)(gpu, &xd, &wd, &gyd, p).unwrap();
+            assert_close(&format!("{name} input grad"), gpu, &gpu.download(&gxd).unwrap(), &gx, 1e-4, 1e-4);
+            assert_close(&format!("{name} weight grad"), gpu, &gpu.download(&gwd).unwrap(), &gw, 1e-4, 1e-4);
+        }
+    }
+
+    /// The reference against the PyTorch fixtures of `op`.
+    pub fn torch_check(&self, op: &str) {
+        for case in torch_cases(op) {
+            let (x, w) = (case.get("x"), case.get("w"));
+            let (stride, padding) = (case.param("stride"), case.param("padding"));
+            let p = if x.shape().len() == 4 {
+                ConvParams::conv2d(stride, padding)
+            } else {
+                ConvParams::conv3d(stride, padding)
+            };
+            let y = (self.fwd64)(x, w, p).unwrap();
+            assert_close64(&format!("{} forward", case.name), &y, case.get("out"), 1e-12, 1e-12);
+            let (gx, gw) = (self.bwd64)(x, w, case.get("grad_out"), p).unwrap();
+            assert_close64(&format!("{} input grad", case.name), &gx, case.get("grad_x"), 1e-12, 1e-12);
+            assert_close64(&format!("{} weight grad", case.name), &gw, case.get("grad_w"), 1e-12, 1e-12);
+        }
+    }
 }

@@ -3,10 +3,7 @@ use gastereo_ref::cost_volume::*;
 
 #[test]
 fn cost_volume_gradcheck() {
-    let inputs = [
-        uniform(14, &[2, 3, 2, 5], -1.0, 1.0),
-        uniform(15, &[2, 3, 2, 5], -1.0, 1.0),
-    ];
+    let inputs = [uniform(14, &[2, 3, 2, 5], -1.0, 1.0), uniform(15, &[2, 3, 2, 5], -1.0, 1.0)];
     gradcheck(
         "cost_volume 4 planes",
         &inputs,
@@ -21,10 +18,7 @@ fn cost_volume_gradcheck() {
 
 #[test]
 fn cost_volume_zero_where_x_below_disparity() {
-    let (l, r) = (
-        uniform(16, &[1, 1, 1, 4], 1.0, 2.0),
-        uniform(17, &[1, 1, 1, 4], 1.0, 2.0),
-    );
+    let (l, r) = (uniform(16, &[1, 1, 1, 4], 1.0, 2.0), uniform(17, &[1, 1, 1, 4], 1.0, 2.0));
     let cv = cost_volume(&l, &r, 3).unwrap();
     let at = |c: usize, i: usize, x: usize| cv.data()[(c * 3 + i) * 4 + x];
     assert_eq!(at(0, 2, 1), 0.0);
@@ -42,10 +36,7 @@ mod gpu {
     #[test]
     fn cost_volume_gpu_matches_ref() {
         for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1)] {
-            let (l, rt) = (
-                uniform32(100, &shape, -1.0, 1.0),
-                uniform32(101, &shape, -1.0, 1.0),
-            );
+            let (l, rt) = (uniform32(100, &shape, -1.0, 1.0), uniform32(101, &shape, -1.0, 1.0));
             let cv = r::cost_volume(&l, &rt, planes).unwrap();
             let gy = uniform32(102, cv.shape(), -1.0, 1.0);
             let (gl, gr) = r::cost_volume_backward(&shape, &gy).unwrap();

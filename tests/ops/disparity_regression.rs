@@ -24,10 +24,8 @@ mod gpu {
         for shape in [vec![3, 5, 4, 9], vec![2, 13, 7, 11], vec![1, 1, 3, 1]] {
             let p = uniform32(74, &shape, 0.0, 1.0);
             let gy = uniform32(75, &[shape[0], shape[2], shape[3]], -1.0, 1.0);
-            let (disp, gp) = (
-                r::disparity_regression(&p).unwrap(),
-                r::disparity_regression_backward(&shape, &gy).unwrap(),
-            );
+            let (disp, gp) =
+                (r::disparity_regression(&p).unwrap(), r::disparity_regression_backward(&shape, &gy).unwrap());
             for gpu in gpus() {
                 let dd = g::disparity_regression(gpu, &gpu.upload(&p)).unwrap();
                 assert_close(

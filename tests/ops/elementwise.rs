@@ -5,36 +5,18 @@ use gastereo_ref::elementwise::*;
 fn elementwise_gradcheck_relu() {
     // Keep values away from the kink at 0, where the derivative is not defined.
     let x = uniform(7, &[2, 3, 4, 5], -1.0, 1.0).map(|v| if v.abs() < 0.01 { 0.5 } else { v });
-    gradcheck(
-        "relu",
-        &[x],
-        |t| relu(&t[0]),
-        |t, g| vec![relu_backward(&t[0], g).unwrap()],
-        1e-8,
-    );
+    gradcheck("relu", &[x], |t| relu(&t[0]), |t, g| vec![relu_backward(&t[0], g).unwrap()], 1e-8);
 }
 
 #[test]
 fn elementwise_gradcheck_add() {
-    let inputs = [
-        uniform(8, &[2, 3, 2, 3, 1], -1.0, 1.0),
-        uniform(9, &[2, 3, 2, 3, 1], -1.0, 1.0),
-    ];
-    gradcheck(
-        "add",
-        &inputs,
-        |t| add(&t[0], &t[1]).unwrap(),
-        |_, g| vec![g.clone(), g.clone()],
-        1e-8,
-    );
+    let inputs = [uniform(8, &[2, 3, 2, 3, 1], -1.0, 1.0), uniform(9, &[2, 3, 2, 3, 1], -1.0, 1.0)];
+    gradcheck("add", &inputs, |t| add(&t[0], &t[1]).unwrap(), |_, g| vec![g.clone(), g.clone()], 1e-8);
 }
 
 #[test]
 fn elementwise_gradcheck_concat() {
-    let inputs = [
-        uniform(10, &[2, 3, 2, 3], -1.0, 1.0),
-        uniform(11, &[2, 1, 2, 3], -1.0, 1.0),
-    ];
+    let inputs = [uniform(10, &[2, 3, 2, 3], -1.0, 1.0), uniform(11, &[2, 1, 2, 3], -1.0, 1.0)];
     gradcheck(
         "concat",
         &inputs,
@@ -53,25 +35,13 @@ mod gpu {
     fn elementwise_gpu_matches_ref() {
         // 3·5·7·29 = 3045 elements: over the tiny binding, and not a multiple of the workgroup.
         let shape = [3, 5, 7, 29];
-        let (x, y) = (
-            uniform32(30, &shape, -1.0, 1.0),
-            uniform32(31, &shape, -1.0, 1.0),
-        );
+        let (x, y) = (uniform32(30, &shape, -1.0, 1.0), uniform32(31, &shape, -1.0, 1.0));
         for gpu in gpus() {
             let (xg, yg) = (gpu.upload(&x), gpu.upload(&y));
             let relu = gpu.download(&g::relu(gpu, &xg).unwrap()).unwrap();
             assert_close("relu", gpu, &relu, &r::relu(&x), 0.0, 0.0);
-            let back = gpu
-                .download(&g::relu_backward(gpu, &xg, &yg).unwrap())
-                .unwrap();
-            assert_close(
-                "relu_backward",
-                gpu,
-                &back,
-                &r::relu_backward(&x, &y).unwrap(),
-                0.0,
-                0.0,
-            );
+            let back = gpu.download(&g::relu_backward(gpu, &xg, &yg).unwrap()).unwrap();
+            assert_close("relu_backward", gpu, &back, &r::relu_backward(&x, &y).unwrap(), 0.0, 0.0);
             let sum = gpu.download(&g::add(gpu, &xg, &yg).unwrap()).unwrap();
             assert_close("add", gpu, &sum, &r::add(&x, &y).unwrap(), 0.0, 0.0);
         }
@@ -79,31 +49,14 @@ mod gpu {
 
     #[test]
     fn elementwise_gpu_concat_matches_ref() {
-        let (a, b) = (
-            uniform32(32, &[2, 3, 4, 5, 6], -1.0, 1.0),
-            uniform32(33, &[2, 1, 4, 5, 6], -1.0, 1.0),
-        );
+        let (a, b) = (uniform32(32, &[2, 3, 4, 5, 6], -1.0, 1.0), uniform32(33, &[2, 1, 4, 5, 6], -1.0, 1.0));
         for gpu in gpus() {
             let y = g::concat(gpu, &[&gpu.upload(&a), &gpu.upload(&b)]).unwrap();
             let want = r::concat(&[&a, &b]).unwrap();
             assert_close("concat", gpu, &gpu.download(&y).unwrap(), &want, 0.0, 0.0);
             let parts = g::concat_backward(gpu, &y, &[3, 1]).unwrap();
-            assert_close(
-                "concat_backward 0",
-                gpu,
-                &gpu.download(&parts[0]).unwrap(),
-                &a,
-                0.0,
-                0.0,
-            );
-            assert_close(
-                "concat_backward 1",
-                gpu,
-                &gpu.download(&parts[1]).unwrap(),
-                &b,
-                0.0,
-                0.0,
-            );
+            assert_close("concat_backward 0", gpu, &gpu.download(&parts[0]).unwrap(), &a, 0.0, 0.0);
+            assert_close("concat_backward 1", gpu, &gpu.download(&parts[1]).unwrap(), &b, 0.0, 0.0);
         }
     }
 }

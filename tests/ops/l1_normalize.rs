@@ -3,11 +3,7 @@ use gastereo_ref::l1_normalize::*;
 
 #[test]
 fn l1_normalize_gradcheck() {
-    for (shape, axis) in [
-        (vec![2, 4, 5, 2, 3], 2),
-        (vec![1, 7, 3, 2], 1),
-        (vec![3, 5], 1),
-    ] {
+    for (shape, axis) in [(vec![2, 4, 5, 2, 3], 2), (vec![1, 7, 3, 2], 1), (vec![3, 5], 1)] {
         let x = uniform(18, &shape, -1.0, 1.0);
         gradcheck(
             &format!("l1_normalize {shape:?} axis {axis}"),
@@ -39,41 +35,16 @@ mod gpu {
     #[test]
     fn l1_normalize_gpu_matches_ref() {
         // SGA's 5 weights (axis 2), LGA's 75 taps and the disparities (axis 1, slices over one binding).
-        for (shape, axis) in [
-            (vec![2, 8, 5, 3, 7], 2),
-            (vec![1, 75, 3, 5], 1),
-            (vec![2, 9, 7, 11], 1),
-        ] {
+        for (shape, axis) in [(vec![2, 8, 5, 3, 7], 2), (vec![1, 75, 3, 5], 1), (vec![2, 9, 7, 11], 1)] {
             let x = uniform32(70, &shape, -1.0, 1.0);
             let gy = uniform32(71, &shape, -1.0, 1.0);
-            let (y, gx) = (
-                r::l1_normalize(&x, axis).unwrap(),
-                r::l1_normalize_backward(&x, &gy, axis).unwrap(),
-            );
+            let (y, gx) = (r::l1_normalize(&x, axis).unwrap(), r::l1_normalize_backward(&x, &gy, axis).unwrap());
             for gpu in gpus() {
                 let (xd, gyd) = (gpu.upload(&x), gpu.upload(&gy));
-                let yd = gpu
-                    .download(&g::l1_normalize(gpu, &xd, axis).unwrap())
-                    .unwrap();
-                assert_close(
-                    &format!("l1_normalize {shape:?} axis {axis}"),
-                    gpu,
-                    &yd,
-                    &y,
-                    1e-6,
-                    1e-5,
-                );
-                let gxd = gpu
-                    .download(&g::l1_normalize_backward(gpu, &xd, &gyd, axis).unwrap())
-                    .unwrap();
-                assert_close(
-                    &format!("l1_normalize_backward {shape:?} axis {axis}"),
-                    gpu,
-                    &gxd,
-                    &gx,
-                    1e-5,
-                    1e-5,
-                );
+                let yd = gpu.download(&g::l1_normalize(gpu, &xd, axis).unwrap()).unwrap();
+                assert_close(&format!("l1_normalize {shape:?} axis {axis}"), gpu, &yd, &y, 1e-6, 1e-5);
+                let gxd = gpu.download(&g::l1_normalize_backward(gpu, &xd, &gyd, axis).unwrap()).unwrap();
+                assert_close(&format!("l1_normalize_backward {shape:?} axis {axis}"), gpu, &gxd, &gx, 1e-5, 1e-5);
             }
         }
     }
@@ -84,20 +55,8 @@ fn l1_normalize_matches_pytorch() {
     use crate::common::{assert_close64, torch_cases};
     for case in torch_cases("l1_normalize") {
         let (x, axis) = (case.get("x"), case.param("axis"));
-        assert_close64(
-            &case.name,
-            &l1_normalize(x, axis).unwrap(),
-            case.get("out"),
-            1e-12,
-            1e-12,
-        );
+        assert_close64(&case.name, &l1_normalize(x, axis).unwrap(), case.get("out"), 1e-12, 1e-12);
         let gx = l1_normalize_backward(x, case.get("grad_out"), axis).unwrap();
-        assert_close64(
-            &format!("{} grad", case.name),
-            &gx,
-            case.get("grad_x"),
-            1e-12,
-            1e-12,
-        );
+        assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-12, 1e-12);
     }
 }

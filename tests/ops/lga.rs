@@ -49,23 +49,9 @@ mod gpu {
             for gpu in gpus_binding(8 << 10) {
                 let (xd, fd, gyd) = (gpu.upload(&x), gpu.upload(&f), gpu.upload(&gy));
                 let yd = g::lga2(gpu, &xd, &fd).unwrap();
-                assert_close(
-                    &format!("lga2 {shape:?}"),
-                    gpu,
-                    &gpu.download(&yd).unwrap(),
-                    &y,
-                    1e-5,
-                    1e-5,
-                );
+                assert_close(&format!("lga2 {shape:?}"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-5, 1e-5);
                 let (gxd, gfd) = g::lga2_backward(gpu, &xd, &fd, &gyd).unwrap();
-                assert_close(
-                    &format!("lga2 input grad {shape:?}"),
-                    gpu,
-                    &gpu.download(&gxd).unwrap(),
-                    &gx,
-                    1e-5,
-                    1e-5,
-                );
+                assert_close(&format!("lga2 input grad {shape:?}"), gpu, &gpu.download(&gxd).unwrap(), &gx, 1e-5, 1e-5);
                 assert_close(
                     &format!("lga2 filter grad {shape:?}"),
                     gpu,

@@ -57,14 +57,7 @@ mod gpu {
         let gx = r::resize_backward(shape, &gy).unwrap();
         for gpu in gpus() {
             let yd = g::resize(gpu, &gpu.upload(&x), size).unwrap();
-            assert_close(
-                &format!("resize {shape:?} -> {size:?}"),
-                gpu,
-                &gpu.download(&yd).unwrap(),
-                &y,
-                1e-5,
-                1e-5,
-            );
+            assert_close(&format!("resize {shape:?} -> {size:?}"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-5, 1e-5);
             let gxd = g::resize_backward(gpu, shape, &gpu.upload(&gy)).unwrap();
             assert_close(
                 &format!("resize_backward {shape:?} -> {size:?}"),
@@ -100,12 +93,6 @@ fn resize_matches_pytorch() {
         let y = resize(x, &case.size()).unwrap();
         assert_close64(&case.name, &y, case.get("out"), 1e-12, 1e-12);
         let gx = resize_backward(x.shape(), case.get("grad_out")).unwrap();
-        assert_close64(
-            &format!("{} grad", case.name),
-            &gx,
-            case.get("grad_x"),
-            1e-12,
-            1e-12,
-        );
+        assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-12, 1e-12);
     }
 }

@@ -11,12 +11,7 @@ pub fn guidance(seed: u64, n: usize, c: usize, h: usize, w: usize) -> Tensor<f64
 
 #[test]
 fn sga_gradcheck() {
-    for [n, c, d, h, w] in [
-        [1, 2, 4, 3, 5],
-        [2, 1, 1, 2, 3],
-        [1, 1, 3, 1, 4],
-        [1, 1, 2, 4, 1],
-    ] {
+    for [n, c, d, h, w] in [[1, 2, 4, 3, 5], [2, 1, 1, 2, 3], [1, 1, 3, 1, 4], [1, 1, 2, 4, 1]] {
         let cost = uniform(26, &[n, c, d, h, w], -1.0, 1.0);
         let g = guidance(27, n, c, h, w);
         gradcheck(
@@ -90,45 +85,16 @@ mod gpu {
         let (out, mask) = r::sga(&cost, &guid).unwrap();
         let gy = uniform32(seed + 2, &shape, -1.0, 1.0);
         let (gc, gg) = r::sga_backward(&cost, &guid, &mask, &gy).unwrap();
-        let mask_f =
-            gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
+        let mask_f = gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
         let name = format!("sga {shape:?}");
         for gpu in gpus() {
             let (cd, gd, gyd) = (gpu.upload(&cost), gpu.upload(&guid), gpu.upload(&gy));
             let (od, md) = g::sga(gpu, &cd, &gd).unwrap();
-            assert_close(
-                &format!("{name} forward"),
-                gpu,
-                &gpu.download(&od).unwrap(),
-                &out,
-                1e-5,
-                1e-5,
-            );
-            assert_close(
-                &format!("{name} mask"),
-                gpu,
-                &gpu.download(&md).unwrap(),
-                &mask_f,
-                0.0,
-                0.0,
-            );
+            assert_close(&format!("{name} forward"), gpu, &gpu.download(&od).unwrap(), &out, 1e-5, 1e-5);
+            assert_close(&format!("{name} mask"), gpu, &gpu.download(&md).unwrap(), &mask_f, 0.0, 0.0);
             let (gcd, ggd) = g::sga_backward(gpu, &cd, &gd, &md, &gyd).unwrap();
-            assert_close(
-                &format!("{name} cost grad"),
-                gpu,
-                &gpu.download(&gcd).unwrap(),
-                &gc,
-                1e-4,
-                1e-4,
-            );
-            assert_close(
-                &format!("{name} guidance grad"),
-                gpu,
-                &gpu.download(&ggd).unwrap(),
-                &gg,
-                1e-4,
-                1e-4,
-            );
+            assert_close(&format!("{name} cost grad"), gpu, &gpu.download(&gcd).unwrap(), &gc, 1e-4, 1e-4);
+            assert_close(&format!("{name} guidance grad"), gpu, &gpu.download(&ggd).unwrap(), &gg, 1e-4, 1e-4);
         }
     }
 

@@ -44,14 +44,7 @@ mod gpu {
                 let (pd, td) = (gpu.upload(&pred), gpu.upload(&target));
                 let total = g::smooth_l1(gpu, &pd, &td, 9.0).unwrap();
                 let want = Tensor::from_vec(&[2], vec![loss, count]);
-                assert_close(
-                    &format!("smooth_l1 {shape:?}"),
-                    gpu,
-                    &gpu.download(&total).unwrap(),
-                    &want,
-                    0.0,
-                    1e-5,
-                );
+                assert_close(&format!("smooth_l1 {shape:?}"), gpu, &gpu.download(&total).unwrap(), &want, 0.0, 1e-5);
                 let gd = g::smooth_l1_backward(gpu, &pd, &td, &total, 9.0, 0.6).unwrap();
                 assert_close(
                     &format!("smooth_l1_backward {shape:?}"),
@@ -70,20 +63,10 @@ mod gpu {
 fn smooth_l1_matches_pytorch() {
     use crate::common::{assert_close64, torch_cases};
     for case in torch_cases("smooth_l1") {
-        let (pred, target, max_disp) = (
-            case.get("pred"),
-            case.get("target"),
-            case.param("max_disp") as f64,
-        );
+        let (pred, target, max_disp) = (case.get("pred"), case.get("target"), case.param("max_disp") as f64);
         let loss = Tensor::from_vec(&[1], vec![smooth_l1(pred, target, max_disp).unwrap()]);
         assert_close64(&case.name, &loss, case.get("out"), 1e-12, 1e-12);
         let g = smooth_l1_backward(pred, target, max_disp, case.get("grad_out").data()[0]).unwrap();
-        assert_close64(
-            &format!("{} grad", case.name),
-            &g,
-            case.get("grad_pred"),
-            1e-12,
-            1e-12,
-        );
+        assert_close64(&format!("{} grad", case.name), &g, case.get("grad_pred"), 1e-12, 1e-12);
     }
 }

@@ -28,14 +28,7 @@ mod gpu {
             let gx = r::softmin_backward(&p, &gy).unwrap();
             for gpu in gpus() {
                 let pd = g::softmin(gpu, &gpu.upload(&x)).unwrap();
-                assert_close(
-                    &format!("softmin {shape:?}"),
-                    gpu,
-                    &gpu.download(&pd).unwrap(),
-                    &p,
-                    1e-6,
-                    1e-5,
-                );
+                assert_close(&format!("softmin {shape:?}"), gpu, &gpu.download(&pd).unwrap(), &p, 1e-6, 1e-5);
                 let gxd = g::softmin_backward(gpu, &gpu.upload(&p), &gpu.upload(&gy)).unwrap();
                 assert_close(
                     &format!("softmin_backward {shape:?}"),
@@ -57,12 +50,6 @@ fn softmin_matches_pytorch() {
         let p = softmin(case.get("x")).unwrap();
         assert_close64(&case.name, &p, case.get("out"), 1e-14, 1e-12);
         let gx = softmin_backward(&p, case.get("grad_out")).unwrap();
-        assert_close64(
-            &format!("{} grad", case.name),
-            &gx,
-            case.get("grad_x"),
-            1e-14,
-            1e-12,
-        );
+        assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-14, 1e-12);
     }
 }

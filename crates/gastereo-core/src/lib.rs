@@ -6,6 +6,7 @@
 mod error;
 mod params;
 mod random;
+pub mod shapes;
 mod tensor;
 
 pub use error::{Error, Result};

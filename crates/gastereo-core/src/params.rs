@@ -12,17 +12,11 @@ pub struct ConvParams {
 
 impl ConvParams {
     pub fn conv2d(stride: usize, padding: usize) -> Self {
-        ConvParams {
-            stride: [1, stride, stride],
-            padding: [0, padding, padding],
-        }
+        ConvParams { stride: [1, stride, stride], padding: [0, padding, padding] }
     }
 
     pub fn conv3d(stride: usize, padding: usize) -> Self {
-        ConvParams {
-            stride: [stride; 3],
-            padding: [padding; 3],
-        }
+        ConvParams { stride: [stride; 3], padding: [padding; 3] }
     }
 }
 
@@ -71,10 +65,7 @@ impl ConvGeometry {
             if padded < g.kernel[a] {
                 return Err(Error::shape(
                     "conv",
-                    format!(
-                        "input {x:?} padded by {:?} is smaller than kernel {:?}",
-                        p.padding, g.kernel
-                    ),
+                    format!("input {x:?} padded by {:?} is smaller than kernel {:?}", p.padding, g.kernel),
                 ));
             }
             *o = (padded - g.kernel[a]) / p.stride[a] + 1;
@@ -107,25 +98,16 @@ impl ConvGeometry {
         w_in: Option<&usize>,
         w_out: Option<&usize>,
     ) -> Result<Self> {
-        let (n, c, in_dims) = spatial3(x)
-            .ok_or_else(|| Error::shape(op, format!("input must be 4D or 5D, got {x:?}")))?;
+        let (n, c, in_dims) =
+            spatial3(x).ok_or_else(|| Error::shape(op, format!("input must be 4D or 5D, got {x:?}")))?;
         if w.len() != x.len() {
-            return Err(Error::shape(
-                op,
-                format!("weight {w:?} does not match the rank of input {x:?}"),
-            ));
+            return Err(Error::shape(op, format!("weight {w:?} does not match the rank of input {x:?}")));
         }
         if w_in != Some(&c) {
-            return Err(Error::shape(
-                op,
-                format!("input {x:?} has {c} channels but weight {w:?} expects {w_in:?}"),
-            ));
+            return Err(Error::shape(op, format!("input {x:?} has {c} channels but weight {w:?} expects {w_in:?}")));
         }
         if p.stride.contains(&0) || in_dims.contains(&0) {
-            return Err(Error::shape(
-                op,
-                format!("zero stride {:?} or empty input {x:?}", p.stride),
-            ));
+            return Err(Error::shape(op, format!("zero stride {:?} or empty input {x:?}", p.stride)));
         }
         Ok(ConvGeometry {
             batch: n,
@@ -156,10 +138,7 @@ pub struct BatchNormParams {
 
 impl Default for BatchNormParams {
     fn default() -> Self {
-        BatchNormParams {
-            eps: 1e-5,
-            momentum: 0.1,
-        }
+        BatchNormParams { eps: 1e-5, momentum: 0.1 }
     }
 }
 

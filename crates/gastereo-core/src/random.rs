@@ -11,10 +11,7 @@ impl SeededRng {
     /// Uniform in [lo, hi).
     pub fn uniform(&mut self, shape: &[usize], lo: f32, hi: f32) -> Tensor<f32> {
         let n = shape.iter().product();
-        Tensor::from_vec(
-            shape,
-            (0..n).map(|_| lo + (hi - lo) * self.0.f32()).collect(),
-        )
+        Tensor::from_vec(shape, (0..n).map(|_| lo + (hi - lo) * self.0.f32()).collect())
     }
 
     /// Standard normal values (Box–Muller), scaled by `std`.

@@ -25,10 +25,7 @@ pub struct Tensor<T = f32> {
 
 impl<T: Copy + Default> Tensor<T> {
     pub fn zeros(shape: &[usize]) -> Self {
-        Tensor {
-            shape: shape.to_vec(),
-            data: vec![T::default(); shape.iter().product()],
-        }
+        Tensor { shape: shape.to_vec(), data: vec![T::default(); shape.iter().product()] }
     }
 
     pub fn from_vec(shape: &[usize], data: Vec<T>) -> Self {
@@ -39,10 +36,7 @@ impl<T: Copy + Default> Tensor<T> {
             shape.iter().product::<usize>(),
             data.len()
         );
-        Tensor {
-            shape: shape.to_vec(),
-            data,
-        }
+        Tensor { shape: shape.to_vec(), data }
     }
 
     pub fn shape(&self) -> &[usize] {
@@ -75,10 +69,7 @@ impl<T: Copy + Default> Tensor<T> {
     }
 
     pub fn map<U: Copy + Default>(&self, f: impl Fn(T) -> U) -> Tensor<U> {
-        Tensor {
-            shape: self.shape.clone(),
-            data: self.data.iter().map(|&v| f(v)).collect(),
-        }
+        Tensor { shape: self.shape.clone(), data: self.data.iter().map(|&v| f(v)).collect() }
     }
 }
 

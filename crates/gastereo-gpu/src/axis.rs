@@ -6,22 +6,8 @@
 //! and copied back: exact, since every output depends only on its own (outer, inner) position.
 
 use crate::runtime::{grid, pieces, Blocks, Gpu, GpuTensor, Kernel};
-use gastereo_core::{Error, Result};
-
-/// (outer, len, inner) around `axis`.
-pub fn around(op: &'static str, shape: &[usize], axis: usize) -> Result<(usize, usize, usize)> {
-    if axis >= shape.len() {
-        return Err(Error::shape(
-            op,
-            format!("axis {axis} out of range for {shape:?}"),
-        ));
-    }
-    Ok((
-        shape[..axis].iter().product(),
-        shape[axis],
-        shape[axis + 1..].iter().product(),
-    ))
-}
+use gastereo_core::shapes::{around_axis, same_shape};
+use gastereo_core::Result;
 
 /// One piece of work: outers `o0..o0+o_len` of inner positions `i0..i0+i_len`.
 #[derive(Clone, Copy, Debug)]
@@ -38,25 +24,13 @@ pub fn plan(gpu: &Gpu, outer: usize, len: usize, inner: usize) -> Vec<Piece> {
     let max = gpu.max_window_elems();
     if len * inner <= max {
         pieces(outer, max / (len * inner).max(1))
-            .map(|(o0, o_len)| Piece {
-                o0,
-                o_len,
-                i0: 0,
-                i_len: inner,
-                in_place: true,
-            })
+            .map(|(o0, o_len)| Piece { o0, o_len, i0: 0, i_len: inner, in_place: true })
             .collect()
     } else {
         let per = (max / len.max(1)).max(1);
         (0..outer)
             .flat_map(|o| {
-                pieces(inner, per).map(move |(i0, i_len)| Piece {
-                    o0: o,
-                    o_len: 1,
-                    i0,
-                    i_len,
-                    in_place: false,
-                })
+                pieces(inner, per).map(move |(i0, i_len)| Piece { o0: o, o_len: 1, i0, i_len, in_place: false })
             })
             .collect()
     }
@@ -64,12 +38,7 @@ pub fn plan(gpu: &Gpu, outer: usize, len: usize, inner: usize) -> Vec<Piece> {
 
 /// The blocks of piece `p` in a tensor laid out (outer, `len`, inner): `len` rows of the strip.
 pub fn blocks(p: &Piece, len: usize, inner: usize) -> Blocks {
-    Blocks {
-        start: p.o0 * len * inner + p.i0,
-        stride: inner,
-        count: len,
-        len: p.i_len,
-    }
+    Blocks { start: p.o0 * len * inner + p.i0, stride: inner, count: len, len: p.i_len }
 }
 
 /// A view of tensor `t` (laid out (outer, `len`, inner)) for piece `p`: its window, or a packed
@@ -79,12 +48,7 @@ pub fn input<'a>(gpu: &Gpu, t: &'a GpuTensor, p: &Piece, len: usize, inner: usiz
         Bound::InPlace(t, p.o0 * len * inner, p.o_len * len * inner)
     } else {
         let strip = gpu.empty(&[len, p.i_len]);
-        gpu.copy_blocks(
-            t,
-            blocks(p, len, inner),
-            &strip,
-            Blocks::packed(len, p.i_len),
-        );
+        gpu.copy_blocks(t, blocks(p, len, inner), &strip, Blocks::packed(len, p.i_len));
         Bound::Packed(strip)
     }
 }
@@ -114,12 +78,7 @@ impl Bound<'_> {
     /// Copies a packed output strip back into `t`.
     pub fn finish(self, gpu: &Gpu, t: &GpuTensor, p: &Piece, len: usize, inner: usize) {
         if let Bound::Packed(strip) = self {
-            gpu.copy_blocks(
-                &strip,
-                Blocks::packed(len, p.i_len),
-                t,
-                blocks(p, len, inner),
-            );
+            gpu.copy_blocks(&strip, Blocks::packed(len, p.i_len), t, blocks(p, len, inner));
         }
     }
 }
@@ -133,12 +92,7 @@ pub struct Arg<'a> {
 }
 
 /// Runs `kernel` (uniform: outer, len, inner, then one base per binding) over every piece.
-pub fn run(
-    gpu: &Gpu,
-    kernel: Kernel,
-    (outer, len, inner): (usize, usize, usize),
-    args: &[Arg],
-) -> Result<()> {
+pub fn run(gpu: &Gpu, kernel: Kernel, (outer, len, inner): (usize, usize, usize), args: &[Arg]) -> Result<()> {
     for p in plan(gpu, outer, len, inner) {
         let bound: Vec<Bound> = args
             .iter()
@@ -158,12 +112,7 @@ pub fn run(
                 windows.push(w);
                 params.push(base);
             }
-            gpu.dispatch(
-                kernel,
-                &params,
-                &windows,
-                grid((p.o_len * p.i_len).div_ceil(WG)),
-            );
+            gpu.dispatch(kernel, &params, &windows, grid((p.o_len * p.i_len).div_ceil(WG)));
         }
         for (b, a) in bound.into_iter().zip(args) {
             if a.output {
@@ -175,3 +124,33 @@ pub fn run(
 }
 
 const WG: usize = 64;
+
+/// `y = f(x)` along `axis`, one kernel over (x → y).
+pub fn unary(gpu: &Gpu, kernel: Kernel, op: &'static str, x: &GpuTensor, axis: usize) -> Result<GpuTensor> {
+    let dims = around_axis(op, x.shape(), axis)?;
+    let y = gpu.empty(x.shape());
+    let args = [Arg { tensor: x, len: dims.1, output: false }, Arg { tensor: &y, len: dims.1, output: true }];
+    run(gpu, kernel, dims, &args)?;
+    Ok(y)
+}
+
+/// The gradient of a [`unary`] op from its input or output `t` and the output gradient `gy`.
+pub fn unary_backward(
+    gpu: &Gpu,
+    kernel: Kernel,
+    op: &'static str,
+    t: &GpuTensor,
+    gy: &GpuTensor,
+    axis: usize,
+) -> Result<GpuTensor> {
+    let dims = around_axis(op, t.shape(), axis)?;
+    same_shape(op, "output gradient", gy.shape(), t.shape())?;
+    let gx = gpu.empty(t.shape());
+    let args = [
+        Arg { tensor: t, len: dims.1, output: false },
+        Arg { tensor: gy, len: dims.1, output: false },
+        Arg { tensor: &gx, len: dims.1, output: true },
+    ];
+    run(gpu, kernel, dims, &args)?;
+    Ok(gx)
+}

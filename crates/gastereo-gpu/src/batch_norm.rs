@@ -4,7 +4,7 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{BatchNormParams, Error, Result};
+use gastereo_core::{shapes, BatchNormParams, Error, Result};
 
 shader!("batch_norm");
 
@@ -44,33 +44,14 @@ struct Layout {
 
 impl Layout {
     fn of(gpu: &Gpu, x: &GpuTensor, bn: &BatchNormTensors) -> Result<Layout> {
-        if x.shape().len() < 2 {
-            return Err(Error::shape(
-                "batch_norm",
-                format!("input must be N, C, …; got {:?}", x.shape()),
-            ));
-        }
-        let c = x.dim(1);
-        for (name, t) in [
-            ("weight", bn.weight),
-            ("bias", bn.bias),
-            ("running_mean", bn.running_mean),
-            ("running_var", bn.running_var),
-        ] {
-            if t.shape() != [c] {
-                return Err(Error::shape(
-                    "batch_norm",
-                    format!("{name} is {:?}, expected [{c}]", t.shape()),
-                ));
-            }
-        }
-        let spatial = x.shape()[2..].iter().product();
-        Ok(Layout {
-            n: x.dim(0),
-            c,
-            spatial,
-            per: gpu.units_per_window(spatial, "batch_norm")?,
-        })
+        let per_channel = [
+            ("weight", bn.weight.shape()),
+            ("bias", bn.bias.shape()),
+            ("running_mean", bn.running_mean.shape()),
+            ("running_var", bn.running_var.shape()),
+        ];
+        let (n, c, spatial) = shapes::batch_norm(x.shape(), &per_channel)?;
+        Ok(Layout { n, c, spatial, per: gpu.units_per_window(spatial, "batch_norm")? })
     }
 
     /// (sample, first channel, channels) of every dispatch of a pass over the input.
@@ -91,33 +72,18 @@ impl Layout {
 }
 
 fn kernel(entry: &'static str) -> Kernel {
-    Kernel {
-        shader: &SHADER,
-        entry,
-    }
+    Kernel { shader: &SHADER, entry }
 }
 
 /// `st[0], st[1] = Σ(a − ca), Σ(a − ca)(b − cb)` per channel over the batch.
-fn sums(
-    gpu: &Gpu,
-    l: &Layout,
-    a: &GpuTensor,
-    b: &GpuTensor,
-    st: &GpuTensor,
-    (ca, cb): (u32, u32),
-) -> Result<()> {
+fn sums(gpu: &Gpu, l: &Layout, a: &GpuTensor, b: &GpuTensor, st: &GpuTensor, (ca, cb): (u32, u32)) -> Result<()> {
     let ws = st.whole(gpu)?;
     for (i, chunk) in l.chunks().enumerate() {
         let (start, len) = l.range(chunk);
         let (wa, ba) = a.window(gpu, start, len)?;
         let (wb, bb) = b.window(gpu, start, len)?;
         let accumulate = (i >= l.c.div_ceil(l.per)) as u32;
-        let p = l.words(
-            chunk.1,
-            chunk.2,
-            [ca, cb, accumulate, 0, 0, 0, 0],
-            [ba, bb, 0],
-        );
+        let p = l.words(chunk.1, chunk.2, [ca, cb, accumulate, 0, 0, 0, 0], [ba, bb, 0]);
         gpu.dispatch(kernel("bn_sums"), &p, &[wa, wb, ws], [chunk.2 as u32, 1, 1]);
     }
     Ok(())
@@ -132,15 +98,7 @@ fn finish(
     p: BatchNormParams,
 ) -> Result<()> {
     let count = (l.n * l.spatial) as f32;
-    let extra = [
-        0,
-        0,
-        0,
-        mode as u32,
-        count.to_bits(),
-        (p.eps as f32).to_bits(),
-        (p.momentum as f32).to_bits(),
-    ];
+    let extra = [0, 0, 0, mode as u32, count.to_bits(), (p.eps as f32).to_bits(), (p.momentum as f32).to_bits()];
     let windows = [
         bn.weight.whole(gpu)?,
         bn.bias.whole(gpu)?,
@@ -148,12 +106,7 @@ fn finish(
         bn.running_var.whole(gpu)?,
         st.whole(gpu)?,
     ];
-    gpu.dispatch(
-        kernel("bn_finish"),
-        &l.words(0, l.c, extra, [0; 3]),
-        &windows,
-        grid(l.c.div_ceil(64)),
-    );
+    gpu.dispatch(kernel("bn_finish"), &l.words(0, l.c, extra, [0; 3]), &windows, grid(l.c.div_ceil(64)));
     Ok(())
 }
 
@@ -178,22 +131,27 @@ fn statistics(
     Ok(st)
 }
 
-fn apply(gpu: &Gpu, l: &Layout, x: &GpuTensor, st: &GpuTensor) -> Result<GpuTensor> {
-    let y = gpu.empty(x.shape());
+/// An elementwise pass of `entry` over one or two inputs, the state and one output; the shader's
+/// bases are (input 0, input 1, output).
+fn elementwise(gpu: &Gpu, l: &Layout, entry: &'static str, inputs: &[&GpuTensor], st: &GpuTensor) -> Result<GpuTensor> {
+    let out = gpu.empty(inputs[0].shape());
     let ws = st.whole(gpu)?;
     for chunk in l.chunks() {
         let (start, len) = l.range(chunk);
-        let (wx, bx) = x.window(gpu, start, len)?;
-        let (wy, by) = y.window(gpu, start, len)?;
-        let p = l.words(chunk.1, chunk.2, [0; 7], [bx, 0, by]);
-        gpu.dispatch(
-            kernel("bn_apply"),
-            &p,
-            &[wx, ws, wy],
-            grid(len.div_ceil(WG)),
-        );
+        let mut windows = Vec::new();
+        let mut bases = [0; 3];
+        for (i, t) in inputs.iter().enumerate() {
+            let (w, b) = t.window(gpu, start, len)?;
+            windows.push(w);
+            bases[i] = b;
+        }
+        let (wo, bo) = out.window(gpu, start, len)?;
+        bases[2] = bo;
+        windows.extend([ws, wo]);
+        let p = l.words(chunk.1, chunk.2, [0; 7], bases);
+        gpu.dispatch(kernel(entry), &p, &windows, grid(len.div_ceil(WG)));
     }
-    Ok(y)
+    Ok(out)
 }
 
 fn slot(gpu: &Gpu, st: &GpuTensor, s: usize, c: usize) -> GpuTensor {
@@ -211,57 +169,20 @@ fn gradients(
     p: BatchNormParams,
 ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
     if gy.shape() != x.shape() {
-        return Err(Error::shape(
-            "batch_norm_backward",
-            format!("gradient {:?} vs input {:?}", gy.shape(), x.shape()),
-        ));
+        return Err(Error::shape("batch_norm_backward", format!("gradient {:?} vs input {:?}", gy.shape(), x.shape())));
     }
     let st = statistics(gpu, l, x, bn, train, p)?;
     // Σg and Σg·(x − mean), then the coefficients of gx and the parameter gradients.
     sums(gpu, l, gy, x, &st, (ZERO, MEAN))?;
-    finish(
-        gpu,
-        l,
-        bn,
-        &st,
-        if train {
-            Finish::GradTrain
-        } else {
-            Finish::GradInference
-        },
-        p,
-    )?;
-    let gx = gpu.empty(x.shape());
-    let ws = st.whole(gpu)?;
-    for chunk in l.chunks() {
-        let (start, len) = l.range(chunk);
-        let (wx, bx) = x.window(gpu, start, len)?;
-        let (wg, bg) = gy.window(gpu, start, len)?;
-        let (wgx, bgx) = gx.window(gpu, start, len)?;
-        let params = l.words(chunk.1, chunk.2, [0; 7], [bx, bg, bgx]);
-        gpu.dispatch(
-            kernel("bn_backward_apply"),
-            &params,
-            &[wx, wg, ws, wgx],
-            grid(len.div_ceil(WG)),
-        );
-    }
-    Ok((
-        gx,
-        slot(gpu, &st, GRAD_GAMMA, l.c),
-        slot(gpu, &st, GRAD_BETA, l.c),
-    ))
+    finish(gpu, l, bn, &st, if train { Finish::GradTrain } else { Finish::GradInference }, p)?;
+    let gx = elementwise(gpu, l, "bn_backward_apply", &[x, gy], &st)?;
+    Ok((gx, slot(gpu, &st, GRAD_GAMMA, l.c), slot(gpu, &st, GRAD_BETA, l.c)))
 }
 
-pub fn batch_norm_inference(
-    gpu: &Gpu,
-    x: &GpuTensor,
-    bn: &BatchNormTensors,
-    p: BatchNormParams,
-) -> Result<GpuTensor> {
+pub fn batch_norm_inference(gpu: &Gpu, x: &GpuTensor, bn: &BatchNormTensors, p: BatchNormParams) -> Result<GpuTensor> {
     let l = Layout::of(gpu, x, bn)?;
     let st = statistics(gpu, &l, x, bn, false, p)?;
-    apply(gpu, &l, x, &st)
+    elementwise(gpu, &l, "bn_apply", &[x], &st)
 }
 
 /// Gradients of [`batch_norm_inference`] for the input, γ and β.
@@ -285,12 +206,8 @@ pub fn batch_norm_train(
 ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
     let l = Layout::of(gpu, x, bn)?;
     let st = statistics(gpu, &l, x, bn, true, p)?;
-    let y = apply(gpu, &l, x, &st)?;
-    Ok((
-        y,
-        slot(gpu, &st, NEW_MEAN, l.c),
-        slot(gpu, &st, NEW_VAR, l.c),
-    ))
+    let y = elementwise(gpu, &l, "bn_apply", &[x], &st)?;
+    Ok((y, slot(gpu, &st, NEW_MEAN, l.c), slot(gpu, &st, NEW_VAR, l.c)))
 }
 
 /// Gradients of [`batch_norm_train`] for the input, γ and β, through the batch statistics.

@@ -85,18 +85,9 @@ impl Taps {
         v.into_iter().map(|x| x as u32).collect()
     }
 
-    pub(crate) fn check(
-        &self,
-        op: &'static str,
-        what: &str,
-        t: &GpuTensor,
-        want: &[usize],
-    ) -> Result<()> {
+    pub(crate) fn check(&self, op: &'static str, what: &str, t: &GpuTensor, want: &[usize]) -> Result<()> {
         if t.shape() != want {
-            return Err(Error::shape(
-                op,
-                format!("{what} is {:?}, expected {want:?}", t.shape()),
-            ));
+            return Err(Error::shape(op, format!("{what} is {:?}, expected {want:?}", t.shape())));
         }
         Ok(())
     }
@@ -113,16 +104,12 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
             for (j, b) in pieces(t.b, b_per).enumerate() {
                 let (wx, base_x) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
-                let invocations =
-                    a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
+                let invocations = a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
                 let mut p = t.words(a, b);
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "conv_forward",
-                    },
+                    Kernel { shader: &SHADER, entry: "conv_forward" },
                     &p,
                     &windows,
                     grid(invocations.div_ceil(WG)),
@@ -134,17 +121,9 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
 }
 
 /// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]` (the `conv_weight_grad` kernel).
-pub(crate) fn weight_grad(
-    gpu: &Gpu,
-    t: &Taps,
-    small: &GpuTensor,
-    big: &GpuTensor,
-) -> Result<GpuTensor> {
+pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTensor) -> Result<GpuTensor> {
     if t.kernel[2] > 8 {
-        return Err(Error::shape(
-            "conv_backward",
-            format!("kernel width {} > 8", t.kernel[2]),
-        ));
+        return Err(Error::shape("conv_backward", format!("kernel width {} > 8", t.kernel[2])));
     }
     let gw = gpu.empty(&t.weight_shape());
     let (a_per, b_per) = t.chunk_plan(gpu, "conv weight gradient")?;
@@ -160,10 +139,7 @@ pub(crate) fn weight_grad(
                 p.extend([base_b, base_w, base_s, (n > 0) as u32, invocations as u32]);
                 let windows = [ws, wb, wg];
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "conv_weight_grad",
-                    },
+                    Kernel { shader: &SHADER, entry: "conv_weight_grad" },
                     &p,
                     &windows,
                     grid(invocations.div_ceil(WG)),

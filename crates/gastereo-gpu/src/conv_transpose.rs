@@ -15,8 +15,7 @@ const OB: usize = 4;
 pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.big_shape());
     let (a_per, b_per) = t.chunk_plan(gpu, "conv_transpose")?;
-    let (ss, bs, kv): (usize, usize, usize) =
-        (t.small.iter().product(), t.big.iter().product(), t.kvol());
+    let (ss, bs, kv): (usize, usize, usize) = (t.small.iter().product(), t.big.iter().product(), t.kvol());
     for n in 0..t.batch {
         for (j, a) in pieces(t.a, a_per).enumerate() {
             let (wx, base_x) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
@@ -28,10 +27,7 @@ pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> R
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "conv_transpose_forward",
-                    },
+                    Kernel { shader: &SHADER, entry: "conv_transpose_forward" },
                     &p,
                     &windows,
                     grid(invocations.div_ceil(WG)),
@@ -72,11 +68,6 @@ pub fn conv_transpose_backward(
     p: ConvParams,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let t = transpose_taps(x, w, p)?;
-    t.check(
-        "conv_transpose_backward",
-        "output gradient",
-        gy,
-        &t.big_shape(),
-    )?;
+    t.check("conv_transpose_backward", "output gradient", gy, &t.big_shape())?;
     Ok((to_small(gpu, &t, gy, w)?, weight_grad(gpu, &t, x, gy)?))
 }

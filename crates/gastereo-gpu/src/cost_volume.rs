@@ -3,21 +3,11 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{Error, Result};
+use gastereo_core::{shapes, Error, Result};
 
 shader!("cost_volume");
 
 const WG: usize = 64;
-
-fn dims(op: &'static str, left: &[usize], right: &[usize]) -> Result<[usize; 4]> {
-    match (left, right) {
-        (&[n, c, h, w], r) if r == left => Ok([n, c, h, w]),
-        _ => Err(Error::shape(
-            op,
-            format!("left {left:?} and right {right:?} features must be equal N, C, H, W"),
-        )),
-    }
-}
 
 /// Calls `f(sample, half, chunk, feature range, cost range)` for every dispatch.
 fn for_each_chunk(
@@ -27,9 +17,7 @@ fn for_each_chunk(
     mut f: impl FnMut(usize, (usize, usize), (usize, usize), (usize, usize)) -> Result<()>,
 ) -> Result<()> {
     let (hw, slab) = (h * w, planes * h * w);
-    let per = gpu
-        .units_per_window(slab, "cost_volume")?
-        .min(gpu.units_per_window(hw, "cost_volume features")?);
+    let per = gpu.units_per_window(slab, "cost_volume")?.min(gpu.units_per_window(hw, "cost_volume features")?);
     for b in 0..n {
         for half in 0..2 {
             for (c0, len) in pieces(c, per) {
@@ -42,13 +30,8 @@ fn for_each_chunk(
     Ok(())
 }
 
-pub fn cost_volume(
-    gpu: &Gpu,
-    left: &GpuTensor,
-    right: &GpuTensor,
-    planes: usize,
-) -> Result<GpuTensor> {
-    let d4 = dims("cost_volume", left.shape(), right.shape())?;
+pub fn cost_volume(gpu: &Gpu, left: &GpuTensor, right: &GpuTensor, planes: usize) -> Result<GpuTensor> {
+    let d4 = shapes::cost_volume(left.shape(), right.shape())?;
     let [n, c, h, w] = d4;
     let cost = gpu.empty(&[n, 2 * c, planes, h, w]);
     for_each_chunk(gpu, d4, planes, |half, (_, len), feat, range| {
@@ -59,10 +42,7 @@ pub fn cost_volume(
         let mut params = p.to_vec();
         params.extend([bf, bc]);
         gpu.dispatch(
-            Kernel {
-                shader: &SHADER,
-                entry: "cost_volume_forward",
-            },
+            Kernel { shader: &SHADER, entry: "cost_volume_forward" },
             &params,
             &[wf, wc],
             grid(range.1.div_ceil(WG)),
@@ -73,12 +53,8 @@ pub fn cost_volume(
 }
 
 /// Gradients of [`cost_volume`] for the left and the right features.
-pub fn cost_volume_backward(
-    gpu: &Gpu,
-    feature_shape: &[usize],
-    gy: &GpuTensor,
-) -> Result<(GpuTensor, GpuTensor)> {
-    let d4 = dims("cost_volume_backward", feature_shape, feature_shape)?;
+pub fn cost_volume_backward(gpu: &Gpu, feature_shape: &[usize], gy: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
+    let d4 = shapes::cost_volume(feature_shape, feature_shape)?;
     let [n, c, h, w] = d4;
     let planes = gy.shape().get(2).copied().unwrap_or(0);
     if gy.shape() != [n, 2 * c, planes, h, w] {
@@ -96,10 +72,7 @@ pub fn cost_volume_backward(
         let mut params = p.to_vec();
         params.extend([bf, bc]);
         gpu.dispatch(
-            Kernel {
-                shader: &SHADER,
-                entry: "cost_volume_backward",
-            },
+            Kernel { shader: &SHADER, entry: "cost_volume_backward" },
             &params,
             &[wc, wf],
             grid(feat.1.div_ceil(WG)),

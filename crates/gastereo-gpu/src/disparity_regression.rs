@@ -3,53 +3,20 @@
 use crate::axis::{run, Arg};
 use crate::runtime::{Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{Error, Result};
+use gastereo_core::{shapes, Error, Result};
 
 shader!("disparity_regression");
 
-fn dims(op: &'static str, p: &[usize]) -> Result<[usize; 4]> {
-    match *p {
-        [n, d, h, w] => Ok([n, d, h, w]),
-        _ => Err(Error::shape(
-            op,
-            format!("probabilities must be N, D, H, W; got {p:?}"),
-        )),
-    }
-}
-
 pub fn disparity_regression(gpu: &Gpu, p: &GpuTensor) -> Result<GpuTensor> {
-    let [n, d, h, w] = dims("disparity_regression", p.shape())?;
+    let [n, d, h, w] = shapes::disparity_regression(p.shape())?;
     let disp = gpu.empty(&[n, h, w]);
-    let args = [
-        Arg {
-            tensor: p,
-            len: d,
-            output: false,
-        },
-        Arg {
-            tensor: &disp,
-            len: 1,
-            output: true,
-        },
-    ];
-    run(
-        gpu,
-        Kernel {
-            shader: &SHADER,
-            entry: "disparity_regression",
-        },
-        (n, d, h * w),
-        &args,
-    )?;
+    let args = [Arg { tensor: p, len: d, output: false }, Arg { tensor: &disp, len: 1, output: true }];
+    run(gpu, Kernel { shader: &SHADER, entry: "disparity_regression" }, (n, d, h * w), &args)?;
     Ok(disp)
 }
 
-pub fn disparity_regression_backward(
-    gpu: &Gpu,
-    p_shape: &[usize],
-    gy: &GpuTensor,
-) -> Result<GpuTensor> {
-    let [n, d, h, w] = dims("disparity_regression_backward", p_shape)?;
+pub fn disparity_regression_backward(gpu: &Gpu, p_shape: &[usize], gy: &GpuTensor) -> Result<GpuTensor> {
+    let [n, d, h, w] = shapes::disparity_regression(p_shape)?;
     if gy.shape() != [n, h, w] {
         return Err(Error::shape(
             "disparity_regression_backward",
@@ -57,26 +24,7 @@ pub fn disparity_regression_backward(
         ));
     }
     let gp = gpu.empty(p_shape);
-    let args = [
-        Arg {
-            tensor: gy,
-            len: 1,
-            output: false,
-        },
-        Arg {
-            tensor: &gp,
-            len: d,
-            output: true,
-        },
-    ];
-    run(
-        gpu,
-        Kernel {
-            shader: &SHADER,
-            entry: "disparity_regression_backward",
-        },
-        (n, d, h * w),
-        &args,
-    )?;
+    let args = [Arg { tensor: gy, len: 1, output: false }, Arg { tensor: &gp, len: d, output: true }];
+    run(gpu, Kernel { shader: &SHADER, entry: "disparity_regression_backward" }, (n, d, h * w), &args)?;
     Ok(gp)
 }

@@ -10,10 +10,7 @@ const WG: usize = 256;
 
 fn same_shape(op: &'static str, a: &GpuTensor, b: &GpuTensor) -> Result<()> {
     if a.shape() != b.shape() {
-        return Err(Error::shape(
-            op,
-            format!("{:?} vs {:?}", a.shape(), b.shape()),
-        ));
+        return Err(Error::shape(op, format!("{:?} vs {:?}", a.shape(), b.shape())));
     }
     Ok(())
 }
@@ -29,15 +26,7 @@ fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor]) -> Result<()> {
             windows.push(w);
             params.push(base);
         }
-        gpu.dispatch(
-            Kernel {
-                shader: &SHADER,
-                entry,
-            },
-            &params,
-            &windows,
-            grid(len.div_ceil(WG)),
-        );
+        gpu.dispatch(Kernel { shader: &SHADER, entry }, &params, &windows, grid(len.div_ceil(WG)));
     }
     Ok(())
 }
@@ -64,18 +53,10 @@ pub fn add(gpu: &Gpu, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
 
 /// `torch.cat(parts, dim=1)`, as buffer copies: per sample, each part is one contiguous block.
 pub fn concat(gpu: &Gpu, parts: &[&GpuTensor]) -> Result<GpuTensor> {
-    let first = parts
-        .first()
-        .ok_or_else(|| Error::shape("concat", "no inputs"))?;
+    let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;
     for p in parts {
-        if p.shape().len() != first.shape().len()
-            || p.dim(0) != first.dim(0)
-            || p.shape()[2..] != first.shape()[2..]
-        {
-            return Err(Error::shape(
-                "concat",
-                format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape()),
-            ));
+        if p.shape().len() != first.shape().len() || p.dim(0) != first.dim(0) || p.shape()[2..] != first.shape()[2..] {
+            return Err(Error::shape("concat", format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape())));
         }
     }
     let mut shape = first.shape().to_vec();
@@ -96,10 +77,7 @@ pub fn concat(gpu: &Gpu, parts: &[&GpuTensor]) -> Result<GpuTensor> {
 /// Splits the gradient of [`concat`] into one tensor per part, given their channel counts.
 pub fn concat_backward(gpu: &Gpu, gy: &GpuTensor, channels: &[usize]) -> Result<Vec<GpuTensor>> {
     if channels.iter().sum::<usize>() != gy.dim(1) {
-        return Err(Error::shape(
-            "concat_backward",
-            format!("channels {channels:?} do not sum to {:?}", gy.shape()),
-        ));
+        return Err(Error::shape("concat_backward", format!("channels {channels:?} do not sum to {:?}", gy.shape())));
     }
     let n = gy.dim(0);
     let inner: usize = gy.shape()[2..].iter().product();

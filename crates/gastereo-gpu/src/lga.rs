@@ -3,7 +3,7 @@
 
 use crate::runtime::{grid, pieces, Blocks, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{Error, Result, LGA_TAPS};
+use gastereo_core::{shapes, Error, Result, LGA_TAPS};
 
 shader!("lga");
 
@@ -12,23 +12,7 @@ const WG: usize = 64;
 const HALO: usize = 2;
 
 fn dims(x: &GpuTensor, filters: &GpuTensor) -> Result<[usize; 4]> {
-    let &[n, d, h, w] = x.shape() else {
-        return Err(Error::shape(
-            "lga",
-            format!("input must be N, D, H, W; got {:?}", x.shape()),
-        ));
-    };
-    if filters.shape() != [n, LGA_TAPS, h, w] {
-        return Err(Error::shape(
-            "lga",
-            format!(
-                "filters are {:?}, expected {:?}",
-                filters.shape(),
-                [n, LGA_TAPS, h, w]
-            ),
-        ));
-    }
-    Ok([n, d, h, w])
+    shapes::lga(x.shape(), filters.shape())
 }
 
 /// Rows `y0..y1` are produced from rows `h0..h1` (the strip with its halo).
@@ -44,12 +28,7 @@ fn strips(gpu: &Gpu, [_, d, h, w]: [usize; 4]) -> Result<Vec<Strip>> {
     let planes = d.max(LGA_TAPS);
     let rows_fit = gpu.max_window_elems() / (planes * w);
     if rows_fit >= h {
-        return Ok(vec![Strip {
-            y0: 0,
-            y1: h,
-            h0: 0,
-            h1: h,
-        }]);
+        return Ok(vec![Strip { y0: 0, y1: h, h0: 0, h1: h }]);
     }
     if rows_fit <= 2 * HALO {
         return Err(Error::Gpu(format!(
@@ -59,23 +38,13 @@ fn strips(gpu: &Gpu, [_, d, h, w]: [usize; 4]) -> Result<Vec<Strip>> {
         )));
     }
     Ok(pieces(h, rows_fit - 2 * HALO)
-        .map(|(y0, len)| Strip {
-            y0,
-            y1: y0 + len,
-            h0: y0.saturating_sub(HALO),
-            h1: (y0 + len + HALO).min(h),
-        })
+        .map(|(y0, len)| Strip { y0, y1: y0 + len, h0: y0.saturating_sub(HALO), h1: (y0 + len + HALO).min(h) })
         .collect())
 }
 
 /// Rows `h0..h1` of every plane of sample `n` of an (N, planes, H, W) tensor.
 fn rows(n: usize, planes: usize, h: usize, w: usize, h0: usize, h1: usize) -> Blocks {
-    Blocks {
-        start: (n * planes * h + h0) * w,
-        stride: h * w,
-        count: planes,
-        len: (h1 - h0) * w,
-    }
+    Blocks { start: (n * planes * h + h0) * w, stride: h * w, count: planes, len: (h1 - h0) * w }
 }
 
 /// One sample's (or strip's) inputs, in place or gathered.
@@ -92,21 +61,12 @@ fn view(
         return None;
     }
     let packed = gpu.empty(&[planes, s.h1 - s.h0, w]);
-    gpu.copy_blocks(
-        t,
-        rows(n, planes, h, w, s.h0, s.h1),
-        &packed,
-        Blocks::packed(planes, (s.h1 - s.h0) * w),
-    );
+    gpu.copy_blocks(t, rows(n, planes, h, w, s.h0, s.h1), &packed, Blocks::packed(planes, (s.h1 - s.h0) * w));
     Some(packed)
 }
 
 /// The tensor to bind for one sample or strip, and where that sample starts in it.
-fn bound<'a>(
-    packed: &'a Option<GpuTensor>,
-    t: &'a GpuTensor,
-    sample_start: usize,
-) -> (&'a GpuTensor, usize) {
+fn bound<'a>(packed: &'a Option<GpuTensor>, t: &'a GpuTensor, sample_start: usize) -> (&'a GpuTensor, usize) {
     match packed {
         Some(p) => (p, 0),
         None => (t, sample_start),
@@ -140,27 +100,15 @@ fn run(
             let (wo, bo) = to.window(gpu, so, planes_out * rows_h * w)?;
             let invocations = planes_out * rows_h * w;
             gpu.dispatch(
-                Kernel {
-                    shader: &SHADER,
-                    entry,
-                },
+                Kernel { shader: &SHADER, entry },
                 &[d as u32, rows_h as u32, w as u32, ba, bb, bo],
                 &[wa, wb, wo],
                 grid(invocations.div_ceil(WG)),
             );
             if let Some(packed) = &vo {
-                let kept = Blocks {
-                    start: (s.y0 - s.h0) * w,
-                    stride: rows_h * w,
-                    count: planes_out,
-                    len: (s.y1 - s.y0) * w,
-                };
-                gpu.copy_blocks(
-                    packed,
-                    kept,
-                    out,
-                    rows(sample, planes_out, h, w, s.y0, s.y1),
-                );
+                let kept =
+                    Blocks { start: (s.y0 - s.h0) * w, stride: rows_h * w, count: planes_out, len: (s.y1 - s.y0) * w };
+                gpu.copy_blocks(packed, kept, out, rows(sample, planes_out, h, w, s.y0, s.y1));
             }
         }
     }
@@ -170,50 +118,21 @@ fn run(
 pub fn lga(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor) -> Result<GpuTensor> {
     let dims4 = dims(x, filters)?;
     let y = gpu.empty(x.shape());
-    run(
-        gpu,
-        "lga_forward",
-        dims4,
-        (x, dims4[1]),
-        (filters, LGA_TAPS),
-        (&y, dims4[1]),
-    )?;
+    run(gpu, "lga_forward", dims4, (x, dims4[1]), (filters, LGA_TAPS), (&y, dims4[1]))?;
     Ok(y)
 }
 
 /// Gradients of [`lga`] for its input and its filters.
-pub fn lga_backward(
-    gpu: &Gpu,
-    x: &GpuTensor,
-    filters: &GpuTensor,
-    gy: &GpuTensor,
-) -> Result<(GpuTensor, GpuTensor)> {
+pub fn lga_backward(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor, gy: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
     let dims4 = dims(x, filters)?;
     if gy.shape() != x.shape() {
-        return Err(Error::shape(
-            "lga_backward",
-            format!("gradient {:?} vs input {:?}", gy.shape(), x.shape()),
-        ));
+        return Err(Error::shape("lga_backward", format!("gradient {:?} vs input {:?}", gy.shape(), x.shape())));
     }
     let d = dims4[1];
     let gx = gpu.empty(x.shape());
     let gf = gpu.empty(filters.shape());
-    run(
-        gpu,
-        "lga_backward_data",
-        dims4,
-        (gy, d),
-        (filters, LGA_TAPS),
-        (&gx, d),
-    )?;
-    run(
-        gpu,
-        "lga_backward_filter",
-        dims4,
-        (x, d),
-        (gy, d),
-        (&gf, LGA_TAPS),
-    )?;
+    run(gpu, "lga_backward_data", dims4, (gy, d), (filters, LGA_TAPS), (&gx, d))?;
+    run(gpu, "lga_backward_filter", dims4, (x, d), (gy, d), (&gf, LGA_TAPS))?;
     Ok((gx, gf))
 }
 
@@ -223,12 +142,7 @@ pub fn lga2(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor) -> Result<GpuTensor> 
 }
 
 /// Gradients of [`lga2`]; the filter gradient sums both applications.
-pub fn lga2_backward(
-    gpu: &Gpu,
-    x: &GpuTensor,
-    filters: &GpuTensor,
-    gy: &GpuTensor,
-) -> Result<(GpuTensor, GpuTensor)> {
+pub fn lga2_backward(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor, gy: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
     let once = lga(gpu, x, filters)?;
     let (g_once, gf_second) = lga_backward(gpu, &once, filters, gy)?;
     let (gx, gf_first) = lga_backward(gpu, x, filters, &g_once)?;

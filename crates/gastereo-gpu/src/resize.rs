@@ -4,33 +4,11 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{Error, Result};
+use gastereo_core::{shapes, Error, Result};
 
 shader!("resize");
 
 const WG: usize = 64;
-
-/// (slabs, input dims, output dims) in the kernel's 3-axis form; bilinear is (H, 1, W) so that
-/// the first axis is the one to split.
-fn dims(op: &'static str, x: &[usize], size: &[usize]) -> Result<(usize, [usize; 3], [usize; 3])> {
-    let (input, out) = match (x, size) {
-        (&[_, _, h, w], &[oh, ow]) => ([h, 1, w], [oh, 1, ow]),
-        (&[_, _, d, h, w], &[od, oh, ow]) => ([d, h, w], [od, oh, ow]),
-        _ => {
-            return Err(Error::shape(
-                op,
-                format!("size {size:?} does not match input {x:?} (4D or 5D)"),
-            ))
-        }
-    };
-    if out.contains(&0) || input.contains(&0) {
-        return Err(Error::shape(
-            op,
-            format!("empty input {x:?} or output size {size:?}"),
-        ));
-    }
-    Ok((x[0] * x[1], input, out))
-}
 
 /// (i0, i1, λ) of output `o` along an axis, as the shader's `taps`.
 fn taps(o: usize, insz: usize, outsz: usize) -> (usize, usize, f32) {
@@ -47,10 +25,7 @@ fn reach(i: usize, insz: usize, outsz: usize) -> (usize, usize) {
         (i0 == i && l != 1.0) || (i1 == i && l != 0.0)
     };
     let centre = ((i as f32 + 0.5) * outsz as f32 / insz as f32) as usize;
-    let (from, to) = (
-        centre.saturating_sub(outsz / insz + 3),
-        (centre + outsz / insz + 3).min(outsz - 1),
-    );
+    let (from, to) = (centre.saturating_sub(outsz / insz + 3), (centre + outsz / insz + 3).min(outsz - 1));
     let lo = (from..=to).find(|&o| reads(o)).unwrap_or(from);
     (lo, (from..=to).rev().find(|&o| reads(o)).unwrap_or(lo))
 }
@@ -80,36 +55,16 @@ fn run(
     let (src_plane, dst_plane) = (src_dims[1] * src_dims[2], dst_dims[1] * dst_dims[2]);
     let (src_slab, dst_slab) = (src_dims[0] * src_plane, dst_dims[0] * dst_plane);
     let max = gpu.max_window_elems();
-    let dispatch = |(s0, len): (usize, usize),
-                    (p0, p1): (usize, usize),
-                    (q0, q1): (usize, usize)|
-     -> Result<()> {
-        let (ws, bs) = src.window(
-            gpu,
-            s0 * src_slab + q0 * src_plane,
-            ((len - 1) * src_dims[0] + q1 - q0) * src_plane,
-        )?;
-        let (wd, bd) = dst.window(
-            gpu,
-            s0 * dst_slab + p0 * dst_plane,
-            ((len - 1) * dst_dims[0] + p1 - p0) * dst_plane,
-        )?;
-        let mut params: Vec<u32> = [len, input[0], input[1], input[2], out[0], out[1], out[2]]
-            .map(|v| v as u32)
-            .to_vec();
-        params.extend([
-            bs,
-            bd,
-            p0 as u32,
-            q0 as u32,
-            (q1 - q0) as u32,
-            (p1 - p0) as u32,
-        ]);
+    let dispatch = |(s0, len): (usize, usize), (p0, p1): (usize, usize), (q0, q1): (usize, usize)| -> Result<()> {
+        let (ws, bs) =
+            src.window(gpu, s0 * src_slab + q0 * src_plane, ((len - 1) * src_dims[0] + q1 - q0) * src_plane)?;
+        let (wd, bd) =
+            dst.window(gpu, s0 * dst_slab + p0 * dst_plane, ((len - 1) * dst_dims[0] + p1 - p0) * dst_plane)?;
+        let mut params: Vec<u32> =
+            [len, input[0], input[1], input[2], out[0], out[1], out[2]].map(|v| v as u32).to_vec();
+        params.extend([bs, bd, p0 as u32, q0 as u32, (q1 - q0) as u32, (p1 - p0) as u32]);
         gpu.dispatch(
-            Kernel {
-                shader: &SHADER,
-                entry,
-            },
+            Kernel { shader: &SHADER, entry },
             &params,
             &[ws, wd],
             grid((len * (p1 - p0) * dst_plane).div_ceil(WG)),
@@ -150,34 +105,18 @@ fn run(
 
 /// Resizes the spatial axes of an NCHW or NCDHW tensor to `size` ([H, W] or [D, H, W]).
 pub fn resize(gpu: &Gpu, x: &GpuTensor, size: &[usize]) -> Result<GpuTensor> {
-    let (slabs, input, out) = dims("resize", x.shape(), size)?;
+    let (slabs, input, out) = shapes::resize(x.shape(), size)?;
     let mut shape = x.shape()[..2].to_vec();
     shape.extend_from_slice(size);
     let y = gpu.empty(&shape);
-    run(
-        gpu,
-        "resize_forward",
-        (x, input),
-        (&y, out),
-        slabs,
-        (input, out),
-        forward_planes,
-    )?;
+    run(gpu, "resize_forward", (x, input), (&y, out), slabs, (input, out), forward_planes)?;
     Ok(y)
 }
 
 /// Gradient of [`resize`] for its input of shape `x_shape`.
 pub fn resize_backward(gpu: &Gpu, x_shape: &[usize], gy: &GpuTensor) -> Result<GpuTensor> {
-    let (slabs, input, out) = dims("resize_backward", x_shape, &gy.shape()[2..])?;
+    let (slabs, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
     let gx = gpu.empty(x_shape);
-    run(
-        gpu,
-        "resize_backward",
-        (gy, out),
-        (&gx, input),
-        slabs,
-        (input, out),
-        backward_planes,
-    )?;
+    run(gpu, "resize_backward", (gy, out), (&gx, input), slabs, (input, out), backward_planes)?;
     Ok(gx)
 }

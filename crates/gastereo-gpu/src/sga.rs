@@ -3,7 +3,7 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
 use crate::shader;
-use gastereo_core::{Error, Result, SGA_DIRECTIONS, SGA_WEIGHTS};
+use gastereo_core::{shapes, Error, Result, SGA_DIRECTIONS, SGA_WEIGHTS};
 
 shader!("sga");
 
@@ -21,22 +21,7 @@ struct Dims {
 
 impl Dims {
     fn of(cost: &GpuTensor, guidance: &GpuTensor) -> Result<Dims> {
-        let &[n, c, d, h, w] = cost.shape() else {
-            return Err(Error::shape(
-                "sga",
-                format!("cost must be N, C, D, H, W; got {:?}", cost.shape()),
-            ));
-        };
-        if guidance.shape() != [n, SGA_DIRECTIONS * SGA_WEIGHTS * c, h, w] {
-            return Err(Error::shape(
-                "sga",
-                format!(
-                    "guidance is {:?}, expected {:?}",
-                    guidance.shape(),
-                    [n, 20 * c, h, w]
-                ),
-            ));
-        }
+        let [n, c, d, h, w] = shapes::sga(cost.shape(), guidance.shape())?;
         if d > MAX_D {
             return Err(Error::shape("sga", format!("{d} disparities > {MAX_D}")));
         }
@@ -72,14 +57,7 @@ impl Dims {
 
 /// The uniform words: sizes, then the bases of up to 7 windows in binding order.
 fn params(dims: &Dims, channels: usize, dir: usize, accumulate: bool, bases: &[u32]) -> Vec<u32> {
-    let mut p = vec![
-        channels as u32,
-        dims.d as u32,
-        dims.h as u32,
-        dims.w as u32,
-        dir as u32,
-        accumulate as u32,
-    ];
+    let mut p = vec![channels as u32, dims.d as u32, dims.h as u32, dims.w as u32, dir as u32, accumulate as u32];
     p.extend(bases);
     p
 }
@@ -100,10 +78,7 @@ pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTens
                 let (g0, gl) = dims.guidance_range(n, dir, chunk);
                 let (wg, bg) = guidance.window(gpu, g0, gl)?;
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "sga_forward",
-                    },
+                    Kernel { shader: &SHADER, entry: "sga_forward" },
                     &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
                     &[wc, wg, wo, wm],
                     dims.groups(chunk.1, dir),
@@ -126,10 +101,7 @@ pub fn sga_backward(
     let dims = Dims::of(cost, guidance)?;
     for (what, t) in [("mask", mask), ("output gradient", gy)] {
         if t.shape() != cost.shape() {
-            return Err(Error::shape(
-                "sga_backward",
-                format!("{what} is {:?}, cost {:?}", t.shape(), cost.shape()),
-            ));
+            return Err(Error::shape("sga_backward", format!("{what} is {:?}, cost {:?}", t.shape(), cost.shape())));
         }
     }
     let gcost = gpu.empty(cost.shape());
@@ -151,27 +123,15 @@ pub fn sga_backward(
                 // The scan shares its code with sga_forward, so the layout has the mask binding too;
                 // in this mode the shader never writes it.
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "sga_aggregate",
-                    },
+                    Kernel { shader: &SHADER, entry: "sga_aggregate" },
                     &params(&dims, chunk.1, dir, false, &[bc, bg, ba, bm]),
                     &[wc, wg, wa, wm],
                     dims.groups(chunk.1, dir),
                 );
                 let windows: [Window; 7] = [wc, wg, wa, wm, wy, wgc, wgg];
                 gpu.dispatch(
-                    Kernel {
-                        shader: &SHADER,
-                        entry: "sga_backward",
-                    },
-                    &params(
-                        &dims,
-                        chunk.1,
-                        dir,
-                        dir > 0,
-                        &[bc, bg, ba, bm, by, bgc, bgg],
-                    ),
+                    Kernel { shader: &SHADER, entry: "sga_backward" },
+                    &params(&dims, chunk.1, dir, dir > 0, &[bc, bg, ba, bm, by, bgc, bgg]),
                     &windows,
                     dims.groups(chunk.1, dir),
                 );

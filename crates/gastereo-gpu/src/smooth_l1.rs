@@ -9,52 +9,24 @@ shader!("smooth_l1");
 const WG: usize = 256;
 
 fn kernel(entry: &'static str) -> Kernel {
-    Kernel {
-        shader: &SHADER,
-        entry,
-    }
+    Kernel { shader: &SHADER, entry }
 }
 
 fn check(op: &'static str, pred: &GpuTensor, target: &GpuTensor) -> Result<()> {
     if pred.shape() != target.shape() {
-        return Err(Error::shape(
-            op,
-            format!(
-                "prediction {:?} vs target {:?}",
-                pred.shape(),
-                target.shape()
-            ),
-        ));
+        return Err(Error::shape(op, format!("prediction {:?} vs target {:?}", pred.shape(), target.shape())));
     }
     Ok(())
 }
 
-fn words(
-    len: usize,
-    max_disp: f64,
-    grad: f32,
-    first_partial: usize,
-    partials: usize,
-    bases: [u32; 3],
-) -> Vec<u32> {
-    let mut v = vec![
-        len as u32,
-        (max_disp as f32).to_bits(),
-        grad.to_bits(),
-        first_partial as u32,
-        partials as u32,
-    ];
+fn words(len: usize, max_disp: f64, grad: f32, first_partial: usize, partials: usize, bases: [u32; 3]) -> Vec<u32> {
+    let mut v = vec![len as u32, (max_disp as f32).to_bits(), grad.to_bits(), first_partial as u32, partials as u32];
     v.extend(bases);
     v
 }
 
 /// The mean loss and the number of valid pixels, as a 2-element tensor on the device.
-pub fn smooth_l1(
-    gpu: &Gpu,
-    pred: &GpuTensor,
-    target: &GpuTensor,
-    max_disp: f64,
-) -> Result<GpuTensor> {
+pub fn smooth_l1(gpu: &Gpu, pred: &GpuTensor, target: &GpuTensor, max_disp: f64) -> Result<GpuTensor> {
     check("smooth_l1", pred, target)?;
     // Windows hold a whole number of workgroups so partial sums never straddle two of them.
     let per = (gpu.max_window_elems() / WG).max(1) * WG;
@@ -65,21 +37,11 @@ pub fn smooth_l1(
         let (wp, bp) = pred.window(gpu, start, len)?;
         let (wt, bt) = target.window(gpu, start, len)?;
         let p = words(len, max_disp, 0.0, start / WG, partials, [bp, bt, 0]);
-        gpu.dispatch(
-            kernel("smooth_l1_partials"),
-            &p,
-            &[wp, wt, ws],
-            grid(len.div_ceil(WG)),
-        );
+        gpu.dispatch(kernel("smooth_l1_partials"), &p, &[wp, wt, ws], grid(len.div_ceil(WG)));
     }
     let total = gpu.empty(&[2]);
     let p = words(0, max_disp, 0.0, 0, partials, [0; 3]);
-    gpu.dispatch(
-        kernel("smooth_l1_total"),
-        &p,
-        &[ws, total.whole(gpu)?],
-        [1, 1, 1],
-    );
+    gpu.dispatch(kernel("smooth_l1_total"), &p, &[ws, total.whole(gpu)?], [1, 1, 1]);
     Ok(total)
 }
 
@@ -100,12 +62,7 @@ pub fn smooth_l1_backward(
         let (wt, bt) = target.window(gpu, start, len)?;
         let (wg, bg) = gx.window(gpu, start, len)?;
         let p = words(len, max_disp, grad, 0, 0, [bp, bt, bg]);
-        gpu.dispatch(
-            kernel("smooth_l1_backward"),
-            &p,
-            &[wp, wt, wt_total, wg],
-            grid(len.div_ceil(WG)),
-        );
+        gpu.dispatch(kernel("smooth_l1_backward"), &p, &[wp, wt, wt_total, wg], grid(len.div_ceil(WG)));
     }
     Ok(gx)
 }

@@ -5,8 +5,8 @@
 //! (N, spatial) with the biased variance, and updates the running statistics with that biased
 //! variance (stock PyTorch would use the unbiased one).
 
-use crate::layout::same_shape;
-use gastereo_core::{BatchNormParams, Error, Real, Result, Tensor};
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{BatchNormParams, Real, Result, Tensor};
 
 /// Per-channel parameters and statistics of one batch-norm layer.
 #[derive(Clone, Debug)]
@@ -27,22 +27,15 @@ pub struct BatchStats<T> {
 
 /// (N, C, spatial) of an NC… tensor, checked against a state with C channels.
 fn dims<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<(usize, usize, usize)> {
-    if x.shape().len() < 2 {
-        return Err(Error::shape(
-            "batch_norm",
-            format!("input must be N, C, …; got {:?}", x.shape()),
-        ));
-    }
-    let c = x.dim(1);
-    for (name, t) in [
-        ("weight", &st.weight),
-        ("bias", &st.bias),
-        ("running_mean", &st.running_mean),
-        ("running_var", &st.running_var),
-    ] {
-        same_shape("batch_norm", name, t.shape(), &[c])?;
-    }
-    Ok((x.dim(0), c, x.shape()[2..].iter().product()))
+    gastereo_core::shapes::batch_norm(
+        x.shape(),
+        &[
+            ("weight", st.weight.shape()),
+            ("bias", st.bias.shape()),
+            ("running_mean", st.running_mean.shape()),
+            ("running_var", st.running_var.shape()),
+        ],
+    )
 }
 
 fn inference_std<T: Real>(mean: T, var: T, eps: f64) -> T {
@@ -51,12 +44,7 @@ fn inference_std<T: Real>(mean: T, var: T, eps: f64) -> T {
 }
 
 /// `y = γ (x − μ) / σ + β` per channel.
-fn normalize<T: Real>(
-    x: &Tensor<T>,
-    st: &BatchNormState<T>,
-    mean: &[T],
-    std: &[T],
-) -> Result<Tensor<T>> {
+fn normalize<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>, mean: &[T], std: &[T]) -> Result<Tensor<T>> {
     let (n, c, s) = dims(x, st)?;
     let mut y = Tensor::zeros(x.shape());
     for b in 0..n {
@@ -71,17 +59,9 @@ fn normalize<T: Real>(
     Ok(y)
 }
 
-pub fn batch_norm_inference<T: Real>(
-    x: &Tensor<T>,
-    st: &BatchNormState<T>,
-    p: BatchNormParams,
-) -> Result<Tensor<T>> {
+pub fn batch_norm_inference<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>, p: BatchNormParams) -> Result<Tensor<T>> {
     let mean = st.running_mean.data();
-    let std: Vec<T> = mean
-        .iter()
-        .zip(st.running_var.data())
-        .map(|(&m, &v)| inference_std(m, v, p.eps))
-        .collect();
+    let std: Vec<T> = mean.iter().zip(st.running_var.data()).map(|(&m, &v)| inference_std(m, v, p.eps)).collect();
     normalize(x, st, mean, &std)
 }
 
@@ -93,12 +73,7 @@ pub fn batch_norm_inference_backward<T: Real>(
     p: BatchNormParams,
 ) -> Result<(Tensor<T>, Tensor<T>, Tensor<T>)> {
     let (n, c, s) = dims(x, st)?;
-    same_shape(
-        "batch_norm_inference_backward",
-        "output gradient",
-        gy.shape(),
-        x.shape(),
-    )?;
+    same_shape("batch_norm_inference_backward", "output gradient", gy.shape(), x.shape())?;
     let mut gx = Tensor::zeros(x.shape());
     let (mut gg, mut gb) = (Tensor::zeros(&[c]), Tensor::zeros(&[c]));
     for ch in 0..c {
@@ -138,33 +113,14 @@ pub fn batch_norm_train<T: Real>(
     p: BatchNormParams,
 ) -> Result<BatchNormTrain<T>> {
     let stats = batch_stats(x, st)?;
-    let std: Vec<T> = stats
-        .var
-        .iter()
-        .map(|&v| (v + T::of(p.eps)).sqrt())
-        .collect();
+    let std: Vec<T> = stats.var.iter().map(|&v| (v + T::of(p.eps)).sqrt()).collect();
     let y = normalize(x, st, &stats.mean, &std)?;
     let m = T::of(p.momentum);
     let blend = |run: &Tensor<T>, batch: &[T]| {
-        Tensor::from_vec(
-            run.shape(),
-            run.data()
-                .iter()
-                .zip(batch)
-                .map(|(&r, &b)| (T::one() - m) * r + m * b)
-                .collect(),
-        )
+        Tensor::from_vec(run.shape(), run.data().iter().zip(batch).map(|(&r, &b)| (T::one() - m) * r + m * b).collect())
     };
-    let (running_mean, running_var) = (
-        blend(&st.running_mean, &stats.mean),
-        blend(&st.running_var, &stats.var),
-    );
-    Ok(BatchNormTrain {
-        y,
-        stats,
-        running_mean,
-        running_var,
-    })
+    let (running_mean, running_var) = (blend(&st.running_mean, &stats.mean), blend(&st.running_var, &stats.var));
+    Ok(BatchNormTrain { y, stats, running_mean, running_var })
 }
 
 fn batch_stats<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<BatchStats<T>> {
@@ -189,12 +145,7 @@ pub fn batch_norm_train_backward<T: Real>(
     p: BatchNormParams,
 ) -> Result<(Tensor<T>, Tensor<T>, Tensor<T>)> {
     let (n, c, s) = dims(x, st)?;
-    same_shape(
-        "batch_norm_train_backward",
-        "output gradient",
-        gy.shape(),
-        x.shape(),
-    )?;
+    same_shape("batch_norm_train_backward", "output gradient", gy.shape(), x.shape())?;
     let count = T::of((n * s) as f64);
     let mut gx = Tensor::zeros(x.shape());
     let (mut gg, mut gb) = (Tensor::zeros(&[c]), Tensor::zeros(&[c]));

@@ -8,11 +8,7 @@ use gastereo_core::{ConvGeometry, ConvParams, Real, Result, Tensor};
 /// Every tap of a (transposed) convolution as (small index, big index, kernel index), flattened
 /// over (D, H, W). The small side is the output of a convolution (the input of a transposed one); a
 /// big-side position is `small · s − p + k`, and out-of-range taps are left out.
-pub(crate) fn taps(
-    small: [usize; 3],
-    big: [usize; 3],
-    g: &ConvGeometry,
-) -> Vec<(usize, usize, usize)> {
+pub(crate) fn taps(small: [usize; 3], big: [usize; 3], g: &ConvGeometry) -> Vec<(usize, usize, usize)> {
     let mut out = Vec::new();
     for sd in 0..small[0] {
         for sh in 0..small[1] {
@@ -25,8 +21,7 @@ pub(crate) fn taps(
                             let k = [kd, kh, kw];
                             let mut b = [0usize; 3];
                             let inside = (0..3).all(|a| {
-                                let v =
-                                    (pos[a] * g.stride[a] + k[a]) as isize - g.padding[a] as isize;
+                                let v = (pos[a] * g.stride[a] + k[a]) as isize - g.padding[a] as isize;
                                 b[a] = v as usize;
                                 v >= 0 && (v as usize) < big[a]
                             });
@@ -47,10 +42,7 @@ pub(crate) fn taps(
 pub fn conv<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
     let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
     let (ci, co) = (g.in_channels, g.out_channels);
-    let (big, small) = (
-        g.in_dims.iter().product::<usize>(),
-        g.out_dims.iter().product::<usize>(),
-    );
+    let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
     let taps = taps(g.out_dims, g.in_dims, &g);
     let mut y = Tensor::zeros(&g.out_shape(x.shape().len()));
@@ -78,17 +70,9 @@ pub fn conv_backward<T: Real>(
     p: ConvParams,
 ) -> Result<(Tensor<T>, Tensor<T>)> {
     let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
-    crate::layout::same_shape(
-        "conv_backward",
-        "output gradient",
-        gy.shape(),
-        &g.out_shape(x.shape().len()),
-    )?;
+    gastereo_core::shapes::same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.shape().len()))?;
     let (ci, co) = (g.in_channels, g.out_channels);
-    let (big, small) = (
-        g.in_dims.iter().product::<usize>(),
-        g.out_dims.iter().product::<usize>(),
-    );
+    let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
     let taps = taps(g.out_dims, g.in_dims, &g);
     let mut gx = Tensor::zeros(x.shape());

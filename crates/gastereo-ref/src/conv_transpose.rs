@@ -8,10 +8,7 @@ use gastereo_core::{ConvGeometry, ConvParams, Real, Result, Tensor};
 pub fn conv_transpose<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
     let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
     let (ci, co) = (g.in_channels, g.out_channels);
-    let (small, big) = (
-        g.in_dims.iter().product::<usize>(),
-        g.out_dims.iter().product::<usize>(),
-    );
+    let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
     let taps = taps(g.in_dims, g.out_dims, &g);
     let mut y = Tensor::zeros(&g.out_shape(x.shape().len()));
@@ -39,17 +36,14 @@ pub fn conv_transpose_backward<T: Real>(
     p: ConvParams,
 ) -> Result<(Tensor<T>, Tensor<T>)> {
     let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
-    crate::layout::same_shape(
+    gastereo_core::shapes::same_shape(
         "conv_transpose_backward",
         "output gradient",
         gy.shape(),
         &g.out_shape(x.shape().len()),
     )?;
     let (ci, co) = (g.in_channels, g.out_channels);
-    let (small, big) = (
-        g.in_dims.iter().product::<usize>(),
-        g.out_dims.iter().product::<usize>(),
-    );
+    let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
     let taps = taps(g.in_dims, g.out_dims, &g);
     let mut gx = Tensor::zeros(x.shape());

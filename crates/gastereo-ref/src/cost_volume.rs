@@ -4,26 +4,11 @@
 //! `cost[n, c, i, y, x] = L[n, c, y, x]` and `cost[n, C + c, i, y, x] = R[n, c, y, x − i]` where
 //! `x ≥ i`, and zeros where `x < i`. The official code uses D = maxdisp / 3 + 1 = 65 planes.
 
-use crate::layout::same_shape;
-use gastereo_core::{Error, Real, Result, Tensor};
+use gastereo_core::shapes::{self, same_shape};
+use gastereo_core::{Real, Result, Tensor};
 
-fn dims(op: &'static str, left: &[usize], right: &[usize]) -> Result<(usize, usize, usize, usize)> {
-    same_shape(op, "left and right features", left, right)?;
-    match *left {
-        [n, c, h, w] => Ok((n, c, h, w)),
-        _ => Err(Error::shape(
-            op,
-            format!("features must be N, C, H, W; got {left:?}"),
-        )),
-    }
-}
-
-pub fn cost_volume<T: Real>(
-    left: &Tensor<T>,
-    right: &Tensor<T>,
-    planes: usize,
-) -> Result<Tensor<T>> {
-    let (n, c, h, w) = dims("cost_volume", left.shape(), right.shape())?;
+pub fn cost_volume<T: Real>(left: &Tensor<T>, right: &Tensor<T>, planes: usize) -> Result<Tensor<T>> {
+    let [n, c, h, w] = shapes::cost_volume(left.shape(), right.shape())?;
     let mut cost = Tensor::zeros(&[n, 2 * c, planes, h, w]);
     for b in 0..n {
         for ch in 0..c {
@@ -43,18 +28,10 @@ pub fn cost_volume<T: Real>(
 }
 
 /// Gradients of [`cost_volume`] for the left and the right features.
-pub fn cost_volume_backward<T: Real>(
-    feature_shape: &[usize],
-    gy: &Tensor<T>,
-) -> Result<(Tensor<T>, Tensor<T>)> {
-    let (n, c, h, w) = dims("cost_volume_backward", feature_shape, feature_shape)?;
+pub fn cost_volume_backward<T: Real>(feature_shape: &[usize], gy: &Tensor<T>) -> Result<(Tensor<T>, Tensor<T>)> {
+    let [n, c, h, w] = shapes::cost_volume(feature_shape, feature_shape)?;
     let planes = gy.dim(2);
-    same_shape(
-        "cost_volume_backward",
-        "cost gradient",
-        gy.shape(),
-        &[n, 2 * c, planes, h, w],
-    )?;
+    same_shape("cost_volume_backward", "cost gradient", gy.shape(), &[n, 2 * c, planes, h, w])?;
     let (mut gl, mut gr) = (Tensor::zeros(feature_shape), Tensor::zeros(feature_shape));
     for b in 0..n {
         for ch in 0..c {
@@ -62,9 +39,7 @@ pub fn cost_volume_backward<T: Real>(
                 for y in 0..h {
                     for x in i..w {
                         let src = ((b * c + ch) * h + y) * w;
-                        let at = |cc: usize| {
-                            gy.data()[(((b * 2 * c + cc) * planes + i) * h + y) * w + x]
-                        };
+                        let at = |cc: usize| gy.data()[(((b * 2 * c + cc) * planes + i) * h + y) * w + x];
                         gl.data_mut()[src + x] = gl.data()[src + x] + at(ch);
                         gr.data_mut()[src + x - i] = gr.data()[src + x - i] + at(c + ch);
                     }

@@ -1,6 +1,6 @@
 //! ReLU, elementwise addition and concatenation along channels.
 
-use crate::layout::same_shape;
+use gastereo_core::shapes::same_shape;
 use gastereo_core::{Error, Real, Result, Tensor};
 
 pub fn relu<T: Real>(x: &Tensor<T>) -> Tensor<T> {
@@ -10,12 +10,7 @@ pub fn relu<T: Real>(x: &Tensor<T>) -> Tensor<T> {
 /// PyTorch's rule: the gradient passes where the input is positive.
 pub fn relu_backward<T: Real>(x: &Tensor<T>, gy: &Tensor<T>) -> Result<Tensor<T>> {
     same_shape("relu_backward", "output gradient", gy.shape(), x.shape())?;
-    let data = x
-        .data()
-        .iter()
-        .zip(gy.data())
-        .map(|(&v, &g)| if v > T::zero() { g } else { T::zero() })
-        .collect();
+    let data = x.data().iter().zip(gy.data()).map(|(&v, &g)| if v > T::zero() { g } else { T::zero() }).collect();
     Ok(Tensor::from_vec(x.shape(), data))
 }
 
@@ -28,16 +23,11 @@ pub fn add<T: Real>(a: &Tensor<T>, b: &Tensor<T>) -> Result<Tensor<T>> {
 
 /// `torch.cat(parts, dim=1)`.
 pub fn concat<T: Real>(parts: &[&Tensor<T>]) -> Result<Tensor<T>> {
-    let first = parts
-        .first()
-        .ok_or_else(|| Error::shape("concat", "no inputs"))?;
+    let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;
     let (n, rest) = (first.dim(0), &first.shape()[2..]);
     for p in parts {
         if p.shape().len() != first.shape().len() || p.dim(0) != n || &p.shape()[2..] != rest {
-            return Err(Error::shape(
-                "concat",
-                format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape()),
-            ));
+            return Err(Error::shape("concat", format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape())));
         }
     }
     let inner: usize = rest.iter().product();
@@ -57,10 +47,7 @@ pub fn concat<T: Real>(parts: &[&Tensor<T>]) -> Result<Tensor<T>> {
 /// Splits the gradient of [`concat`] back into one gradient per part, given their channel counts.
 pub fn concat_backward<T: Real>(gy: &Tensor<T>, channels: &[usize]) -> Result<Vec<Tensor<T>>> {
     if channels.iter().sum::<usize>() != gy.dim(1) {
-        return Err(Error::shape(
-            "concat_backward",
-            format!("channels {channels:?} do not sum to {:?}", gy.shape()),
-        ));
+        return Err(Error::shape("concat_backward", format!("channels {channels:?} do not sum to {:?}", gy.shape())));
     }
     let (n, inner): (usize, usize) = (gy.dim(0), gy.shape()[2..].iter().product());
     let mut offset = 0;

@@ -9,32 +9,12 @@
 //!
 //! `LGA2` applies the same (L1-normalized) filter twice.
 
-use crate::layout::same_shape;
-use gastereo_core::{Error, Real, Result, Tensor, LGA_TAPS};
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{Real, Result, Tensor, LGA_TAPS};
 
 /// Tap `k` as (dd, dy, dx).
 pub fn tap_offset(k: usize) -> (isize, isize, isize) {
-    (
-        (k / 25) as isize - 1,
-        ((k / 5) % 5) as isize - 2,
-        (k % 5) as isize - 2,
-    )
-}
-
-fn dims(x: &[usize], filters: &[usize]) -> Result<[usize; 4]> {
-    let [n, d, h, w] = *x else {
-        return Err(Error::shape(
-            "lga",
-            format!("input must be N, D, H, W; got {x:?}"),
-        ));
-    };
-    same_shape(
-        "lga",
-        "filters (N, 75, H, W)",
-        filters,
-        &[n, LGA_TAPS, h, w],
-    )?;
-    Ok([n, d, h, w])
+    ((k / 25) as isize - 1, ((k / 5) % 5) as isize - 2, (k % 5) as isize - 2)
 }
 
 /// Calls `f(out index, source index, filter index)` for every tap, the source being the centre
@@ -52,11 +32,8 @@ fn for_each_tap(dims: [usize; 4], mut f: impl FnMut(usize, usize, usize)) {
                         let inside = (0..d as isize).contains(&sz)
                             && (0..h as isize).contains(&sy)
                             && (0..w as isize).contains(&sx);
-                        let src = if inside {
-                            ((b * d + sz as usize) * h + sy as usize) * w + sx as usize
-                        } else {
-                            out
-                        };
+                        let src =
+                            if inside { ((b * d + sz as usize) * h + sy as usize) * w + sx as usize } else { out };
                         f(out, src, ((b * LGA_TAPS + k) * h + y) * w + x);
                     }
                 }
@@ -66,7 +43,7 @@ fn for_each_tap(dims: [usize; 4], mut f: impl FnMut(usize, usize, usize)) {
 }
 
 pub fn lga<T: Real>(x: &Tensor<T>, filters: &Tensor<T>) -> Result<Tensor<T>> {
-    let dims = dims(x.shape(), filters.shape())?;
+    let dims = gastereo_core::shapes::lga(x.shape(), filters.shape())?;
     let mut y = Tensor::zeros(x.shape());
     for_each_tap(dims, |o, s, k| {
         let v = &mut y.data_mut()[o];
@@ -76,12 +53,8 @@ pub fn lga<T: Real>(x: &Tensor<T>, filters: &Tensor<T>) -> Result<Tensor<T>> {
 }
 
 /// Gradients of [`lga`] for its input and its filters.
-pub fn lga_backward<T: Real>(
-    x: &Tensor<T>,
-    filters: &Tensor<T>,
-    gy: &Tensor<T>,
-) -> Result<(Tensor<T>, Tensor<T>)> {
-    let dims = dims(x.shape(), filters.shape())?;
+pub fn lga_backward<T: Real>(x: &Tensor<T>, filters: &Tensor<T>, gy: &Tensor<T>) -> Result<(Tensor<T>, Tensor<T>)> {
+    let dims = gastereo_core::shapes::lga(x.shape(), filters.shape())?;
     same_shape("lga_backward", "output gradient", gy.shape(), x.shape())?;
     let mut gx = Tensor::zeros(x.shape());
     let mut gf = Tensor::zeros(filters.shape());
@@ -99,11 +72,7 @@ pub fn lga2<T: Real>(x: &Tensor<T>, filters: &Tensor<T>) -> Result<Tensor<T>> {
 }
 
 /// Gradients of [`lga2`]; the filter gradient sums both applications.
-pub fn lga2_backward<T: Real>(
-    x: &Tensor<T>,
-    filters: &Tensor<T>,
-    gy: &Tensor<T>,
-) -> Result<(Tensor<T>, Tensor<T>)> {
+pub fn lga2_backward<T: Real>(x: &Tensor<T>, filters: &Tensor<T>, gy: &Tensor<T>) -> Result<(Tensor<T>, Tensor<T>)> {
     let once = lga(x, filters)?;
     let (g_once, mut gf) = lga_backward(&once, filters, gy)?;
     let (gx, gf_first) = lga_backward(x, filters, &g_once)?;

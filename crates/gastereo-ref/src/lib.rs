@@ -16,5 +16,3 @@ pub mod resize;
 pub mod sga;
 pub mod smooth_l1;
 pub mod softmin;
-
-mod layout;

@@ -4,7 +4,7 @@
 //! Per axis, with `scale = in / out`: `src = max(0, (dst + 0.5)·scale − 0.5)`, `i0 = floor(src)`,
 //! `i1 = min(i0 + 1, in − 1)`, `λ = src − i0`; the 3D weights are the product of the axes'.
 
-use gastereo_core::{spatial3, Error, Real, Result, Tensor};
+use gastereo_core::{shapes, Real, Result, Tensor};
 
 /// Source taps (i0, i1, λ) of every output position along one axis. Like PyTorch, the scale and
 /// the source coordinate are computed in the tensor's precision (float32 for float32 tensors).
@@ -18,30 +18,6 @@ pub fn axis_taps<T: Real>(input: usize, output: usize) -> Vec<(usize, usize, T)>
             (i0, (i0 + 1).min(input - 1), src - T::of(i0 as f64))
         })
         .collect()
-}
-
-/// The output spatial size as (D, H, W), from `size` of the input's spatial rank.
-fn out_dims(
-    op: &'static str,
-    x: &[usize],
-    size: &[usize],
-) -> Result<(usize, usize, [usize; 3], [usize; 3])> {
-    let (n, c, input) = spatial3(x)
-        .ok_or_else(|| Error::shape(op, format!("input must be 4D or 5D, got {x:?}")))?;
-    let out = match (x.len(), size) {
-        (4, &[h, w]) => [1, h, w],
-        (5, &[d, h, w]) => [d, h, w],
-        _ => {
-            return Err(Error::shape(
-                op,
-                format!("size {size:?} does not match input {x:?}"),
-            ))
-        }
-    };
-    if out.contains(&0) {
-        return Err(Error::shape(op, format!("empty output size {size:?}")));
-    }
-    Ok((n, c, input, out))
 }
 
 /// Every (output index, input index, weight) of the separable interpolation.
@@ -67,16 +43,13 @@ fn weights<T: Real>(input: [usize; 3], out: [usize; 3]) -> Vec<(usize, usize, T)
 }
 
 pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
-    let (n, c, input, out) = out_dims("resize", x.shape(), size)?;
-    let (si, so) = (
-        input.iter().product::<usize>(),
-        out.iter().product::<usize>(),
-    );
+    let (slabs, input, out) = shapes::resize(x.shape(), size)?;
+    let (si, so) = (input.iter().product::<usize>(), out.iter().product::<usize>());
     let mut shape = x.shape()[..2].to_vec();
     shape.extend_from_slice(size);
     let mut y = Tensor::zeros(&shape);
     let w = weights::<T>(input, out);
-    for nc in 0..n * c {
+    for nc in 0..slabs {
         for &(o, i, f) in &w {
             let v = &mut y.data_mut()[nc * so + o];
             *v = *v + f * x.data()[nc * si + i];
@@ -87,14 +60,11 @@ pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
 
 /// Gradient of [`resize`] for its input: each output gradient flows back along its taps.
 pub fn resize_backward<T: Real>(x_shape: &[usize], gy: &Tensor<T>) -> Result<Tensor<T>> {
-    let (n, c, input, out) = out_dims("resize_backward", x_shape, &gy.shape()[2..])?;
-    let (si, so) = (
-        input.iter().product::<usize>(),
-        out.iter().product::<usize>(),
-    );
+    let (slabs, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
+    let (si, so) = (input.iter().product::<usize>(), out.iter().product::<usize>());
     let mut gx = Tensor::zeros(x_shape);
     let w = weights::<T>(input, out);
-    for nc in 0..n * c {
+    for nc in 0..slabs {
         for &(o, i, f) in &w {
             let v = &mut gx.data_mut()[nc * si + i];
             *v = *v + f * gy.data()[nc * so + o];

@@ -19,8 +19,8 @@
 //! every path: it gives the input gradient `T·(w0 + [d=0]·w2 + [d=D−1]·w3)` instead of `T·Σw`, and
 //! zero gradients for w1..w4 instead of `Σ_d T·C`.
 
-use crate::layout::same_shape;
-use gastereo_core::{Error, Real, Result, Tensor, SGA_DIRECTIONS, SGA_WEIGHTS};
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{Real, Result, Tensor, SGA_DIRECTIONS, SGA_WEIGHTS};
 
 /// The winning direction (0..4) of every output element, kept for the backward.
 pub type SgaMask = Vec<u8>;
@@ -41,36 +41,17 @@ impl Dims {
 }
 
 fn dims(cost: &[usize], guidance: &[usize]) -> Result<Dims> {
-    let [n, c, d, h, w] = *cost else {
-        return Err(Error::shape(
-            "sga",
-            format!("cost must be N, C, D, H, W; got {cost:?}"),
-        ));
-    };
-    same_shape(
-        "sga",
-        "guidance (N, 20·C, H, W)",
-        guidance,
-        &[n, SGA_DIRECTIONS * SGA_WEIGHTS * c, h, w],
-    )?;
+    let [n, c, d, h, w] = gastereo_core::shapes::sga(cost, guidance)?;
     Ok(Dims { n, c, d, h, w })
 }
 
 /// The pixels (y·W + x) of every path of a direction, in traversal order.
 pub fn paths(dir: usize, h: usize, w: usize) -> Vec<Vec<usize>> {
     match dir {
-        0 => (0..w)
-            .map(|x| (0..h).map(|y| y * w + x).collect())
-            .collect(),
-        1 => (0..w)
-            .map(|x| (0..h).rev().map(|y| y * w + x).collect())
-            .collect(),
-        2 => (0..h)
-            .map(|y| (0..w).map(|x| y * w + x).collect())
-            .collect(),
-        3 => (0..h)
-            .map(|y| (0..w).rev().map(|x| y * w + x).collect())
-            .collect(),
+        0 => (0..w).map(|x| (0..h).map(|y| y * w + x).collect()).collect(),
+        1 => (0..w).map(|x| (0..h).rev().map(|y| y * w + x).collect()).collect(),
+        2 => (0..h).map(|y| (0..w).map(|x| y * w + x).collect()).collect(),
+        3 => (0..h).map(|y| (0..w).rev().map(|x| y * w + x).collect()).collect(),
         _ => unreachable!("SGA has four directions"),
     }
 }
@@ -94,18 +75,10 @@ struct Slab<'a, T> {
 }
 
 impl<'a, T: Real> Slab<'a, T> {
-    fn new(
-        cost: &'a Tensor<T>,
-        guidance: &'a Tensor<T>,
-        dims: Dims,
-        nc: usize,
-        dir: usize,
-    ) -> Self {
+    fn new(cost: &'a Tensor<T>, guidance: &'a Tensor<T>, dims: Dims, nc: usize, dir: usize) -> Self {
         let (n, c) = (nc / dims.c, nc % dims.c);
         let hw = dims.hw();
-        let chan = |k: usize| {
-            n * SGA_DIRECTIONS * SGA_WEIGHTS * dims.c + (dir * dims.c + c) * SGA_WEIGHTS + k
-        };
+        let chan = |k: usize| n * SGA_DIRECTIONS * SGA_WEIGHTS * dims.c + (dir * dims.c + c) * SGA_WEIGHTS + k;
         Slab {
             cost: &cost.data()[nc * dims.d * hw..][..dims.d * hw],
             weights: std::array::from_fn(|k| &guidance.data()[chan(k) * hw..][..hw]),
@@ -192,13 +165,7 @@ pub fn sga_backward<T: Real>(
             let s = Slab::new(cost, guidance, dims, nc, dir);
             let (a, kstar) = s.aggregate(&paths);
             let g: Vec<T> = (0..dd * hw)
-                .map(|i| {
-                    if mask[nc * dd * hw + i] as usize == dir {
-                        gy.data()[nc * dd * hw + i]
-                    } else {
-                        T::zero()
-                    }
-                })
+                .map(|i| if mask[nc * dd * hw + i] as usize == dir { gy.data()[nc * dd * hw + i] } else { T::zero() })
                 .collect();
             let mut tot = vec![T::zero(); dd * hw];
             let mut gw = vec![[T::zero(); SGA_WEIGHTS]; hw];
@@ -263,14 +230,9 @@ pub fn sga_backward<T: Real>(
                 }
             }
             let (n, c) = (nc / dims.c, nc % dims.c);
-            for (k, chan) in (0..SGA_WEIGHTS).map(|k| {
-                (
-                    k,
-                    n * SGA_DIRECTIONS * SGA_WEIGHTS * dims.c
-                        + (dir * dims.c + c) * SGA_WEIGHTS
-                        + k,
-                )
-            }) {
+            for (k, chan) in (0..SGA_WEIGHTS)
+                .map(|k| (k, n * SGA_DIRECTIONS * SGA_WEIGHTS * dims.c + (dir * dims.c + c) * SGA_WEIGHTS + k))
+            {
                 for (p, w) in gw.iter().enumerate() {
                     gguid.data_mut()[chan * hw + p] = w[k];
                 }

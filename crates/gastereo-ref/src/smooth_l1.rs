@@ -2,7 +2,7 @@
 //! as in the official training: the mean over valid pixels of `0.5·e²` (|e| < 1) or `|e| − 0.5`.
 //! With no valid pixel the loss is 0 (PyTorch would give NaN).
 
-use crate::layout::same_shape;
+use gastereo_core::shapes::same_shape;
 use gastereo_core::{Real, Result, Tensor};
 
 fn valid<T: Real>(target: T, max_disp: f64) -> bool {
@@ -10,20 +10,11 @@ fn valid<T: Real>(target: T, max_disp: f64) -> bool {
 }
 
 fn count_valid<T: Real>(target: &Tensor<T>, max_disp: f64) -> usize {
-    target
-        .data()
-        .iter()
-        .filter(|&&t| valid(t, max_disp))
-        .count()
+    target.data().iter().filter(|&&t| valid(t, max_disp)).count()
 }
 
 pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -> Result<T> {
-    same_shape(
-        "smooth_l1",
-        "prediction and target",
-        pred.shape(),
-        target.shape(),
-    )?;
+    same_shape("smooth_l1", "prediction and target", pred.shape(), target.shape())?;
     let count = count_valid(target, max_disp);
     let sum: T = pred
         .data()
@@ -39,38 +30,18 @@ pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -
             }
         })
         .sum();
-    Ok(if count == 0 {
-        T::zero()
-    } else {
-        sum / T::of(count as f64)
-    })
+    Ok(if count == 0 { T::zero() } else { sum / T::of(count as f64) })
 }
 
 /// Gradient for the prediction, scaled by the loss gradient `g`: `g · clamp(e, −1, 1) / count`.
-pub fn smooth_l1_backward<T: Real>(
-    pred: &Tensor<T>,
-    target: &Tensor<T>,
-    max_disp: f64,
-    g: T,
-) -> Result<Tensor<T>> {
-    same_shape(
-        "smooth_l1_backward",
-        "prediction and target",
-        pred.shape(),
-        target.shape(),
-    )?;
+pub fn smooth_l1_backward<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64, g: T) -> Result<Tensor<T>> {
+    same_shape("smooth_l1_backward", "prediction and target", pred.shape(), target.shape())?;
     let count = T::of(count_valid(target, max_disp).max(1) as f64);
     let data = pred
         .data()
         .iter()
         .zip(target.data())
-        .map(|(&p, &t)| {
-            if valid(t, max_disp) {
-                g * (p - t).max(-T::one()).min(T::one()) / count
-            } else {
-                T::zero()
-            }
-        })
+        .map(|(&p, &t)| if valid(t, max_disp) { g * (p - t).max(-T::one()).min(T::one()) / count } else { T::zero() })
         .collect();
     Ok(Tensor::from_vec(pred.shape(), data))
 }

@@ -1,6 +1,6 @@
 //! `nn.Softmin(dim=1)`: `p = softmax(−x)` over the disparity axis of (N, D, H, W).
 
-use crate::layout::{around_axis, same_shape};
+use gastereo_core::shapes::{around_axis, same_shape};
 use gastereo_core::{Real, Result, Tensor};
 
 pub fn softmin<T: Real>(x: &Tensor<T>) -> Result<Tensor<T>> {
@@ -9,9 +9,7 @@ pub fn softmin<T: Real>(x: &Tensor<T>) -> Result<Tensor<T>> {
     for o in 0..outer {
         for i in 0..inner {
             let idx = |a: usize| (o * len + a) * inner + i;
-            let lowest = (0..len)
-                .map(|a| x.data()[idx(a)])
-                .fold(T::infinity(), T::min);
+            let lowest = (0..len).map(|a| x.data()[idx(a)]).fold(T::infinity(), T::min);
             let total: T = (0..len).map(|a| (lowest - x.data()[idx(a)]).exp()).sum();
             for a in 0..len {
                 p.data_mut()[idx(a)] = (lowest - x.data()[idx(a)]).exp() / total;

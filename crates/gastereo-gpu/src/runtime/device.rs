@@ -38,10 +38,7 @@ fn instance() -> wgpu::Instance {
 
 /// Every adapter wgpu finds, as (name, device type, backend).
 pub fn adapters() -> Vec<wgpu::AdapterInfo> {
-    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY))
-        .iter()
-        .map(|a| a.get_info())
-        .collect()
+    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY)).iter().map(|a| a.get_info()).collect()
 }
 
 fn preference(t: wgpu::DeviceType) -> u8 {
@@ -56,10 +53,7 @@ fn preference(t: wgpu::DeviceType) -> u8 {
 
 impl Gpu {
     pub fn new(options: &GpuOptions) -> Result<Gpu> {
-        let wanted = options
-            .adapter
-            .clone()
-            .or_else(|| std::env::var("GASTEREO_ADAPTER").ok());
+        let wanted = options.adapter.clone().or_else(|| std::env::var("GASTEREO_ADAPTER").ok());
         let mut found = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
         let names: Vec<String> = found.iter().map(|a| a.get_info().name).collect();
         if let Some(w) = &wanted {
@@ -69,16 +63,14 @@ impl Gpu {
         let adapter = found.into_iter().next().ok_or_else(|| {
             Error::Gpu(match &wanted {
                 Some(w) => format!("no adapter matches {w:?}; found {names:?}"),
-                None => "no GPU adapter found (on Linux without a GPU, install mesa-vulkan-drivers for lavapipe)".into(),
+                None => {
+                    "no GPU adapter found (on Linux without a GPU, install mesa-vulkan-drivers for lavapipe)".into()
+                }
             })
         })?;
         let supported = adapter.features();
         let timestamps = supported.contains(wgpu::Features::TIMESTAMP_QUERY);
-        let features = if timestamps {
-            wgpu::Features::TIMESTAMP_QUERY
-        } else {
-            wgpu::Features::empty()
-        };
+        let features = if timestamps { wgpu::Features::TIMESTAMP_QUERY } else { wgpu::Features::empty() };
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gastereo"),
@@ -87,11 +79,8 @@ impl Gpu {
             ..Default::default()
         }))
         .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", adapter.get_info().name)))?;
-        let device_max =
-            (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
-        let max_binding = options
-            .max_binding_bytes
-            .map_or(device_max, |m| m.min(device_max));
+        let device_max = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let max_binding = options.max_binding_bytes.map_or(device_max, |m| m.min(device_max));
         Ok(Gpu {
             device,
             queue,

@@ -45,8 +45,7 @@ impl Gpu {
     /// [`Gpu::flush`] (which [`Gpu::download`] calls).
     pub(crate) fn with_encoder<R>(&self, f: impl FnOnce(&mut wgpu::CommandEncoder) -> R) -> R {
         let mut slot = self.encoder.lock().unwrap();
-        let encoder =
-            slot.get_or_insert_with(|| self.device.create_command_encoder(&Default::default()));
+        let encoder = slot.get_or_insert_with(|| self.device.create_command_encoder(&Default::default()));
         f(encoder)
     }
 
@@ -59,13 +58,7 @@ impl Gpu {
 
     /// Records one dispatch of `kernel` with its parameters (binding 0, a uniform of u32 words;
     /// floats go in as bits) and its storage windows (bindings 1…, in the shader's order).
-    pub fn dispatch(
-        &self,
-        kernel: Kernel,
-        params: &[u32],
-        windows: &[Window<'_>],
-        groups: [u32; 3],
-    ) {
+    pub fn dispatch(&self, kernel: Kernel, params: &[u32], windows: &[Window<'_>], groups: [u32; 3]) {
         let pipeline = self.pipelines.get(&self.device, kernel);
         // Kernels may declare more words than an entry point fills (unused bases): pad with zeros.
         let mut words = params.to_vec();
@@ -82,10 +75,7 @@ impl Gpu {
             .expect("mapped at creation")
             .copy_from_slice(bytemuck::cast_slice(&words));
         uniform.unmap();
-        let mut entries = vec![wgpu::BindGroupEntry {
-            binding: 0,
-            resource: uniform.as_entire_binding(),
-        }];
+        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
         for (i, w) in windows.iter().enumerate() {
             entries.push(wgpu::BindGroupEntry {
                 binding: i as u32 + 1,
@@ -104,10 +94,8 @@ impl Gpu {
         self.with_encoder(|encoder| {
             let mut timing = self.timing.lock().unwrap();
             let timestamp_writes = timing.as_mut().and_then(|t| t.next_pass());
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some(kernel.entry),
-                timestamp_writes,
-            });
+            let mut pass = encoder
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes });
             pass.set_pipeline(&pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
@@ -121,12 +109,7 @@ macro_rules! shader {
     ($name:literal) => {
         static SHADER: $crate::runtime::Shader = $crate::runtime::Shader {
             name: $name,
-            source: include_str!(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../shaders/",
-                $name,
-                ".wgsl"
-            )),
+            source: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/", $name, ".wgsl")),
         };
     };
 }

@@ -28,21 +28,14 @@ impl PipelineCache {
                 }))
             })
             .clone();
-        let pipeline = Arc::new(
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(kernel.entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(kernel.entry),
-                compilation_options: Default::default(),
-                cache: None,
-            }),
-        );
-        self.pipelines
-            .lock()
-            .unwrap()
-            .entry(key)
-            .or_insert(pipeline)
-            .clone()
+        let pipeline = Arc::new(device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(kernel.entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(kernel.entry),
+            compilation_options: Default::default(),
+            cache: None,
+        }));
+        self.pipelines.lock().unwrap().entry(key).or_insert(pipeline).clone()
     }
 }

@@ -27,9 +27,7 @@ impl BufferPool {
         device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("tensor"),
             size: class,
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         })
     }
@@ -53,10 +51,7 @@ mod tests {
         for bytes in [1u64, 255, 256, 257, 1000, 4096, 4097, 123_456_789, 1 << 31] {
             let c = size_class(bytes);
             assert!(c >= bytes && c >= 256);
-            assert!(
-                c <= (bytes.max(256) as f64 * 1.125) as u64 + 1,
-                "{bytes} -> {c}"
-            );
+            assert!(c <= (bytes.max(256) as f64 * 1.125) as u64 + 1, "{bytes} -> {c}");
         }
     }
 }

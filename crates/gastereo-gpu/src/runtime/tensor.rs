@@ -39,12 +39,7 @@ impl GpuTensor {
 
     /// The same buffer under another shape with as many elements.
     pub fn reshape(mut self, shape: &[usize]) -> GpuTensor {
-        assert_eq!(
-            shape.iter().product::<usize>(),
-            self.numel(),
-            "reshape {:?} to {shape:?}",
-            self.shape
-        );
+        assert_eq!(shape.iter().product::<usize>(), self.numel(), "reshape {:?} to {shape:?}", self.shape);
         self.shape = shape.to_vec();
         self
     }
@@ -57,11 +52,7 @@ impl GpuTensor {
     /// A binding over elements `start .. start + len`. Binding offsets must be aligned, so the window
     /// may begin a little earlier: the kernel adds the returned element offset to its indices.
     pub fn window(&self, gpu: &Gpu, start: usize, len: usize) -> Result<(Window<'_>, u32)> {
-        assert!(
-            start + len <= self.numel() && len > 0,
-            "window {start}+{len} of {:?}",
-            self.shape
-        );
+        assert!(start + len <= self.numel() && len > 0, "window {start}+{len} of {:?}", self.shape);
         let begin = (start as u64 * 4) / gpu.offset_alignment * gpu.offset_alignment;
         let size = (start + len) as u64 * 4 - begin;
         if size > gpu.max_binding_bytes() {
@@ -71,14 +62,7 @@ impl GpuTensor {
                 gpu.max_binding_bytes()
             )));
         }
-        Ok((
-            Window {
-                buffer: self.buffer(),
-                offset: begin,
-                size,
-            },
-            (start - begin as usize / 4) as u32,
-        ))
+        Ok((Window { buffer: self.buffer(), offset: begin, size }, (start - begin as usize / 4) as u32))
     }
 }
 
@@ -86,11 +70,7 @@ impl Gpu {
     fn alloc(&self, shape: &[usize]) -> GpuTensor {
         let bytes = (shape.iter().product::<usize>().max(1) * 4) as u64;
         let buffer = self.pool.lock().unwrap().take(&self.device, bytes);
-        GpuTensor {
-            buffer: Some(buffer),
-            shape: shape.to_vec(),
-            pool: self.pool.clone(),
-        }
+        GpuTensor { buffer: Some(buffer), shape: shape.to_vec(), pool: self.pool.clone() }
     }
 
     /// A tensor whose contents the next kernel overwrites entirely.
@@ -115,15 +95,9 @@ impl Gpu {
                 usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: true,
             });
-            staging
-                .slice(..)
-                .get_mapped_range_mut()
-                .expect("mapped at creation")
-                .copy_from_slice(bytes);
+            staging.slice(..).get_mapped_range_mut().expect("mapped at creation").copy_from_slice(bytes);
             staging.unmap();
-            self.with_encoder(|e| {
-                e.copy_buffer_to_buffer(&staging, 0, t.buffer(), 0, bytes.len() as u64)
-            });
+            self.with_encoder(|e| e.copy_buffer_to_buffer(&staging, 0, t.buffer(), 0, bytes.len() as u64));
         }
         t
     }
@@ -135,10 +109,7 @@ impl Gpu {
             return Ok(Tensor::zeros(t.shape()));
         }
         let raw = self.read_back(t.buffer(), bytes)?;
-        Ok(Tensor::from_vec(
-            t.shape(),
-            bytemuck::pod_collect_to_vec(&raw),
-        ))
+        Ok(Tensor::from_vec(t.shape(), bytemuck::pod_collect_to_vec(&raw)))
     }
 
     /// Copies the first `bytes` of `src` to the host after everything recorded so far.
@@ -155,34 +126,19 @@ impl Gpu {
         readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
         rx.recv()
             .map_err(|_| Error::Gpu("readback callback dropped".into()))?
             .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-        let view = readback
-            .slice(..)
-            .get_mapped_range()
-            .map_err(|e| Error::Gpu(format!("map: {e}")))?;
+        let view = readback.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("map: {e}")))?;
         Ok(view.to_vec())
     }
 }
 
 impl Gpu {
     /// Records a copy of `len` elements, in order with the kernels.
-    pub fn copy(
-        &self,
-        src: &GpuTensor,
-        src_start: usize,
-        dst: &GpuTensor,
-        dst_start: usize,
-        len: usize,
-    ) {
-        assert!(
-            src_start + len <= src.numel() && dst_start + len <= dst.numel(),
-            "copy out of range"
-        );
+    pub fn copy(&self, src: &GpuTensor, src_start: usize, dst: &GpuTensor, dst_start: usize, len: usize) {
+        assert!(src_start + len <= src.numel() && dst_start + len <= dst.numel(), "copy out of range");
         if len > 0 {
             self.with_encoder(|e| {
                 e.copy_buffer_to_buffer(
@@ -210,12 +166,7 @@ pub struct Blocks {
 impl Blocks {
     /// The blocks packed one after another.
     pub fn packed(count: usize, len: usize) -> Blocks {
-        Blocks {
-            start: 0,
-            stride: len,
-            count,
-            len,
-        }
+        Blocks { start: 0, stride: len, count, len }
     }
 }
 
@@ -223,18 +174,9 @@ impl Gpu {
     /// Copies block j of `from` in `src` to block j of `to` in `dst` (one copy command each). This is
     /// how ops that need a strip of every plane of a tensor too big for one binding gather it.
     pub fn copy_blocks(&self, src: &GpuTensor, from: Blocks, dst: &GpuTensor, to: Blocks) {
-        assert!(
-            from.count == to.count && from.len == to.len,
-            "copy_blocks {from:?} to {to:?}"
-        );
+        assert!(from.count == to.count && from.len == to.len, "copy_blocks {from:?} to {to:?}");
         for j in 0..from.count {
-            self.copy(
-                src,
-                from.start + j * from.stride,
-                dst,
-                to.start + j * to.stride,
-                from.len,
-            );
+            self.copy(src, from.start + j * from.stride, dst, to.start + j * to.stride, from.len);
         }
     }
 }
@@ -243,9 +185,7 @@ impl Gpu {
     /// Submits the recorded work and waits for the device to finish it.
     pub fn finish(&self) -> Result<()> {
         self.flush();
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
         Ok(())
     }
 }

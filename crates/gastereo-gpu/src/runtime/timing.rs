@@ -45,12 +45,7 @@ impl Gpu {
             usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        *self.timing.lock().unwrap() = Some(Timing {
-            queries,
-            resolve,
-            capacity,
-            used: 0,
-        });
+        *self.timing.lock().unwrap() = Some(Timing { queries, resolve, capacity, used: 0 });
         true
     }
 
