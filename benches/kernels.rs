@@ -63,8 +63,8 @@ fn main() {
     let mut rng = SeededRng::new(1);
 
     let [n, c, d, h, w] = s.conv;
-    let x = gpu.upload(&rng.uniform(&s.conv, -1.0, 1.0));
-    let wt = gpu.upload(&rng.uniform(&[s.conv_out, c, 3, 3, 3], -0.1, 0.1));
+    let x = gpu.upload(&rng.uniform(&s.conv, -1.0, 1.0)).unwrap();
+    let wt = gpu.upload(&rng.uniform(&[s.conv_out, c, 3, 3, 3], -0.1, 0.1)).unwrap();
     let p = ConvParams::conv3d(1, 1);
     let (secs, clock) = time(&gpu, s.samples, || drop(conv::conv(&gpu, &x, &wt, p).unwrap()));
     let flops = 2.0 * (n * s.conv_out * c * 27 * d * h * w) as f64;
@@ -78,8 +78,8 @@ fn main() {
     );
 
     let [n, c, d, h, w] = s.sga;
-    let cost = gpu.upload(&rng.uniform(&s.sga, -1.0, 1.0));
-    let guidance = gpu.upload(&rng.uniform(&[n, 20 * c, h, w], -0.2, 0.2));
+    let cost = gpu.upload(&rng.uniform(&s.sga, -1.0, 1.0)).unwrap();
+    let guidance = gpu.upload(&rng.uniform(&[n, 20 * c, h, w], -0.2, 0.2)).unwrap();
     let (secs, clock) = time(&gpu, s.samples, || drop(sga::sga(&gpu, &cost, &guidance).unwrap()));
     // Per direction: the cost read, the running max read and written, the mask written, 5 weights.
     let bytes = 4.0 * 4.0 * (n * c * h * w) as f64 * (4.0 * d as f64 + 5.0);

@@ -89,7 +89,7 @@ mod gpu {
     }
 
     fn upload(gpu: &Gpu, st: &r::BatchNormState<f32>) -> [GpuTensor; 4] {
-        [&st.weight, &st.bias, &st.running_mean, &st.running_var].map(|t| gpu.upload(t))
+        [&st.weight, &st.bias, &st.running_mean, &st.running_var].map(|t| gpu.upload(t).unwrap())
     }
 
     fn tensors(t: &[GpuTensor; 4]) -> g::BatchNormTensors<'_> {
@@ -118,7 +118,7 @@ mod gpu {
             for gpu in gpus() {
                 let held = upload(gpu, &st);
                 let bn = tensors(&held);
-                let (xd, gyd) = (gpu.upload(&x), gpu.upload(&gy));
+                let (xd, gyd) = (gpu.upload(&x).unwrap(), gpu.upload(&gy).unwrap());
                 let name = |what: &str| format!("batch_norm {what} {shape:?}");
                 let y = g::batch_norm_inference(gpu, &xd, &bn, p).unwrap();
                 assert_close(&name("inference"), gpu, &down(gpu, &y), &y_inf, 1e-5, 1e-5);

@@ -217,7 +217,7 @@ impl ConvFamily {
         let gy = uniform32(seed + 2, y.shape(), -1.0, 1.0);
         let (gx, gw) = (self.bwd32)(&xh, &wh, &gy, p).unwrap();
         for gpu in gpus() {
-            let (xd, wd, gyd) = (gpu.upload(&xh), gpu.upload(&wh), gpu.upload(&gy));
+            let (xd, wd, gyd) = (gpu.upload(&xh).unwrap(), gpu.upload(&wh).unwrap(), gpu.upload(&gy).unwrap());
             let yd = (self.gpu_fwd)(gpu, &xd, &wd, p).unwrap();
             assert_close(&format!("{name} forward"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-4, 1e-4);
             let (gxd, gwd) = (self.gpu_bwd)(gpu, &xd, &wd, &gyd, p).unwrap();

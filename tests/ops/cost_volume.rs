@@ -41,7 +41,7 @@ mod gpu {
             let gy = uniform32(102, cv.shape(), -1.0, 1.0);
             let (gl, gr) = r::cost_volume_backward(&shape, &gy).unwrap();
             for gpu in gpus() {
-                let cd = g::cost_volume(gpu, &gpu.upload(&l), &gpu.upload(&rt), planes).unwrap();
+                let cd = g::cost_volume(gpu, &gpu.upload(&l).unwrap(), &gpu.upload(&rt).unwrap(), planes).unwrap();
                 assert_close(
                     &format!("cost_volume {shape:?} D={planes}"),
                     gpu,
@@ -50,7 +50,7 @@ mod gpu {
                     0.0,
                     0.0,
                 );
-                let (gld, grd) = g::cost_volume_backward(gpu, &shape, &gpu.upload(&gy)).unwrap();
+                let (gld, grd) = g::cost_volume_backward(gpu, &shape, &gpu.upload(&gy).unwrap()).unwrap();
                 assert_close(
                     &format!("cost_volume left grad {shape:?}"),
                     gpu,

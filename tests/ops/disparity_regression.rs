@@ -27,7 +27,7 @@ mod gpu {
             let (disp, gp) =
                 (r::disparity_regression(&p).unwrap(), r::disparity_regression_backward(&shape, &gy).unwrap());
             for gpu in gpus() {
-                let dd = g::disparity_regression(gpu, &gpu.upload(&p)).unwrap();
+                let dd = g::disparity_regression(gpu, &gpu.upload(&p).unwrap()).unwrap();
                 assert_close(
                     &format!("disparity_regression {shape:?}"),
                     gpu,
@@ -36,7 +36,7 @@ mod gpu {
                     1e-5,
                     1e-5,
                 );
-                let gpd = g::disparity_regression_backward(gpu, &shape, &gpu.upload(&gy)).unwrap();
+                let gpd = g::disparity_regression_backward(gpu, &shape, &gpu.upload(&gy).unwrap()).unwrap();
                 assert_close(
                     &format!("disparity_regression_backward {shape:?}"),
                     gpu,

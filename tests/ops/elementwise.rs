@@ -37,7 +37,7 @@ mod gpu {
         let shape = [3, 5, 7, 29];
         let (x, y) = (uniform32(30, &shape, -1.0, 1.0), uniform32(31, &shape, -1.0, 1.0));
         for gpu in gpus() {
-            let (xg, yg) = (gpu.upload(&x), gpu.upload(&y));
+            let (xg, yg) = (gpu.upload(&x).unwrap(), gpu.upload(&y).unwrap());
             let relu = gpu.download(&g::relu(gpu, &xg).unwrap()).unwrap();
             assert_close("relu", gpu, &relu, &r::relu(&x), 0.0, 0.0);
             let back = gpu.download(&g::relu_backward(gpu, &xg, &yg).unwrap()).unwrap();
@@ -51,7 +51,7 @@ mod gpu {
     fn elementwise_gpu_concat_matches_ref() {
         let (a, b) = (uniform32(32, &[2, 3, 4, 5, 6], -1.0, 1.0), uniform32(33, &[2, 1, 4, 5, 6], -1.0, 1.0));
         for gpu in gpus() {
-            let y = g::concat(gpu, &[&gpu.upload(&a), &gpu.upload(&b)]).unwrap();
+            let y = g::concat(gpu, &[&gpu.upload(&a).unwrap(), &gpu.upload(&b).unwrap()]).unwrap();
             let want = r::concat(&[&a, &b]).unwrap();
             assert_close("concat", gpu, &gpu.download(&y).unwrap(), &want, 0.0, 0.0);
             let parts = g::concat_backward(gpu, &y, &[3, 1]).unwrap();

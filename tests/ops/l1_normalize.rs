@@ -40,7 +40,7 @@ mod gpu {
             let gy = uniform32(71, &shape, -1.0, 1.0);
             let (y, gx) = (r::l1_normalize(&x, axis).unwrap(), r::l1_normalize_backward(&x, &gy, axis).unwrap());
             for gpu in gpus() {
-                let (xd, gyd) = (gpu.upload(&x), gpu.upload(&gy));
+                let (xd, gyd) = (gpu.upload(&x).unwrap(), gpu.upload(&gy).unwrap());
                 let yd = gpu.download(&g::l1_normalize(gpu, &xd, axis).unwrap()).unwrap();
                 assert_close(&format!("l1_normalize {shape:?} axis {axis}"), gpu, &yd, &y, 1e-6, 1e-5);
                 let gxd = gpu.download(&g::l1_normalize_backward(gpu, &xd, &gyd, axis).unwrap()).unwrap();

@@ -47,7 +47,7 @@ mod gpu {
             let y = r::lga2(&x, &f).unwrap();
             let (gx, gf) = r::lga2_backward(&x, &f, &gy).unwrap();
             for gpu in gpus_binding(8 << 10) {
-                let (xd, fd, gyd) = (gpu.upload(&x), gpu.upload(&f), gpu.upload(&gy));
+                let (xd, fd, gyd) = (gpu.upload(&x).unwrap(), gpu.upload(&f).unwrap(), gpu.upload(&gy).unwrap());
                 let yd = g::lga2(gpu, &xd, &fd).unwrap();
                 assert_close(&format!("lga2 {shape:?}"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-5, 1e-5);
                 let (gxd, gfd) = g::lga2_backward(gpu, &xd, &fd, &gyd).unwrap();

@@ -4,6 +4,7 @@
 mod common;
 
 mod batch_norm;
+mod binding_limit;
 mod conv;
 mod conv_transpose;
 mod cost_volume;

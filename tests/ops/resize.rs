@@ -56,9 +56,9 @@ mod gpu {
         let gy = uniform32(seed + 1, y.shape(), -1.0, 1.0);
         let gx = r::resize_backward(shape, &gy).unwrap();
         for gpu in gpus() {
-            let yd = g::resize(gpu, &gpu.upload(&x), size).unwrap();
+            let yd = g::resize(gpu, &gpu.upload(&x).unwrap(), size).unwrap();
             assert_close(&format!("resize {shape:?} -> {size:?}"), gpu, &gpu.download(&yd).unwrap(), &y, 1e-5, 1e-5);
-            let gxd = g::resize_backward(gpu, shape, &gpu.upload(&gy)).unwrap();
+            let gxd = g::resize_backward(gpu, shape, &gpu.upload(&gy).unwrap()).unwrap();
             assert_close(
                 &format!("resize_backward {shape:?} -> {size:?}"),
                 gpu,

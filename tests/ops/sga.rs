@@ -88,7 +88,7 @@ mod gpu {
         let mask_f = gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
         let name = format!("sga {shape:?}");
         for gpu in gpus() {
-            let (cd, gd, gyd) = (gpu.upload(&cost), gpu.upload(&guid), gpu.upload(&gy));
+            let (cd, gd, gyd) = (gpu.upload(&cost).unwrap(), gpu.upload(&guid).unwrap(), gpu.upload(&gy).unwrap());
             let (od, md) = g::sga(gpu, &cd, &gd).unwrap();
             assert_close(&format!("{name} forward"), gpu, &gpu.download(&od).unwrap(), &out, 1e-5, 1e-5);
             assert_close(&format!("{name} mask"), gpu, &gpu.download(&md).unwrap(), &mask_f, 0.0, 0.0);

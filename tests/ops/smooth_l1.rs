@@ -41,7 +41,7 @@ mod gpu {
             let count = target.data().iter().filter(|&&t| t < 9.0).count() as f32;
             let grad = r::smooth_l1_backward(&pred, &target, 9.0, 0.6).unwrap();
             for gpu in gpus() {
-                let (pd, td) = (gpu.upload(&pred), gpu.upload(&target));
+                let (pd, td) = (gpu.upload(&pred).unwrap(), gpu.upload(&target).unwrap());
                 let total = g::smooth_l1(gpu, &pd, &td, 9.0).unwrap();
                 let want = Tensor::from_vec(&[2], vec![loss, count]);
                 assert_close(&format!("smooth_l1 {shape:?}"), gpu, &gpu.download(&total).unwrap(), &want, 0.0, 1e-5);

@@ -27,9 +27,9 @@ mod gpu {
             let p = r::softmin(&x).unwrap();
             let gx = r::softmin_backward(&p, &gy).unwrap();
             for gpu in gpus() {
-                let pd = g::softmin(gpu, &gpu.upload(&x)).unwrap();
+                let pd = g::softmin(gpu, &gpu.upload(&x).unwrap()).unwrap();
                 assert_close(&format!("softmin {shape:?}"), gpu, &gpu.download(&pd).unwrap(), &p, 1e-6, 1e-5);
-                let gxd = g::softmin_backward(gpu, &gpu.upload(&p), &gpu.upload(&gy)).unwrap();
+                let gxd = g::softmin_backward(gpu, &gpu.upload(&p).unwrap(), &gpu.upload(&gy).unwrap()).unwrap();
                 assert_close(
                     &format!("softmin_backward {shape:?}"),
                     gpu,

@@ -43,23 +43,23 @@ pub fn blocks(p: &Piece, len: usize, inner: usize) -> Blocks {
 
 /// A view of tensor `t` (laid out (outer, `len`, inner)) for piece `p`: its window, or a packed
 /// copy of the strip. Returns the tensor to bind and the element range within it.
-pub fn input<'a>(gpu: &Gpu, t: &'a GpuTensor, p: &Piece, len: usize, inner: usize) -> Bound<'a> {
-    if p.in_place {
+pub fn input<'a>(gpu: &Gpu, t: &'a GpuTensor, p: &Piece, len: usize, inner: usize) -> Result<Bound<'a>> {
+    Ok(if p.in_place {
         Bound::InPlace(t, p.o0 * len * inner, p.o_len * len * inner)
     } else {
-        let strip = gpu.empty(&[len, p.i_len]);
+        let strip = gpu.empty(&[len, p.i_len])?;
         gpu.copy_blocks(t, blocks(p, len, inner), &strip, Blocks::packed(len, p.i_len));
         Bound::Packed(strip)
-    }
+    })
 }
 
 /// An output for piece `p`: a window of `t`, or a packed scratch tensor to [`Bound::finish`] into `t`.
-pub fn output<'a>(gpu: &Gpu, t: &'a GpuTensor, p: &Piece, len: usize, inner: usize) -> Bound<'a> {
-    if p.in_place {
+pub fn output<'a>(gpu: &Gpu, t: &'a GpuTensor, p: &Piece, len: usize, inner: usize) -> Result<Bound<'a>> {
+    Ok(if p.in_place {
         Bound::InPlace(t, p.o0 * len * inner, p.o_len * len * inner)
     } else {
-        Bound::Packed(gpu.empty(&[len, p.i_len]))
-    }
+        Bound::Packed(gpu.empty(&[len, p.i_len])?)
+    })
 }
 
 pub enum Bound<'a> {
@@ -103,7 +103,7 @@ pub fn run(gpu: &Gpu, kernel: Kernel, (outer, len, inner): (usize, usize, usize)
                     input(gpu, a.tensor, &p, a.len, inner)
                 }
             })
-            .collect();
+            .collect::<Result<_>>()?;
         {
             let mut params = vec![p.o_len as u32, len as u32, p.i_len as u32];
             let mut windows = Vec::new();
@@ -128,7 +128,7 @@ const WG: usize = 64;
 /// `y = f(x)` along `axis`, one kernel over (x → y).
 pub fn unary(gpu: &Gpu, kernel: Kernel, op: &'static str, x: &GpuTensor, axis: usize) -> Result<GpuTensor> {
     let dims = around_axis(op, x.shape(), axis)?;
-    let y = gpu.empty(x.shape());
+    let y = gpu.empty(x.shape())?;
     let args = [Arg { tensor: x, len: dims.1, output: false }, Arg { tensor: &y, len: dims.1, output: true }];
     run(gpu, kernel, dims, &args)?;
     Ok(y)
@@ -145,7 +145,7 @@ pub fn unary_backward(
 ) -> Result<GpuTensor> {
     let dims = around_axis(op, t.shape(), axis)?;
     same_shape(op, "output gradient", gy.shape(), t.shape())?;
-    let gx = gpu.empty(t.shape());
+    let gx = gpu.empty(t.shape())?;
     let args = [
         Arg { tensor: t, len: dims.1, output: false },
         Arg { tensor: gy, len: dims.1, output: false },

@@ -119,7 +119,7 @@ fn statistics(
     train: bool,
     p: BatchNormParams,
 ) -> Result<GpuTensor> {
-    let st = gpu.zeros(&[SLOTS, l.c]);
+    let st = gpu.zeros(&[SLOTS, l.c])?;
     if train {
         sums(gpu, l, x, x, &st, (ZERO, ZERO))?;
         finish(gpu, l, bn, &st, Finish::Mean, p)?;
@@ -134,7 +134,7 @@ fn statistics(
 /// An elementwise pass of `entry` over one or two inputs, the state and one output; the shader's
 /// bases are (input 0, input 1, output).
 fn elementwise(gpu: &Gpu, l: &Layout, entry: &'static str, inputs: &[&GpuTensor], st: &GpuTensor) -> Result<GpuTensor> {
-    let out = gpu.empty(inputs[0].shape());
+    let out = gpu.empty(inputs[0].shape())?;
     let ws = st.whole(gpu)?;
     for chunk in l.chunks() {
         let (start, len) = l.range(chunk);
@@ -154,10 +154,10 @@ fn elementwise(gpu: &Gpu, l: &Layout, entry: &'static str, inputs: &[&GpuTensor]
     Ok(out)
 }
 
-fn slot(gpu: &Gpu, st: &GpuTensor, s: usize, c: usize) -> GpuTensor {
-    let t = gpu.empty(&[c]);
+fn slot(gpu: &Gpu, st: &GpuTensor, s: usize, c: usize) -> Result<GpuTensor> {
+    let t = gpu.empty(&[c])?;
     gpu.copy(st, s * c, &t, 0, c);
-    t
+    Ok(t)
 }
 
 fn gradients(
@@ -176,7 +176,7 @@ fn gradients(
     sums(gpu, l, gy, x, &st, (ZERO, MEAN))?;
     finish(gpu, l, bn, &st, if train { Finish::GradTrain } else { Finish::GradInference }, p)?;
     let gx = elementwise(gpu, l, "bn_backward_apply", &[x, gy], &st)?;
-    Ok((gx, slot(gpu, &st, GRAD_GAMMA, l.c), slot(gpu, &st, GRAD_BETA, l.c)))
+    Ok((gx, slot(gpu, &st, GRAD_GAMMA, l.c)?, slot(gpu, &st, GRAD_BETA, l.c)?))
 }
 
 pub fn batch_norm_inference(gpu: &Gpu, x: &GpuTensor, bn: &BatchNormTensors, p: BatchNormParams) -> Result<GpuTensor> {
@@ -207,7 +207,7 @@ pub fn batch_norm_train(
     let l = Layout::of(gpu, x, bn)?;
     let st = statistics(gpu, &l, x, bn, true, p)?;
     let y = elementwise(gpu, &l, "bn_apply", &[x], &st)?;
-    Ok((y, slot(gpu, &st, NEW_MEAN, l.c), slot(gpu, &st, NEW_VAR, l.c)))
+    Ok((y, slot(gpu, &st, NEW_MEAN, l.c)?, slot(gpu, &st, NEW_VAR, l.c)?))
 }
 
 /// Gradients of [`batch_norm_train`] for the input, γ and β, through the batch statistics.

@@ -95,7 +95,7 @@ impl Taps {
 
 /// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernel).
 pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
-    let out = gpu.empty(&t.small_shape());
+    let out = gpu.empty(&t.small_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
     for n in 0..t.batch {
@@ -125,7 +125,7 @@ pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTenso
     if t.kernel[2] > 8 {
         return Err(Error::shape("conv_backward", format!("kernel width {} > 8", t.kernel[2])));
     }
-    let gw = gpu.empty(&t.weight_shape());
+    let gw = gpu.empty(&t.weight_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv weight gradient")?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
     for a in pieces(t.a, a_per) {

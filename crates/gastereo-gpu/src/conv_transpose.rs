@@ -13,7 +13,7 @@ const OB: usize = 4;
 
 /// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
 pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
-    let out = gpu.empty(&t.big_shape());
+    let out = gpu.empty(&t.big_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv_transpose")?;
     let (ss, bs, kv): (usize, usize, usize) = (t.small.iter().product(), t.big.iter().product(), t.kvol());
     for n in 0..t.batch {

@@ -33,7 +33,7 @@ fn for_each_chunk(
 pub fn cost_volume(gpu: &Gpu, left: &GpuTensor, right: &GpuTensor, planes: usize) -> Result<GpuTensor> {
     let d4 = shapes::cost_volume(left.shape(), right.shape())?;
     let [n, c, h, w] = d4;
-    let cost = gpu.empty(&[n, 2 * c, planes, h, w]);
+    let cost = gpu.empty(&[n, 2 * c, planes, h, w])?;
     for_each_chunk(gpu, d4, planes, |half, (_, len), feat, range| {
         let src = if half == 0 { left } else { right };
         let (wf, bf) = src.window(gpu, feat.0, feat.1)?;
@@ -63,7 +63,7 @@ pub fn cost_volume_backward(gpu: &Gpu, feature_shape: &[usize], gy: &GpuTensor) 
             format!("gradient {:?} for features {feature_shape:?}", gy.shape()),
         ));
     }
-    let (gl, gr) = (gpu.empty(feature_shape), gpu.empty(feature_shape));
+    let (gl, gr) = (gpu.empty(feature_shape)?, gpu.empty(feature_shape)?);
     for_each_chunk(gpu, d4, planes, |half, (_, len), feat, range| {
         let dst = if half == 0 { &gl } else { &gr };
         let (wc, bc) = gy.window(gpu, range.0, range.1)?;

@@ -9,7 +9,7 @@ shader!("disparity_regression");
 
 pub fn disparity_regression(gpu: &Gpu, p: &GpuTensor) -> Result<GpuTensor> {
     let [n, d, h, w] = shapes::disparity_regression(p.shape())?;
-    let disp = gpu.empty(&[n, h, w]);
+    let disp = gpu.empty(&[n, h, w])?;
     let args = [Arg { tensor: p, len: d, output: false }, Arg { tensor: &disp, len: 1, output: true }];
     run(gpu, Kernel { shader: &SHADER, entry: "disparity_regression" }, (n, d, h * w), &args)?;
     Ok(disp)
@@ -23,7 +23,7 @@ pub fn disparity_regression_backward(gpu: &Gpu, p_shape: &[usize], gy: &GpuTenso
             format!("gradient {:?} for {p_shape:?}", gy.shape()),
         ));
     }
-    let gp = gpu.empty(p_shape);
+    let gp = gpu.empty(p_shape)?;
     let args = [Arg { tensor: gy, len: 1, output: false }, Arg { tensor: &gp, len: d, output: true }];
     run(gpu, Kernel { shader: &SHADER, entry: "disparity_regression_backward" }, (n, d, h * w), &args)?;
     Ok(gp)

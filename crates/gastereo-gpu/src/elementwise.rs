@@ -32,21 +32,21 @@ fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor]) -> Result<()> {
 }
 
 pub fn relu(gpu: &Gpu, x: &GpuTensor) -> Result<GpuTensor> {
-    let y = gpu.empty(x.shape());
+    let y = gpu.empty(x.shape())?;
     flat(gpu, "relu", &[x, &y])?;
     Ok(y)
 }
 
 pub fn relu_backward(gpu: &Gpu, x: &GpuTensor, gy: &GpuTensor) -> Result<GpuTensor> {
     same_shape("relu_backward", x, gy)?;
-    let gx = gpu.empty(x.shape());
+    let gx = gpu.empty(x.shape())?;
     flat(gpu, "relu_backward", &[x, gy, &gx])?;
     Ok(gx)
 }
 
 pub fn add(gpu: &Gpu, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
     same_shape("add", a, b)?;
-    let y = gpu.empty(a.shape());
+    let y = gpu.empty(a.shape())?;
     flat(gpu, "add", &[a, b, &y])?;
     Ok(y)
 }
@@ -61,7 +61,7 @@ pub fn concat(gpu: &Gpu, parts: &[&GpuTensor]) -> Result<GpuTensor> {
     }
     let mut shape = first.shape().to_vec();
     shape[1] = parts.iter().map(|p| p.dim(1)).sum();
-    let y = gpu.empty(&shape);
+    let y = gpu.empty(&shape)?;
     let n = first.dim(0);
     let (row, mut offset) = (y.numel() / n, 0);
     for p in parts {
@@ -87,7 +87,7 @@ pub fn concat_backward(gpu: &Gpu, gy: &GpuTensor, channels: &[usize]) -> Result<
     for &c in channels {
         let mut shape = gy.shape().to_vec();
         shape[1] = c;
-        let part = gpu.empty(&shape);
+        let part = gpu.empty(&shape)?;
         for b in 0..n {
             gpu.copy(gy, b * row + offset, &part, b * c * inner, c * inner);
         }

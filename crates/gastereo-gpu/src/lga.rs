@@ -56,13 +56,13 @@ fn view(
     [h, w]: [usize; 2],
     s: Strip,
     whole: bool,
-) -> Option<GpuTensor> {
+) -> Result<Option<GpuTensor>> {
     if whole {
-        return None;
+        return Ok(None);
     }
-    let packed = gpu.empty(&[planes, s.h1 - s.h0, w]);
+    let packed = gpu.empty(&[planes, s.h1 - s.h0, w])?;
     gpu.copy_blocks(t, rows(n, planes, h, w, s.h0, s.h1), &packed, Blocks::packed(planes, (s.h1 - s.h0) * w));
-    Some(packed)
+    Ok(Some(packed))
 }
 
 /// The tensor to bind for one sample or strip, and where that sample starts in it.
@@ -89,9 +89,9 @@ fn run(
     for sample in 0..n {
         for &s in &strips {
             let rows_h = s.h1 - s.h0;
-            let va = view(gpu, a, sample, planes_a, [h, w], s, whole);
-            let vb = view(gpu, b, sample, planes_b, [h, w], s, whole);
-            let vo = (!whole).then(|| gpu.empty(&[planes_out, rows_h, w]));
+            let va = view(gpu, a, sample, planes_a, [h, w], s, whole)?;
+            let vb = view(gpu, b, sample, planes_b, [h, w], s, whole)?;
+            let vo = if whole { None } else { Some(gpu.empty(&[planes_out, rows_h, w])?) };
             let (ta, sa) = bound(&va, a, sample * planes_a * h * w);
             let (tb, sb) = bound(&vb, b, sample * planes_b * h * w);
             let (to, so) = bound(&vo, out, sample * planes_out * h * w);
@@ -117,7 +117,7 @@ fn run(
 
 pub fn lga(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor) -> Result<GpuTensor> {
     let dims4 = dims(x, filters)?;
-    let y = gpu.empty(x.shape());
+    let y = gpu.empty(x.shape())?;
     run(gpu, "lga_forward", dims4, (x, dims4[1]), (filters, LGA_TAPS), (&y, dims4[1]))?;
     Ok(y)
 }
@@ -129,8 +129,8 @@ pub fn lga_backward(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor, gy: &GpuTenso
         return Err(Error::shape("lga_backward", format!("gradient {:?} vs input {:?}", gy.shape(), x.shape())));
     }
     let d = dims4[1];
-    let gx = gpu.empty(x.shape());
-    let gf = gpu.empty(filters.shape());
+    let gx = gpu.empty(x.shape())?;
+    let gf = gpu.empty(filters.shape())?;
     run(gpu, "lga_backward_data", dims4, (gy, d), (filters, LGA_TAPS), (&gx, d))?;
     run(gpu, "lga_backward_filter", dims4, (x, d), (gy, d), (&gf, LGA_TAPS))?;
     Ok((gx, gf))

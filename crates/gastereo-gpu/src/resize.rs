@@ -108,7 +108,7 @@ pub fn resize(gpu: &Gpu, x: &GpuTensor, size: &[usize]) -> Result<GpuTensor> {
     let (slabs, input, out) = shapes::resize(x.shape(), size)?;
     let mut shape = x.shape()[..2].to_vec();
     shape.extend_from_slice(size);
-    let y = gpu.empty(&shape);
+    let y = gpu.empty(&shape)?;
     run(gpu, "resize_forward", (x, input), (&y, out), slabs, (input, out), forward_planes)?;
     Ok(y)
 }
@@ -116,7 +116,7 @@ pub fn resize(gpu: &Gpu, x: &GpuTensor, size: &[usize]) -> Result<GpuTensor> {
 /// Gradient of [`resize`] for its input of shape `x_shape`.
 pub fn resize_backward(gpu: &Gpu, x_shape: &[usize], gy: &GpuTensor) -> Result<GpuTensor> {
     let (slabs, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
-    let gx = gpu.empty(x_shape);
+    let gx = gpu.empty(x_shape)?;
     run(gpu, "resize_backward", (gy, out), (&gx, input), slabs, (input, out), backward_planes)?;
     Ok(gx)
 }

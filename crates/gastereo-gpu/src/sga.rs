@@ -65,8 +65,8 @@ fn params(dims: &Dims, channels: usize, dir: usize, accumulate: bool, bases: &[u
 /// Forward: the aggregated cost and the winning direction of each element (as f32 0..3).
 pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
-    let out = gpu.empty(cost.shape());
-    let mask = gpu.empty(cost.shape());
+    let out = gpu.empty(cost.shape())?;
+    let mask = gpu.empty(cost.shape())?;
     let per = dims.per_chunk(gpu)?;
     for n in 0..dims.n {
         for chunk in pieces(dims.c, per) {
@@ -104,13 +104,13 @@ pub fn sga_backward(
             return Err(Error::shape("sga_backward", format!("{what} is {:?}, cost {:?}", t.shape(), cost.shape())));
         }
     }
-    let gcost = gpu.empty(cost.shape());
-    let gguid = gpu.empty(guidance.shape());
+    let gcost = gpu.empty(cost.shape())?;
+    let gguid = gpu.empty(guidance.shape())?;
     let per = dims.per_chunk(gpu)?;
     for n in 0..dims.n {
         for chunk in pieces(dims.c, per) {
             let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
-            let agg = gpu.empty(&[chunk.1, dims.d, dims.h, dims.w]);
+            let agg = gpu.empty(&[chunk.1, dims.d, dims.h, dims.w])?;
             let (wc, bc) = cost.window(gpu, range.0, range.1)?;
             let (wa, ba) = agg.window(gpu, 0, range.1)?;
             let (wm, bm) = mask.window(gpu, range.0, range.1)?;

@@ -31,7 +31,7 @@ pub fn smooth_l1(gpu: &Gpu, pred: &GpuTensor, target: &GpuTensor, max_disp: f64)
     // Windows hold a whole number of workgroups so partial sums never straddle two of them.
     let per = (gpu.max_window_elems() / WG).max(1) * WG;
     let partials = pred.numel().div_ceil(WG).max(1);
-    let sums = gpu.zeros(&[partials, 2]);
+    let sums = gpu.zeros(&[partials, 2])?;
     let ws = sums.whole(gpu)?;
     for (start, len) in pieces(pred.numel(), per) {
         let (wp, bp) = pred.window(gpu, start, len)?;
@@ -39,7 +39,7 @@ pub fn smooth_l1(gpu: &Gpu, pred: &GpuTensor, target: &GpuTensor, max_disp: f64)
         let p = words(len, max_disp, 0.0, start / WG, partials, [bp, bt, 0]);
         gpu.dispatch(kernel("smooth_l1_partials"), &p, &[wp, wt, ws], grid(len.div_ceil(WG)));
     }
-    let total = gpu.empty(&[2]);
+    let total = gpu.empty(&[2])?;
     let p = words(0, max_disp, 0.0, 0, partials, [0; 3]);
     gpu.dispatch(kernel("smooth_l1_total"), &p, &[ws, total.whole(gpu)?], [1, 1, 1]);
     Ok(total)
@@ -55,7 +55,7 @@ pub fn smooth_l1_backward(
     grad: f32,
 ) -> Result<GpuTensor> {
     check("smooth_l1_backward", pred, target)?;
-    let gx = gpu.empty(pred.shape());
+    let gx = gpu.empty(pred.shape())?;
     let wt_total = total.whole(gpu)?;
     for (start, len) in pieces(pred.numel(), gpu.max_window_elems()) {
         let (wp, bp) = pred.window(gpu, start, len)?;

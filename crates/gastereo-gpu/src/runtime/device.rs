@@ -21,6 +21,7 @@ pub struct Gpu {
     pub(crate) queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     max_binding: u64,
+    max_buffer: u64,
     pub(crate) offset_alignment: u64,
     pub(crate) pipelines: PipelineCache,
     pub(crate) pool: Arc<Mutex<BufferPool>>,
@@ -86,6 +87,7 @@ impl Gpu {
             queue,
             info: adapter.get_info(),
             max_binding,
+            max_buffer: limits.max_buffer_size,
             offset_alignment: limits.min_storage_buffer_offset_alignment as u64,
             pipelines: PipelineCache::default(),
             pool: Arc::new(Mutex::new(BufferPool::default())),
@@ -107,6 +109,11 @@ impl Gpu {
     /// Bytes one storage binding may hold here.
     pub fn max_binding_bytes(&self) -> u64 {
         self.max_binding
+    }
+
+    /// Bytes one buffer (one tensor) may hold here.
+    pub fn max_buffer_bytes(&self) -> u64 {
+        self.max_buffer
     }
 
     pub fn has_timestamps(&self) -> bool {

@@ -2,6 +2,7 @@ use std::collections::HashMap;
 
 /// Reuses storage buffers by size class, so a forward pass does not allocate per op.
 /// Sizes round up to a class of at most 1/8 more, which bounds the waste.
+/// It also counts the bytes held, for the peak a forward pass needs.
 #[derive(Default)]
 pub struct BufferPool {
     free: HashMap<u64, Vec<wgpu::Buffer>>,
@@ -17,19 +18,28 @@ pub fn size_class(bytes: u64) -> u64 {
 }
 
 impl BufferPool {
-    pub fn take(&mut self, device: &wgpu::Device, bytes: u64) -> wgpu::Buffer {
+    /// A buffer of at least `bytes`, reused or new; `None` where the device is out of memory.
+    pub fn take(&mut self, device: &wgpu::Device, bytes: u64) -> Option<wgpu::Buffer> {
         let class = size_class(bytes);
+        let buffer = match self.free.get_mut(&class).and_then(Vec::pop) {
+            Some(b) => b,
+            None => {
+                let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+                let b = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("tensor"),
+                    size: class,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                if pollster::block_on(scope.pop()).is_some() {
+                    return None;
+                }
+                b
+            }
+        };
         self.live_bytes += class;
         self.peak_bytes = self.peak_bytes.max(self.live_bytes);
-        if let Some(b) = self.free.get_mut(&class).and_then(Vec::pop) {
-            return b;
-        }
-        device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tensor"),
-            size: class,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
+        Some(buffer)
     }
 
     pub fn give_back(&mut self, buffer: wgpu::Buffer) {

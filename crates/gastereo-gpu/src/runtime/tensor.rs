@@ -67,26 +67,33 @@ impl GpuTensor {
 }
 
 impl Gpu {
-    fn alloc(&self, shape: &[usize]) -> GpuTensor {
-        let bytes = (shape.iter().product::<usize>().max(1) * 4) as u64;
-        let buffer = self.pool.lock().unwrap().take(&self.device, bytes);
-        GpuTensor { buffer: Some(buffer), shape: shape.to_vec(), pool: self.pool.clone() }
-    }
-
     /// A tensor whose contents the next kernel overwrites entirely.
-    pub fn empty(&self, shape: &[usize]) -> GpuTensor {
-        self.alloc(shape)
+    pub fn empty(&self, shape: &[usize]) -> Result<GpuTensor> {
+        let bytes = (shape.iter().product::<usize>().max(1) * 4) as u64;
+        let too_big = |why: &str| {
+            Error::Gpu(format!(
+                "a tensor of shape {shape:?} ({:.1} MiB) {why} on {}",
+                bytes as f64 / (1 << 20) as f64,
+                self.name()
+            ))
+        };
+        if bytes > self.max_buffer_bytes() {
+            return Err(too_big(&format!("exceeds the largest buffer, {} MiB,", self.max_buffer_bytes() >> 20)));
+        }
+        let buffer =
+            self.pool.lock().unwrap().take(&self.device, bytes).ok_or_else(|| too_big("does not fit in memory"))?;
+        Ok(GpuTensor { buffer: Some(buffer), shape: shape.to_vec(), pool: self.pool.clone() })
     }
 
-    pub fn zeros(&self, shape: &[usize]) -> GpuTensor {
-        let t = self.alloc(shape);
+    pub fn zeros(&self, shape: &[usize]) -> Result<GpuTensor> {
+        let t = self.empty(shape)?;
         self.with_encoder(|e| e.clear_buffer(t.buffer(), 0, None));
-        t
+        Ok(t)
     }
 
     /// Copies a host tensor to the device, in order with the recorded kernels.
-    pub fn upload(&self, host: &Tensor<f32>) -> GpuTensor {
-        let t = self.alloc(host.shape());
+    pub fn upload(&self, host: &Tensor<f32>) -> Result<GpuTensor> {
+        let t = self.empty(host.shape())?;
         let bytes: &[u8] = bytemuck::cast_slice(host.data());
         if !bytes.is_empty() {
             let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
@@ -99,7 +106,7 @@ impl Gpu {
             staging.unmap();
             self.with_encoder(|e| e.copy_buffer_to_buffer(&staging, 0, t.buffer(), 0, bytes.len() as u64));
         }
-        t
+        Ok(t)
     }
 
     /// Runs everything recorded so far and copies the tensor back.

@@ -1,0 +1,62 @@
+//! The runtime on whatever adapter is here (lavapipe in CI): errors instead of panics, buffer reuse,
+//! timestamps and adapter choice.
+
+use gastereo_core::{SeededRng, Tensor};
+use gastereo_gpu::{Gpu, GpuOptions};
+
+fn gpu() -> Gpu {
+    Gpu::new(&GpuOptions::default()).expect("a GPU adapter (lavapipe)")
+}
+
+#[test]
+fn runtime_tensor_beyond_the_largest_buffer_is_an_error_naming_its_shape() {
+    let gpu = gpu();
+    let shape = [1 << 20, 1 << 12];
+    let err = gpu.empty(&shape).err().expect("16 GiB cannot be one buffer").to_string();
+    assert!(err.contains("[1048576, 4096]") && err.contains("largest buffer"), "{err}");
+}
+
+#[test]
+fn runtime_window_beyond_the_binding_limit_is_an_error() {
+    let gpu = Gpu::new(&GpuOptions { max_binding_bytes: Some(4096), ..Default::default() }).unwrap();
+    let t = gpu.zeros(&[4, 1000]).unwrap();
+    let err = t.window(&gpu, 0, 4000).err().expect("16000 bytes > 4096").to_string();
+    assert!(err.contains("4096-byte binding limit"), "{err}");
+    assert!(t.window(&gpu, 1000, 1000).is_ok());
+}
+
+#[test]
+fn runtime_round_trip_and_buffer_reuse() {
+    let gpu = gpu();
+    let host = SeededRng::new(5).uniform(&[3, 7, 11], -1.0, 1.0);
+    for _ in 0..3 {
+        let t = gpu.upload(&host).unwrap();
+        assert_eq!(gpu.download(&t).unwrap(), host);
+    }
+    // Each round trip returned its buffer, so the pool never held more than one tensor of this size.
+    assert!(gpu.peak_bytes() < 2 * 3 * 7 * 11 * 4, "peak {}", gpu.peak_bytes());
+    let z = gpu.zeros(&[5, 5]).unwrap();
+    assert_eq!(gpu.download(&z).unwrap(), Tensor::zeros(&[5, 5]));
+}
+
+#[test]
+fn runtime_timestamps_measure_the_recorded_kernels() {
+    let gpu = gpu();
+    if !gpu.start_timing() {
+        eprintln!("{} has no timestamp queries", gpu.name());
+        return;
+    }
+    let x = gpu.upload(&SeededRng::new(6).uniform(&[64, 1024], -1.0, 1.0)).unwrap();
+    let y = gastereo_gpu::elementwise::relu(&gpu, &x).unwrap();
+    let (seconds, passes) = gpu.stop_timing().unwrap();
+    assert_eq!(passes, 1);
+    assert!(seconds > 0.0 && seconds < 10.0, "{seconds}");
+    drop(y);
+}
+
+#[test]
+fn runtime_unknown_adapter_is_an_error_listing_the_adapters() {
+    let err = Gpu::new(&GpuOptions { adapter: Some("no-such-gpu".into()), ..Default::default() }).err().unwrap();
+    let msg = err.to_string();
+    assert!(msg.contains("no-such-gpu") && msg.contains("found"), "{msg}");
+}
