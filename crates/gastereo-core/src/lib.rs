@@ -4,6 +4,7 @@
 //! NCDHW for cost volumes.
 
 mod error;
+pub mod graph;
 mod params;
 mod random;
 pub mod shapes;

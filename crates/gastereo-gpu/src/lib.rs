@@ -20,4 +20,5 @@ pub mod conv;
 pub mod conv_transpose;
 pub mod cost_volume;
 pub mod elementwise;
+pub mod executor;
 pub mod sga;

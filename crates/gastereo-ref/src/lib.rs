@@ -10,6 +10,7 @@ pub mod conv_transpose;
 pub mod cost_volume;
 pub mod disparity_regression;
 pub mod elementwise;
+pub mod executor;
 pub mod l1_normalize;
 pub mod lga;
 pub mod resize;

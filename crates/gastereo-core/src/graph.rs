@@ -1,0 +1,205 @@
+//! A model as a graph of ops over shaped values, written once and run by either executor (the CPU
+//! reference or the GPU). Every node makes one value; node ids are value ids, in a valid order.
+//! Shapes are inferred when a node is added, so a graph that builds is a graph that runs.
+
+use crate::{shapes, BatchNormParams, ConvGeometry, ConvParams, Error, Result};
+
+pub type Value = usize;
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Op {
+    /// An input given at run time (the left or right image).
+    Input(String),
+    /// A weight, found by its (official) name.
+    Param(String),
+    /// x, weight (Co, Ci, k…)
+    Conv(ConvParams),
+    /// x, weight (Ci, Co, k…)
+    ConvTranspose(ConvParams),
+    /// x, weight, bias, running mean, running var: inference with running statistics.
+    BatchNorm(BatchNormParams),
+    Relu,
+    Add,
+    /// Along channels.
+    Concat,
+    /// Bilinear / trilinear to this spatial size.
+    Resize(Vec<usize>),
+    /// left, right features → (N, 2C, planes, H, W)
+    CostVolume(usize),
+    L1Normalize(usize),
+    /// cost, normalized guidance (N, 20C, H, W)
+    Sga,
+    /// x (N, D, H, W), normalized filters (N, 75, H, W)
+    Lga,
+    Softmin,
+    DisparityRegression,
+    /// The same values under another shape.
+    Reshape(Vec<usize>),
+}
+
+#[derive(Clone, Debug)]
+pub struct Node {
+    pub op: Op,
+    pub inputs: Vec<Value>,
+    pub shape: Vec<usize>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Graph {
+    nodes: Vec<Node>,
+    outputs: Vec<Value>,
+}
+
+impl Graph {
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    pub fn node(&self, v: Value) -> &Node {
+        &self.nodes[v]
+    }
+
+    pub fn shape(&self, v: Value) -> &[usize] {
+        &self.nodes[v].shape
+    }
+
+    pub fn outputs(&self) -> &[Value] {
+        &self.outputs
+    }
+
+    pub fn set_outputs(&mut self, outputs: &[Value]) {
+        self.outputs = outputs.to_vec();
+    }
+
+    /// The `(name, shape)` of every weight, in the order the graph first uses them.
+    pub fn params(&self) -> Vec<(&str, &[usize])> {
+        self.nodes
+            .iter()
+            .filter_map(|n| match &n.op {
+                Op::Param(name) => Some((name.as_str(), n.shape.as_slice())),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// For every value, the index of the last node that reads it (outputs live to the end).
+    pub fn last_uses(&self) -> Vec<usize> {
+        let mut last: Vec<usize> = (0..self.nodes.len()).collect();
+        for (i, n) in self.nodes.iter().enumerate() {
+            for &v in &n.inputs {
+                last[v] = i;
+            }
+        }
+        for &o in &self.outputs {
+            last[o] = usize::MAX;
+        }
+        last
+    }
+
+    fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {
+        self.nodes.push(Node { op, inputs: inputs.to_vec(), shape });
+        self.nodes.len() - 1
+    }
+
+    pub fn input(&mut self, name: &str, shape: &[usize]) -> Value {
+        self.push(Op::Input(name.into()), &[], shape.to_vec())
+    }
+
+    pub fn param(&mut self, name: &str, shape: &[usize]) -> Value {
+        self.push(Op::Param(name.into()), &[], shape.to_vec())
+    }
+
+    pub fn conv(&mut self, x: Value, w: Value, p: ConvParams) -> Result<Value> {
+        let g = ConvGeometry::conv(self.shape(x), self.shape(w), p)?;
+        let shape = g.out_shape(self.shape(x).len());
+        Ok(self.push(Op::Conv(p), &[x, w], shape))
+    }
+
+    pub fn conv_transpose(&mut self, x: Value, w: Value, p: ConvParams) -> Result<Value> {
+        let g = ConvGeometry::conv_transpose(self.shape(x), self.shape(w), p)?;
+        let shape = g.out_shape(self.shape(x).len());
+        Ok(self.push(Op::ConvTranspose(p), &[x, w], shape))
+    }
+
+    /// `stats` are weight, bias, running mean and running var.
+    pub fn batch_norm(&mut self, x: Value, stats: [Value; 4], p: BatchNormParams) -> Result<Value> {
+        let names = ["weight", "bias", "running_mean", "running_var"];
+        let per_channel: Vec<(&str, &[usize])> = names.iter().zip(stats).map(|(n, v)| (*n, self.shape(v))).collect();
+        shapes::batch_norm(self.shape(x), &per_channel)?;
+        let shape = self.shape(x).to_vec();
+        Ok(self.push(Op::BatchNorm(p), &[x, stats[0], stats[1], stats[2], stats[3]], shape))
+    }
+
+    pub fn relu(&mut self, x: Value) -> Value {
+        let shape = self.shape(x).to_vec();
+        self.push(Op::Relu, &[x], shape)
+    }
+
+    pub fn add(&mut self, a: Value, b: Value) -> Result<Value> {
+        shapes::same_shape("add", "operands", self.shape(a), self.shape(b))?;
+        let shape = self.shape(a).to_vec();
+        Ok(self.push(Op::Add, &[a, b], shape))
+    }
+
+    pub fn concat(&mut self, parts: &[Value]) -> Result<Value> {
+        let first = self.shape(parts[0]).to_vec();
+        let mut shape = first.clone();
+        shape[1] = 0;
+        for &p in parts {
+            let s = self.shape(p);
+            if s.len() != first.len() || s[0] != first[0] || s[2..] != first[2..] {
+                return Err(Error::shape("concat", format!("{s:?} vs {first:?} outside dim 1")));
+            }
+            shape[1] += s[1];
+        }
+        Ok(self.push(Op::Concat, parts, shape))
+    }
+
+    pub fn resize(&mut self, x: Value, size: &[usize]) -> Result<Value> {
+        shapes::resize(self.shape(x), size)?;
+        let mut shape = self.shape(x)[..2].to_vec();
+        shape.extend_from_slice(size);
+        Ok(self.push(Op::Resize(size.to_vec()), &[x], shape))
+    }
+
+    pub fn cost_volume(&mut self, left: Value, right: Value, planes: usize) -> Result<Value> {
+        let [n, c, h, w] = shapes::cost_volume(self.shape(left), self.shape(right))?;
+        Ok(self.push(Op::CostVolume(planes), &[left, right], vec![n, 2 * c, planes, h, w]))
+    }
+
+    pub fn l1_normalize(&mut self, x: Value, axis: usize) -> Result<Value> {
+        shapes::around_axis("l1_normalize", self.shape(x), axis)?;
+        let shape = self.shape(x).to_vec();
+        Ok(self.push(Op::L1Normalize(axis), &[x], shape))
+    }
+
+    pub fn sga(&mut self, cost: Value, guidance: Value) -> Result<Value> {
+        shapes::sga(self.shape(cost), self.shape(guidance))?;
+        let shape = self.shape(cost).to_vec();
+        Ok(self.push(Op::Sga, &[cost, guidance], shape))
+    }
+
+    pub fn lga(&mut self, x: Value, filters: Value) -> Result<Value> {
+        shapes::lga(self.shape(x), self.shape(filters))?;
+        let shape = self.shape(x).to_vec();
+        Ok(self.push(Op::Lga, &[x, filters], shape))
+    }
+
+    pub fn softmin(&mut self, x: Value) -> Result<Value> {
+        shapes::around_axis("softmin", self.shape(x), 1)?;
+        let shape = self.shape(x).to_vec();
+        Ok(self.push(Op::Softmin, &[x], shape))
+    }
+
+    pub fn disparity_regression(&mut self, p: Value) -> Result<Value> {
+        let [n, _, h, w] = shapes::disparity_regression(self.shape(p))?;
+        Ok(self.push(Op::DisparityRegression, &[p], vec![n, h, w]))
+    }
+
+    pub fn reshape(&mut self, x: Value, shape: &[usize]) -> Result<Value> {
+        if shape.iter().product::<usize>() != self.shape(x).iter().product::<usize>() {
+            return Err(Error::shape("reshape", format!("{:?} to {shape:?}", self.shape(x))));
+        }
+        Ok(self.push(Op::Reshape(shape.to_vec()), &[x], shape.to_vec()))
+    }
+}

@@ -1,0 +1,95 @@
+//! Runs a [`Graph`] on the GPU. Every kernel goes into the one open command encoder, submitted when
+//! a result is read back; every value returns its buffer to the pool after its last use, so the
+//! pool's peak is the graph's peak memory for this input size.
+
+use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
+use crate::runtime::{Gpu, GpuTensor};
+use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{resize, sga, softmin};
+use gastereo_core::graph::{Graph, Op};
+use gastereo_core::{Error, Result};
+use std::collections::HashMap;
+
+enum Held<'a> {
+    Own(GpuTensor),
+    Fed(&'a GpuTensor),
+}
+
+impl Held<'_> {
+    fn get(&self) -> &GpuTensor {
+        match self {
+            Held::Own(t) => t,
+            Held::Fed(t) => t,
+        }
+    }
+}
+
+fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
+    let c = gpu.empty(shape)?;
+    gpu.copy(t, 0, &c, 0, t.numel());
+    Ok(c)
+}
+
+/// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
+pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Result<Vec<GpuTensor>> {
+    let last_use = graph.last_uses();
+    let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
+    for (i, node) in graph.nodes().iter().enumerate() {
+        // A reshape takes over its input's buffer where this is the input's last use.
+        if let Op::Reshape(shape) = &node.op {
+            let src = node.inputs[0];
+            if last_use[src] == i {
+                if let Some(Held::Own(t)) = values[src].take_if(|h| matches!(h, Held::Own(_))) {
+                    values[i] = Some(Held::Own(t.reshape(shape)));
+                    continue;
+                }
+            }
+        }
+        let out = {
+            let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use").get();
+            match &node.op {
+                Op::Input(name) | Op::Param(name) => {
+                    let t = feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
+                    if t.shape() != node.shape {
+                        return Err(Error::shape("graph", format!("{name} is {:?}, expected {:?}", t.shape(), node.shape)));
+                    }
+                    Held::Fed(t)
+                }
+                Op::Conv(p) => Held::Own(conv::conv(gpu, arg(0), arg(1), *p)?),
+                Op::ConvTranspose(p) => Held::Own(conv_transpose::conv_transpose(gpu, arg(0), arg(1), *p)?),
+                Op::BatchNorm(p) => {
+                    let bn = BatchNormTensors { weight: arg(1), bias: arg(2), running_mean: arg(3), running_var: arg(4) };
+                    Held::Own(batch_norm_inference(gpu, arg(0), &bn, *p)?)
+                }
+                Op::Relu => Held::Own(elementwise::relu(gpu, arg(0))?),
+                Op::Add => Held::Own(elementwise::add(gpu, arg(0), arg(1))?),
+                Op::Concat => {
+                    let parts: Vec<&GpuTensor> = (0..node.inputs.len()).map(arg).collect();
+                    Held::Own(elementwise::concat(gpu, &parts)?)
+                }
+                Op::Resize(size) => Held::Own(resize::resize(gpu, arg(0), size)?),
+                Op::CostVolume(planes) => Held::Own(cost_volume::cost_volume(gpu, arg(0), arg(1), *planes)?),
+                Op::L1Normalize(axis) => Held::Own(l1_normalize::l1_normalize(gpu, arg(0), *axis)?),
+                Op::Sga => Held::Own(sga::sga(gpu, arg(0), arg(1))?.0),
+                Op::Lga => Held::Own(lga::lga(gpu, arg(0), arg(1))?),
+                Op::Softmin => Held::Own(softmin::softmin(gpu, arg(0))?),
+                Op::DisparityRegression => Held::Own(disparity_regression::disparity_regression(gpu, arg(0))?),
+                Op::Reshape(shape) => Held::Own(copy_of(gpu, arg(0), shape)?),
+            }
+        };
+        for &v in &node.inputs {
+            if last_use[v] == i {
+                values[v] = None;
+            }
+        }
+        values[i] = Some(out);
+    }
+    graph
+        .outputs()
+        .iter()
+        .map(|&o| match values[o].take().expect("outputs are kept") {
+            Held::Own(t) => Ok(t),
+            Held::Fed(t) => copy_of(gpu, t, t.shape()),
+        })
+        .collect()
+}

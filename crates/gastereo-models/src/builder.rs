@@ -1,0 +1,144 @@
+//! Graph building with PyTorch module names: the official `BasicConv`, `Conv2x` and friends.
+
+use gastereo_core::graph::{Graph, Value};
+use gastereo_core::{BatchNormParams, ConvParams, Error, Result};
+use std::collections::HashMap;
+
+/// The convolution of a `BasicConv`.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Conv2d,
+    Conv3d,
+    Deconv2d,
+    Deconv3d,
+}
+
+impl Kind {
+    fn is_3d(self) -> bool {
+        matches!(self, Kind::Conv3d | Kind::Deconv3d)
+    }
+
+    fn params(self, stride: usize, padding: usize) -> ConvParams {
+        if self.is_3d() {
+            ConvParams::conv3d(stride, padding)
+        } else {
+            ConvParams::conv2d(stride, padding)
+        }
+    }
+}
+
+/// A graph under construction and the module path its parameters are named by.
+pub struct Builder {
+    pub graph: Graph,
+    path: Vec<String>,
+    params: HashMap<String, Value>,
+}
+
+impl Builder {
+    pub fn new() -> Builder {
+        Builder { graph: Graph::default(), path: Vec::new(), params: HashMap::new() }
+    }
+
+    /// Runs `f` inside module `name` (nested names join with dots, as in a state_dict).
+    pub fn module<R>(&mut self, name: &str, f: impl FnOnce(&mut Builder) -> Result<R>) -> Result<R> {
+        self.path.push(name.to_string());
+        let r = f(self);
+        self.path.pop();
+        r
+    }
+
+    /// The parameter `name` of the current module; asking twice (the shared feature net) gives the
+    /// same value.
+    pub fn param(&mut self, name: &str, shape: &[usize]) -> Result<Value> {
+        let mut full = self.path.join(".");
+        if !full.is_empty() {
+            full.push('.');
+        }
+        full.push_str(name);
+        if let Some(&v) = self.params.get(&full) {
+            if self.graph.shape(v) != shape {
+                return Err(Error::shape("model", format!("{full} used as {shape:?} and {:?}", self.graph.shape(v))));
+            }
+            return Ok(v);
+        }
+        let v = self.graph.param(&full, shape);
+        self.params.insert(full, v);
+        Ok(v)
+    }
+
+    pub fn channels(&self, x: Value) -> usize {
+        self.graph.shape(x)[1]
+    }
+
+    /// `BatchNorm2d/3d` of the current module, inference with running statistics.
+    pub fn batch_norm(&mut self, x: Value) -> Result<Value> {
+        let c = self.channels(x);
+        let stats = [
+            self.param("weight", &[c])?,
+            self.param("bias", &[c])?,
+            self.param("running_mean", &[c])?,
+            self.param("running_var", &[c])?,
+        ];
+        self.graph.batch_norm(x, stats, BatchNormParams::default())
+    }
+
+    /// A bias-free convolution whose weight is `<current module>.weight`.
+    pub fn conv(&mut self, x: Value, out: usize, kind: Kind, kernel: &[usize], stride: usize, padding: usize) -> Result<Value> {
+        let c = self.channels(x);
+        let mut shape = match kind {
+            Kind::Conv2d | Kind::Conv3d => vec![out, c],
+            Kind::Deconv2d | Kind::Deconv3d => vec![c, out],
+        };
+        shape.extend_from_slice(kernel);
+        let w = self.param("weight", &shape)?;
+        let p = kind.params(stride, padding);
+        match kind {
+            Kind::Conv2d | Kind::Conv3d => self.graph.conv(x, w, p),
+            Kind::Deconv2d | Kind::Deconv3d => self.graph.conv_transpose(x, w, p),
+        }
+    }
+
+    /// `BasicConv`: conv (module `conv`) → BN (module `bn`) → optional ReLU.
+    #[allow(clippy::too_many_arguments)]
+    pub fn basic_conv(
+        &mut self,
+        name: &str,
+        x: Value,
+        out: usize,
+        kind: Kind,
+        kernel: &[usize],
+        stride: usize,
+        padding: usize,
+        relu: bool,
+    ) -> Result<Value> {
+        self.module(name, |b| {
+            let y = b.module("conv", |b| b.conv(x, out, kind, kernel, stride, padding))?;
+            let y = b.module("bn", |b| b.batch_norm(y))?;
+            Ok(if relu { b.graph.relu(y) } else { y })
+        })
+    }
+
+    /// `Conv2x`: a stride-2 (de)convolution with BN and ReLU, concatenated with the skip tensor
+    /// `rem`, then a 3×3 `BasicConv` (whose ReLU `relu` controls).
+    pub fn conv2x(&mut self, name: &str, x: Value, rem: Value, out: usize, kind: Kind, relu: bool) -> Result<Value> {
+        let kernel: &[usize] = match kind {
+            Kind::Conv2d => &[3, 3],
+            Kind::Conv3d => &[3, 3, 3],
+            Kind::Deconv2d => &[4, 4],
+            Kind::Deconv3d => &[3, 4, 4],
+        };
+        let plain = if kind.is_3d() { Kind::Conv3d } else { Kind::Conv2d };
+        let three: &[usize] = if kind.is_3d() { &[3, 3, 3] } else { &[3, 3] };
+        self.module(name, |b| {
+            let y = b.basic_conv("conv1", x, out, kind, kernel, 2, 1, true)?;
+            if b.graph.shape(y) != b.graph.shape(rem) {
+                return Err(Error::shape(
+                    "model",
+                    format!("{name}: {:?} does not meet its skip {:?}", b.graph.shape(y), b.graph.shape(rem)),
+                ));
+            }
+            let cat = b.graph.concat(&[y, rem])?;
+            b.basic_conv("conv2", cat, out, plain, three, 1, 1, relu)
+        })
+    }
+}

@@ -1,0 +1,201 @@
+//! `GANet_deep` and `GANet11` exactly as the official `models/GANet_deep.py` and `models/GANet11.py`
+//! in eval mode: the graph's parameter names are the state_dict keys (without `module.`).
+
+use crate::builder::{Builder, Kind};
+use crate::Arch;
+use gastereo_core::graph::{Graph, Value};
+use gastereo_core::{Error, Result};
+use std::collections::HashMap;
+
+/// The graph of `arch` for a batch of `n` padded images of `height × width` (multiples of 48)
+/// and disparities 0..=`max_disp` (a multiple of 12). Inputs "left" and "right" (N, 3, H, W),
+/// output the disparity (N, H, W).
+pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
+    let m = arch.multiple();
+    if height % m != 0 || width % m != 0 || height == 0 || width == 0 {
+        return Err(Error::shape("ganet", format!("input {height}×{width} is not a multiple of {m}")));
+    }
+    if max_disp % arch.max_disp_multiple() != 0 || max_disp == 0 {
+        return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of 12")));
+    }
+    let mut b = Builder::new();
+    let left = b.graph.input("left", &[n, 3, height, width]);
+    let right = b.graph.input("right", &[n, 3, height, width]);
+    let k3: &[usize] = &[3, 3];
+
+    let g = b.module("conv_start", |b| {
+        let g = b.basic_conv("0", left, 16, Kind::Conv2d, k3, 1, 1, true)?;
+        b.basic_conv("1", g, 32, Kind::Conv2d, k3, 1, 1, true)
+    })?;
+    let rem = b.module("feature", |b| feature(b, left))?;
+    let x = b.basic_conv("conv_x", rem, 32, Kind::Conv2d, k3, 1, 1, true)?;
+    let y = b.module("feature", |b| feature(b, right))?;
+    let y = b.basic_conv("conv_y", y, 32, Kind::Conv2d, k3, 1, 1, true)?;
+    let cv = b.graph.cost_volume(x, y, max_disp / 3 + 1)?;
+
+    let x1 = b.module("conv_refine", |b| b.conv(rem, 32, Kind::Conv2d, k3, 1, 1))?;
+    let x1 = b.graph.resize(x1, &[height, width])?;
+    let x1 = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(x1)))?;
+    let x1 = b.graph.relu(x1);
+    let gin = b.graph.concat(&[g, x1])?;
+    let guid = b.module("guidance", |b| guidance(b, arch, gin))?;
+    let disp = b.module("cost_agg", |b| cost_aggregation(b, arch, cv, &guid, max_disp))?;
+    b.graph.set_outputs(&[disp]);
+    Ok(b.graph)
+}
+
+/// `Feature`: the stacked 2D hourglass, shared by both images, to 1/3 resolution and 32 channels.
+fn feature(b: &mut Builder, x: Value) -> Result<Value> {
+    let k3: &[usize] = &[3, 3];
+    let x = b.module("conv_start", |b| {
+        let x = b.basic_conv("0", x, 32, Kind::Conv2d, k3, 1, 1, true)?;
+        let x = b.basic_conv("1", x, 32, Kind::Conv2d, &[5, 5], 3, 2, true)?;
+        b.basic_conv("2", x, 32, Kind::Conv2d, k3, 1, 1, true)
+    })?;
+    let mut rem = [x, 0, 0, 0, 0];
+    let widths = [32, 48, 64, 96, 128];
+    let mut x = x;
+    for (i, name) in ["conv1a", "conv2a", "conv3a", "conv4a"].iter().enumerate() {
+        x = b.basic_conv(name, x, widths[i + 1], Kind::Conv2d, k3, 2, 1, true)?;
+        rem[i + 1] = x;
+    }
+    for (i, name) in ["deconv4a", "deconv3a", "deconv2a", "deconv1a"].iter().enumerate() {
+        let level = 3 - i;
+        x = b.conv2x(name, x, rem[level], widths[level], Kind::Deconv2d, true)?;
+        rem[level] = x;
+    }
+    for (i, name) in ["conv1b", "conv2b", "conv3b", "conv4b"].iter().enumerate() {
+        x = b.conv2x(name, x, rem[i + 1], widths[i + 1], Kind::Conv2d, true)?;
+        if i < 3 {
+            rem[i + 1] = x;
+        }
+    }
+    for (i, name) in ["deconv4b", "deconv3b", "deconv2b", "deconv1b"].iter().enumerate() {
+        let level = 3 - i;
+        x = b.conv2x(name, x, rem[level], widths[level], Kind::Deconv2d, true)?;
+    }
+    Ok(x)
+}
+
+/// The guidance branch's outputs: raw SGA weights per layer and the two LGA filters.
+struct Guidance {
+    sg: HashMap<&'static str, Value>,
+    lg1: Value,
+    lg2: Value,
+}
+
+fn guidance(b: &mut Builder, arch: Arch, x: Value) -> Result<Guidance> {
+    let k3: &[usize] = &[3, 3];
+    let deep = arch == Arch::GanetDeep;
+    let rem = b.basic_conv("conv0", x, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let mut x = b.module("conv1", |b| {
+        let x = b.basic_conv("0", rem, 32, Kind::Conv2d, &[5, 5], 3, 2, true)?;
+        b.basic_conv("1", x, 32, Kind::Conv2d, k3, 1, 1, true)
+    })?;
+    let mut sg = HashMap::new();
+    let head = |b: &mut Builder, name: &str, x: Value, out: usize| {
+        b.module(&format!("weight_{name}"), |b| b.conv(x, out, Kind::Conv2d, k3, 1, 1))
+    };
+    sg.insert("sg1", head(b, "sg1", x, 640)?);
+    let third: &[(&str, &str)] = if deep { &[("conv2", "sg2"), ("conv3", "sg3")] } else { &[("conv2", "sg2")] };
+    for &(conv, name) in third {
+        x = b.basic_conv(conv, x, 32, Kind::Conv2d, k3, 1, 1, true)?;
+        sg.insert(name, head(b, name, x, 640)?);
+    }
+    x = b.module("conv11", |b| {
+        let x = b.basic_conv("0", x, 48, Kind::Conv2d, k3, 2, 1, true)?;
+        b.basic_conv("1", x, 48, Kind::Conv2d, k3, 1, 1, true)
+    })?;
+    sg.insert("sg11", head(b, "sg11", x, 960)?);
+    let sixth: &[(&str, &str)] =
+        if deep { &[("conv12", "sg12"), ("conv13", "sg13"), ("conv14", "sg14")] } else { &[("conv12", "sg12")] };
+    for &(conv, name) in sixth {
+        x = b.basic_conv(conv, x, 48, Kind::Conv2d, k3, 1, 1, true)?;
+        sg.insert(name, head(b, name, x, 960)?);
+    }
+    let lga_head = |b: &mut Builder, name: &str| {
+        b.module(name, |b| {
+            let y = b.basic_conv("0", rem, 16, Kind::Conv2d, k3, 1, 1, true)?;
+            b.module("1", |b| b.conv(y, 75, Kind::Conv2d, k3, 1, 1))
+        })
+    };
+    let lg1 = lga_head(b, "weight_lg1")?;
+    let lg2 = lga_head(b, "weight_lg2")?;
+    Ok(Guidance { sg, lg1, lg2 })
+}
+
+/// `SGABlock(refine=True)`: SGA with L1-normalized weights, BN + ReLU, a 3D conv + BN, the skip, ReLU.
+fn sga_block(b: &mut Builder, name: &str, x: Value, guidance: Value) -> Result<Value> {
+    let [n, c, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+    b.module(name, |b| {
+        let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
+        let g = b.graph.l1_normalize(g, 2)?;
+        let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
+        let y = b.graph.sga(x, g)?;
+        let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
+        let y = b.graph.relu(y);
+        let y = b.basic_conv("conv_refine", y, c, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
+        let y = b.graph.add(y, x)?;
+        Ok(b.graph.relu(y))
+    })
+}
+
+/// `DispAgg`: one channel, trilinear to full resolution and `max_disp + 1` bins, LGA2, softmin, LGA2,
+/// L1 renormalization, regression.
+fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_disp: usize) -> Result<Value> {
+    let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+    let (bins, full_h, full_w) = (max_disp + 1, 3 * h, 3 * w);
+    b.module(name, |b| {
+        let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
+        let c = b.graph.resize(c, &[bins, full_h, full_w])?;
+        let c = b.graph.reshape(c, &[n, bins, full_h, full_w])?;
+        let f1 = b.graph.l1_normalize(lg1, 1)?;
+        let c = b.graph.lga(c, f1)?;
+        let c = b.graph.lga(c, f1)?;
+        let p = b.graph.softmin(c)?;
+        let f2 = b.graph.l1_normalize(lg2, 1)?;
+        let p = b.graph.lga(p, f2)?;
+        let p = b.graph.lga(p, f2)?;
+        let p = b.graph.l1_normalize(p, 1)?;
+        b.graph.disparity_regression(p)
+    })
+}
+
+fn cost_aggregation(b: &mut Builder, arch: Arch, cv: Value, g: &Guidance, max_disp: usize) -> Result<Value> {
+    let k3: &[usize] = &[3, 3, 3];
+    let x = b.basic_conv("conv_start", cv, 32, Kind::Conv3d, k3, 1, 1, false)?;
+    let x = sga_block(b, "sga1", x, g.sg["sg1"])?;
+    let rem0 = x;
+    let x = b.basic_conv("conv1a", x, 48, Kind::Conv3d, k3, 2, 1, true)?;
+    let x = sga_block(b, "sga11", x, g.sg["sg11"])?;
+    let rem1 = x;
+    let x = b.basic_conv("conv2a", x, 64, Kind::Conv3d, k3, 2, 1, true)?;
+    let rem2 = x;
+    let x = b.conv2x("deconv2a", x, rem1, 48, Kind::Deconv3d, true)?;
+    let x = sga_block(b, "sga12", x, g.sg["sg12"])?;
+    let rem1 = x;
+    let x = b.conv2x("deconv1a", x, rem0, 32, Kind::Deconv3d, false)?;
+    let x = sga_block(b, "sga2", x, g.sg["sg2"])?;
+    if arch == Arch::Ganet11 {
+        return disp_agg(b, "disp1", x, g.lg1, g.lg2, max_disp);
+    }
+    let rem0 = x;
+    let x = b.conv2x("conv1b", x, rem1, 48, Kind::Conv3d, true)?;
+    let x = sga_block(b, "sga13", x, g.sg["sg13"])?;
+    let rem1 = x;
+    let x = b.conv2x("conv2b", x, rem2, 64, Kind::Conv3d, true)?;
+    let x = b.conv2x("deconv2b", x, rem1, 48, Kind::Deconv3d, true)?;
+    let x = sga_block(b, "sga14", x, g.sg["sg14"])?;
+    let x = b.conv2x("deconv1b", x, rem0, 32, Kind::Deconv3d, false)?;
+    let x = sga_block(b, "sga3", x, g.sg["sg3"])?;
+    disp_agg(b, "disp2", x, g.lg1, g.lg2, max_disp)
+}
+
+/// State-dict entries the official models hold but inference does not use.
+pub fn unused_at_inference(arch: Arch, key: &str) -> bool {
+    let training_heads: &[&str] = match arch {
+        Arch::GanetDeep => &["cost_agg.disp0.", "cost_agg.disp1.", "cost_agg.deconv0b."],
+        Arch::Ganet11 => &["cost_agg.disp0."],
+    };
+    key.ends_with("num_batches_tracked") || training_heads.iter().any(|p| key.starts_with(p))
+}

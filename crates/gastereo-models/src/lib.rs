@@ -1,0 +1,8 @@
+//! GA-Net architectures written once as graphs (run on the CPU reference or the GPU), with the
+//! official parameter names so that the official checkpoints load unchanged.
+
+pub mod arch;
+mod builder;
+pub mod ganet;
+
+pub use arch::Arch;

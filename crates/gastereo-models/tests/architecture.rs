@@ -1,0 +1,40 @@
+//! The graphs hold exactly the official parameters (counts from the unmodified model definitions).
+
+use gastereo_models::{ganet, Arch};
+
+fn trainable(arch: Arch) -> (usize, usize) {
+    let g = ganet::build(arch, 12, 1, 48, 96).unwrap();
+    let params = g.params();
+    let weights: usize = params
+        .iter()
+        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+        .map(|(_, s)| s.iter().product::<usize>())
+        .sum();
+    (weights, params.len())
+}
+
+#[test]
+fn ganet_deep_has_the_official_parameters() {
+    // 6,580,112 in the state_dict, less the unused training heads disp0, disp1 (864 each) and deconv0b (6,560).
+    let (weights, tensors) = trainable(Arch::GanetDeep);
+    assert_eq!(weights, 6_580_112 - 2 * 864 - 6_560);
+    // 479 keys = 84 conv weights + 79 BNs × 5 (the reference notes say 95 BNs, but 479 only adds up
+    // with 79, which is what the module list holds); less num_batches_tracked, disp0/disp1 (1 each)
+    // and deconv0b (2 convs + 2 BNs of 4).
+    assert_eq!(tensors, 479 - 79 - 2 - 10);
+}
+
+#[test]
+fn ganet11_has_the_official_parameters() {
+    let (weights, _) = trainable(Arch::Ganet11);
+    assert_eq!(weights, 4_483_728 - 864);
+}
+
+#[test]
+fn ganet_rejects_sizes_the_official_code_cannot_run() {
+    let err = ganet::build(Arch::GanetDeep, 192, 1, 50, 96).unwrap_err().to_string();
+    assert!(err.contains("50×96") && err.contains("48"), "{err}");
+    let err = ganet::build(Arch::Ganet11, 100, 1, 48, 96).unwrap_err().to_string();
+    assert!(err.contains("100"), "{err}");
+}
+

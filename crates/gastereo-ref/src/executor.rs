@@ -1,0 +1,57 @@
+//! Runs a [`Graph`] on the CPU reference, freeing every value after its last use.
+
+use crate::{batch_norm, conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{resize, sga, softmin};
+use gastereo_core::graph::{Graph, Op};
+use gastereo_core::{Error, Real, Result, Tensor};
+use std::collections::HashMap;
+
+/// Evaluates `graph` with `feeds` holding its inputs and weights by name; returns its outputs.
+pub fn run<T: Real>(graph: &Graph, feeds: &HashMap<String, Tensor<T>>) -> Result<Vec<Tensor<T>>> {
+    let last_use = graph.last_uses();
+    let mut values: Vec<Option<Tensor<T>>> = vec![None; graph.nodes().len()];
+    for (i, node) in graph.nodes().iter().enumerate() {
+        let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use");
+        let out = match &node.op {
+            Op::Input(name) | Op::Param(name) => {
+                let t = feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
+                if t.shape() != node.shape {
+                    return Err(Error::shape("graph", format!("{name} is {:?}, expected {:?}", t.shape(), node.shape)));
+                }
+                t.clone()
+            }
+            Op::Conv(p) => conv::conv(arg(0), arg(1), *p)?,
+            Op::ConvTranspose(p) => conv_transpose::conv_transpose(arg(0), arg(1), *p)?,
+            Op::BatchNorm(p) => {
+                let st = batch_norm::BatchNormState {
+                    weight: arg(1).clone(),
+                    bias: arg(2).clone(),
+                    running_mean: arg(3).clone(),
+                    running_var: arg(4).clone(),
+                };
+                batch_norm::batch_norm_inference(arg(0), &st, *p)?
+            }
+            Op::Relu => elementwise::relu(arg(0)),
+            Op::Add => elementwise::add(arg(0), arg(1))?,
+            Op::Concat => {
+                let parts: Vec<&Tensor<T>> = (0..node.inputs.len()).map(arg).collect();
+                elementwise::concat(&parts)?
+            }
+            Op::Resize(size) => resize::resize(arg(0), size)?,
+            Op::CostVolume(planes) => cost_volume::cost_volume(arg(0), arg(1), *planes)?,
+            Op::L1Normalize(axis) => l1_normalize::l1_normalize(arg(0), *axis)?,
+            Op::Sga => sga::sga(arg(0), arg(1))?.0,
+            Op::Lga => lga::lga(arg(0), arg(1))?,
+            Op::Softmin => softmin::softmin(arg(0))?,
+            Op::DisparityRegression => disparity_regression::disparity_regression(arg(0))?,
+            Op::Reshape(shape) => arg(0).clone().reshape(shape),
+        };
+        for &v in &node.inputs {
+            if last_use[v] == i {
+                values[v] = None;
+            }
+        }
+        values[i] = Some(out);
+    }
+    Ok(graph.outputs().iter().map(|&o| values[o].clone().expect("outputs are kept")).collect())
+}
