@@ -49,16 +49,21 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
             let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use").get();
             match &node.op {
                 Op::Input(name) | Op::Param(name) => {
-                    let t = feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
+                    let t =
+                        feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
                     if t.shape() != node.shape {
-                        return Err(Error::shape("graph", format!("{name} is {:?}, expected {:?}", t.shape(), node.shape)));
+                        return Err(Error::shape(
+                            "graph",
+                            format!("{name} is {:?}, expected {:?}", t.shape(), node.shape),
+                        ));
                     }
                     Held::Fed(t)
                 }
                 Op::Conv(p) => Held::Own(conv::conv(gpu, arg(0), arg(1), *p)?),
                 Op::ConvTranspose(p) => Held::Own(conv_transpose::conv_transpose(gpu, arg(0), arg(1), *p)?),
                 Op::BatchNorm(p) => {
-                    let bn = BatchNormTensors { weight: arg(1), bias: arg(2), running_mean: arg(3), running_var: arg(4) };
+                    let bn =
+                        BatchNormTensors { weight: arg(1), bias: arg(2), running_mean: arg(3), running_var: arg(4) };
                     Held::Own(batch_norm_inference(gpu, arg(0), &bn, *p)?)
                 }
                 Op::Relu => Held::Own(elementwise::relu(gpu, arg(0))?),

@@ -83,7 +83,15 @@ impl Builder {
     }
 
     /// A bias-free convolution whose weight is `<current module>.weight`.
-    pub fn conv(&mut self, x: Value, out: usize, kind: Kind, kernel: &[usize], stride: usize, padding: usize) -> Result<Value> {
+    pub fn conv(
+        &mut self,
+        x: Value,
+        out: usize,
+        kind: Kind,
+        kernel: &[usize],
+        stride: usize,
+        padding: usize,
+    ) -> Result<Value> {
         let c = self.channels(x);
         let mut shape = match kind {
             Kind::Conv2d | Kind::Conv3d => vec![out, c],

@@ -4,5 +4,6 @@
 pub mod arch;
 mod builder;
 pub mod ganet;
+pub mod synthetic;
 
 pub use arch::Arch;

@@ -37,4 +37,3 @@ fn ganet_rejects_sizes_the_official_code_cannot_run() {
     let err = ganet::build(Arch::Ganet11, 100, 1, 48, 96).unwrap_err().to_string();
     assert!(err.contains("100"), "{err}");
 }
-

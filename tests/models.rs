@@ -1,0 +1,81 @@
+//! Whole models: GA-Net-deep and GA-Net11 with deterministic weights on a seeded stereo pair, on
+//! the CPU reference and the GPU, against an independent PyTorch implementation of the official
+//! architecture (tests/fixtures/ganet_reference.py, float64) and against each other.
+
+use gastereo_core::Tensor;
+use gastereo_gpu::{Gpu, GpuOptions};
+use gastereo_models::synthetic::synthetic_weights;
+use gastereo_models::{ganet, Arch};
+use safetensors::SafeTensors;
+use std::collections::HashMap;
+
+const SEED: u64 = 7;
+const MAX_DISP: usize = 12;
+
+struct Golden {
+    left: Tensor<f32>,
+    right: Tensor<f32>,
+    disp: HashMap<String, Tensor<f64>>,
+}
+
+fn golden() -> Golden {
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/ganet_golden.safetensors")).unwrap();
+    let st = SafeTensors::deserialize(&bytes).unwrap();
+    let f32s = |name: &str| {
+        let v = st.tensor(name).unwrap();
+        let data = v.data().chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+        Tensor::from_vec(v.shape(), data)
+    };
+    let f64s = |name: &str| {
+        let v = st.tensor(name).unwrap();
+        let data = v.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect();
+        Tensor::from_vec(v.shape(), data)
+    };
+    let disp = Arch::ALL.iter().map(|a| (a.name().to_string(), f64s(&format!("{}/disp", a.name())))).collect();
+    Golden { left: f32s("left"), right: f32s("right"), disp }
+}
+
+fn max_abs_diff(a: &Tensor<f32>, b: &Tensor<f64>) -> f64 {
+    assert_eq!(a.shape(), b.shape());
+    a.data().iter().zip(b.data()).map(|(&x, &y)| (x as f64 - y).abs()).fold(0.0, f64::max)
+}
+
+fn check(arch: Arch) {
+    let g = golden();
+    let [n, _, h, w] = *g.left.shape() else { unreachable!() };
+    let graph = ganet::build(arch, MAX_DISP, n, h, w).unwrap();
+    let mut feeds = synthetic_weights(&graph, SEED);
+    feeds.insert("left".into(), g.left.clone());
+    feeds.insert("right".into(), g.right.clone());
+    let want = &g.disp[arch.name()];
+
+    let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
+    let cpu_err = max_abs_diff(&cpu, want);
+    println!("GOLDEN {arch} CPU reference (f32): max |disparity error| {cpu_err:.2e} px");
+    assert!(cpu_err <= 0.01, "{arch} on the CPU: {cpu_err} px from PyTorch");
+
+    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
+    let out = gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap();
+    let disp = gpu.download(&out[0]).unwrap();
+    let gpu_err = max_abs_diff(&disp, want);
+    println!(
+        "GOLDEN {arch} GPU {} : max |disparity error| {gpu_err:.2e} px, peak {} MiB",
+        gpu.name(),
+        gpu.peak_bytes() >> 20
+    );
+    assert!(gpu_err <= 0.01, "{arch} on {}: {gpu_err} px from PyTorch", gpu.name());
+
+    let again = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
+    assert_eq!(again, disp, "{arch}: two runs on {} differ", gpu.name());
+}
+
+#[test]
+fn models_ganet_deep_matches_pytorch() {
+    check(Arch::GanetDeep);
+}
+
+#[test]
+fn models_ganet11_matches_pytorch() {
+    check(Arch::Ganet11);
+}
