@@ -12,10 +12,10 @@ use std::collections::HashMap;
 /// output the disparity (N, H, W).
 pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
     let m = arch.multiple();
-    if height % m != 0 || width % m != 0 || height == 0 || width == 0 {
+    if !height.is_multiple_of(m) || !width.is_multiple_of(m) || height == 0 || width == 0 {
         return Err(Error::shape("ganet", format!("input {height}×{width} is not a multiple of {m}")));
     }
-    if max_disp % arch.max_disp_multiple() != 0 || max_disp == 0 {
+    if !max_disp.is_multiple_of(arch.max_disp_multiple()) || max_disp == 0 {
         return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of 12")));
     }
     let mut b = Builder::new();
