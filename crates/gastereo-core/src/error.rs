@@ -7,6 +7,15 @@ pub enum Error {
     Shape { op: &'static str, detail: String },
     #[error("GPU: {0}")]
     Gpu(String),
+    /// A file that cannot be read, written or understood.
+    #[error("{path}: {detail}")]
+    File { path: String, detail: String },
+    /// Weights that do not fit the model.
+    #[error("{path}: {detail}")]
+    Weights { path: String, detail: String },
+    /// A bad argument or input that is not a shape.
+    #[error("{0}")]
+    Invalid(String),
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -14,5 +23,13 @@ pub type Result<T> = std::result::Result<T, Error>;
 impl Error {
     pub fn shape(op: &'static str, detail: impl Into<String>) -> Self {
         Error::Shape { op, detail: detail.into() }
+    }
+
+    pub fn file(path: impl AsRef<std::path::Path>, detail: impl std::fmt::Display) -> Self {
+        Error::File { path: path.as_ref().display().to_string(), detail: detail.to_string() }
+    }
+
+    pub fn weights(path: impl AsRef<std::path::Path>, detail: impl std::fmt::Display) -> Self {
+        Error::Weights { path: path.as_ref().display().to_string(), detail: detail.to_string() }
     }
 }

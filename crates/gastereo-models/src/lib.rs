@@ -4,6 +4,8 @@
 pub mod arch;
 mod builder;
 pub mod ganet;
+pub mod preprocess;
 pub mod synthetic;
+pub mod weights;
 
 pub use arch::Arch;

@@ -1,0 +1,186 @@
+//! Disparity maps (H × W, f32) to and from files, the format chosen by the extension:
+//! `.exr` (one f32 channel "Y"), `.pfm` (rows bottom to top, little-endian), `.png` (16-bit, KITTI's
+//! d·256 rounded, 0 = invalid) and `.npy` (float32, C order).
+
+use gastereo_core::{Error, Result, Tensor};
+use std::path::Path;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Exr,
+    Pfm,
+    Png,
+    Npy,
+}
+
+impl Format {
+    pub fn of(path: &Path) -> Result<Format> {
+        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("exr") => Ok(Format::Exr),
+            Some("pfm") => Ok(Format::Pfm),
+            Some("png") => Ok(Format::Png),
+            Some("npy") => Ok(Format::Npy),
+            _ => Err(Error::file(path, "unknown disparity format: use .exr, .pfm, .png or .npy")),
+        }
+    }
+}
+
+fn dims(d: &Tensor<f32>) -> (usize, usize) {
+    match *d.shape() {
+        [h, w] => (h, w),
+        _ => panic!("a disparity map is H × W, got {:?}", d.shape()),
+    }
+}
+
+/// Writes `disp` (H × W), whole or not at all.
+pub fn write(path: &Path, disp: &Tensor<f32>) -> Result<()> {
+    let format = Format::of(path)?;
+    atomically(path, |tmp| match format {
+        Format::Exr => write_exr(tmp, disp),
+        Format::Pfm => std::fs::write(tmp, pfm_bytes(disp)).map_err(|e| Error::file(path, e)),
+        Format::Png => write_png16(tmp, disp),
+        Format::Npy => std::fs::write(tmp, npy_bytes(disp)).map_err(|e| Error::file(path, e)),
+    })
+}
+
+fn write_exr(path: &Path, disp: &Tensor<f32>) -> Result<()> {
+    use exr::prelude::WritableImage;
+    use exr::prelude::{AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec};
+    let (h, w) = dims(disp);
+    let channel = AnyChannel::new("Y", FlatSamples::F32(disp.data().to_vec()));
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));
+    let layer = Layer::new((w, h), LayerAttributes::named("disparity"), Encoding::FAST_LOSSLESS, channels);
+    Image::from_layer(layer).write().to_file(path).map_err(|e| Error::file(path, e))
+}
+
+fn pfm_bytes(disp: &Tensor<f32>) -> Vec<u8> {
+    let (h, w) = dims(disp);
+    let mut out = format!("Pf\n{w} {h}\n-1\n").into_bytes();
+    for y in (0..h).rev() {
+        for &v in &disp.data()[y * w..(y + 1) * w] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
+}
+
+/// KITTI's convention: `max(round(d·256), 1)` for finite d ≥ 0 (clamped to 65535), 0 otherwise.
+fn to_png16(d: f32) -> u16 {
+    if d.is_finite() && d >= 0.0 {
+        (d * 256.0).round().clamp(1.0, 65535.0) as u16
+    } else {
+        0
+    }
+}
+
+fn write_png16(path: &Path, disp: &Tensor<f32>) -> Result<()> {
+    let (h, w) = dims(disp);
+    let data: Vec<u16> = disp.data().iter().map(|&d| to_png16(d)).collect();
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w as u32, h as u32, data).expect("sized");
+    img.save_with_format(path, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
+}
+
+fn npy_bytes(disp: &Tensor<f32>) -> Vec<u8> {
+    let (h, w) = dims(disp);
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
+    // Magic (6) + version (2) + length (2) + header + newline, padded to a multiple of 64.
+    let pad = (64 - (10 + header.len() + 1) % 64) % 64;
+    header.push_str(&" ".repeat(pad));
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    for v in disp.data() {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// Reads a disparity map written by [`write`] (or any file of these formats with one channel).
+pub fn read(path: &Path) -> Result<Tensor<f32>> {
+    let bad = |why: &str| Error::file(path, why);
+    match Format::of(path)? {
+        Format::Exr => {
+            use exr::prelude::read_first_flat_layer_from_file;
+            let image = read_first_flat_layer_from_file(path).map_err(|e| Error::file(path, e))?;
+            let size = image.layer_data.size;
+            let channel = image.layer_data.channel_data.list.first().ok_or_else(|| bad("no channel"))?;
+            let data = channel.sample_data.values_as_f32().collect();
+            Ok(Tensor::from_vec(&[size.height(), size.width()], data))
+        }
+        Format::Pfm => {
+            let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+            let mut fields = Vec::new();
+            let mut at = 0;
+            while fields.len() < 4 {
+                let end = bytes[at..]
+                    .iter()
+                    .position(|b| b.is_ascii_whitespace())
+                    .ok_or_else(|| bad("truncated PFM header"))?;
+                if end > 0 {
+                    fields.push(String::from_utf8_lossy(&bytes[at..at + end]).into_owned());
+                }
+                at += end + 1;
+            }
+            if fields[0] != "Pf" {
+                return Err(bad("not a one-channel PFM"));
+            }
+            let (w, h): (usize, usize) =
+                (fields[1].parse().map_err(|_| bad("bad width"))?, fields[2].parse().map_err(|_| bad("bad height"))?);
+            let little = fields[3].starts_with('-');
+            let body = bytes.get(at..at + 4 * w * h).ok_or_else(|| bad("truncated PFM data"))?;
+            let mut data = vec![0.0; w * h];
+            for (i, b) in body.chunks_exact(4).enumerate() {
+                let v = if little {
+                    f32::from_le_bytes(b.try_into().unwrap())
+                } else {
+                    f32::from_be_bytes(b.try_into().unwrap())
+                };
+                data[(h - 1 - i / w) * w + i % w] = v;
+            }
+            Ok(Tensor::from_vec(&[h, w], data))
+        }
+        Format::Png => {
+            let img = image::open(path).map_err(|e| Error::file(path, e))?.to_luma16();
+            let data = img.pixels().map(|p| p[0] as f32 / 256.0).collect();
+            Ok(Tensor::from_vec(&[img.height() as usize, img.width() as usize], data))
+        }
+        Format::Npy => {
+            let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+            if !bytes.starts_with(b"\x93NUMPY") || bytes.len() < 10 {
+                return Err(bad("not an NPY file"));
+            }
+            let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+            let header = String::from_utf8_lossy(&bytes[10..10 + len]);
+            if !header.contains("'<f4'") || header.contains("'fortran_order': True") {
+                return Err(bad("only little-endian float32 C-order NPY is read"));
+            }
+            let shape: Vec<usize> = header
+                .split("'shape': (")
+                .nth(1)
+                .and_then(|s| s.split(')').next())
+                .ok_or_else(|| bad("no shape in NPY header"))?
+                .split(',')
+                .filter_map(|v| v.trim().parse().ok())
+                .collect();
+            let data: Vec<f32> =
+                bytes[10 + len..].chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+            if shape.len() != 2 || data.len() != shape[0] * shape[1] {
+                return Err(bad("NPY is not a 2-D float32 map"));
+            }
+            Ok(Tensor::from_vec(&shape, data))
+        }
+    }
+}
+
+/// Runs `write` on a temporary next to `path`, then renames it: `path` is written whole or not at
+/// all.
+pub fn atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let ext = path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_extension(format!("partial.{ext}"));
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::file(path, e))
+}

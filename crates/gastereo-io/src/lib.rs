@@ -1,0 +1,5 @@
+//! Stereo images in, disparity maps out.
+
+pub mod colormap;
+pub mod disparity;
+pub mod images;

@@ -1,0 +1,141 @@
+//! Weights: safetensors with the official key names (with or without `module.`), the architecture
+//! and maximum disparity in the metadata, strict binding to a graph, and PyTorch checkpoints
+//! (`torch.save`, zip or legacy pre-1.6 format) read without Python.
+
+use crate::{ganet, Arch};
+use gastereo_core::graph::Graph;
+use gastereo_core::{Error, Result, Tensor};
+use safetensors::tensor::TensorView;
+use safetensors::{Dtype, SafeTensors};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// Named weights and what the file says about the model.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    pub path: PathBuf,
+    pub tensors: BTreeMap<String, Tensor<f32>>,
+    pub arch: Option<Arch>,
+    pub max_disp: Option<usize>,
+}
+
+fn key(name: &str) -> String {
+    name.strip_prefix("module.").unwrap_or(name).to_string()
+}
+
+/// Converts little-endian values of a float dtype to f32; `None` for other dtypes.
+fn floats(dtype: Dtype, bytes: &[u8]) -> Option<Vec<f32>> {
+    Some(match dtype {
+        Dtype::F32 => bytes.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect(),
+        Dtype::F64 => bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap()) as f32).collect(),
+        Dtype::F16 => bytes.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+        Dtype::BF16 => bytes.chunks_exact(2).map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+        _ => return None,
+    })
+}
+
+/// Reads a safetensors file. Float tensors of any precision become f32; `num_batches_tracked`
+/// (an integer counter the official code never increments) is dropped.
+pub fn load_safetensors(path: &Path) -> Result<Checkpoint> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+    let st = SafeTensors::deserialize(&bytes)
+        .map_err(|e| Error::file(path, format!("not a valid safetensors file ({e})")))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| Error::file(path, e))?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    let mut tensors = BTreeMap::new();
+    for (name, view) in st.tensors() {
+        let k = key(&name);
+        if k.ends_with("num_batches_tracked") {
+            continue;
+        }
+        let data = floats(view.dtype(), view.data())
+            .ok_or_else(|| Error::weights(path, format!("tensor {name} is {:?}, not a float type", view.dtype())))?;
+        tensors.insert(k, Tensor::from_vec(view.shape(), data));
+    }
+    let arch = meta.get("arch").map(|a| a.parse()).transpose()?;
+    let max_disp = meta
+        .get("max_disp")
+        .map(|m| m.parse().map_err(|_| Error::weights(path, format!("metadata max_disp {m:?} is not a number"))))
+        .transpose()?;
+    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch, max_disp })
+}
+
+/// Writes `ckpt` as safetensors with its architecture and maximum disparity in the metadata.
+pub fn save_safetensors(path: &Path, ckpt: &Checkpoint) -> Result<()> {
+    let bytes: Vec<Vec<u8>> =
+        ckpt.tensors.values().map(|t| t.data().iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
+    let views: Vec<(String, TensorView)> = ckpt
+        .tensors
+        .iter()
+        .zip(&bytes)
+        .map(|((name, t), b)| (name.clone(), TensorView::new(Dtype::F32, t.shape().to_vec(), b).expect("sized")))
+        .collect();
+    let mut meta = HashMap::new();
+    if let Some(a) = ckpt.arch {
+        meta.insert("arch".to_string(), a.name().to_string());
+    }
+    if let Some(m) = ckpt.max_disp {
+        meta.insert("max_disp".to_string(), m.to_string());
+    }
+    let out = safetensors::serialize(views, Some(meta)).map_err(|e| Error::file(path, e))?;
+    std::fs::write(path, out).map_err(|e| Error::file(path, e))
+}
+
+/// Reads a PyTorch checkpoint: a state_dict, or a dict holding one under `state_dict` (as the
+/// official `train.py` saves: `{'epoch', 'state_dict', 'optimizer'}`), in the zip or the legacy
+/// format.
+pub fn load_pth(path: &Path) -> Result<Checkpoint> {
+    if !path.exists() {
+        return Err(Error::file(path, "no such file"));
+    }
+    let open = |top: Option<&str>| match top {
+        Some(k) => pytorch_reader::PytorchReader::with_top_level_key(path, k),
+        None => pytorch_reader::PytorchReader::new(path),
+    };
+    let reader = open(Some("state_dict"))
+        .or_else(|_| open(None))
+        .map_err(|e| Error::file(path, format!("not a readable PyTorch checkpoint ({e})")))?;
+    let mut tensors = BTreeMap::new();
+    for (name, t) in reader.tensors() {
+        let k = key(name);
+        if k.ends_with("num_batches_tracked") {
+            continue;
+        }
+        let bytes = t.read().map_err(|e| Error::file(path, e))?;
+        let dtype = match t.dtype() {
+            pytorch_reader::DType::F32 => Dtype::F32,
+            pytorch_reader::DType::F64 => Dtype::F64,
+            pytorch_reader::DType::F16 => Dtype::F16,
+            pytorch_reader::DType::BF16 => Dtype::BF16,
+            other => return Err(Error::weights(path, format!("tensor {name} is {other:?}, not a float type"))),
+        };
+        tensors.insert(k, Tensor::from_vec(t.shape(), floats(dtype, &bytes).expect("float dtype")));
+    }
+    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch: None, max_disp: None })
+}
+
+/// The weights `graph` needs, taken strictly from `ckpt`: a missing, misshaped or unexpected
+/// tensor is an error naming it (the training-only heads of `arch` are ignored).
+pub fn bind(ckpt: &Checkpoint, graph: &Graph, arch: Arch) -> Result<HashMap<String, Tensor<f32>>> {
+    let mut out = HashMap::new();
+    for (name, shape) in graph.params() {
+        let t = ckpt
+            .tensors
+            .get(name)
+            .ok_or_else(|| Error::weights(&ckpt.path, format!("tensor {name} {shape:?} is missing for {arch}")))?;
+        if t.shape() != shape {
+            return Err(Error::weights(
+                &ckpt.path,
+                format!("tensor {name} has shape {:?}, {arch} expects {shape:?}", t.shape()),
+            ));
+        }
+        out.insert(name.to_string(), t.clone());
+    }
+    if let Some(extra) = ckpt.tensors.keys().find(|k| !out.contains_key(*k) && !ganet::unused_at_inference(arch, k)) {
+        return Err(Error::weights(
+            &ckpt.path,
+            format!("unexpected tensor {extra} for {arch} (is it another architecture?)"),
+        ));
+    }
+    Ok(out)
+}

@@ -1,0 +1,243 @@
+//! The `gastereo` command: disparity maps from stereo pairs, adapters, checkpoint conversion.
+
+use clap::{Parser, Subcommand};
+use gastereo::engine::{Device, Engine};
+use gastereo_core::{Error, Result};
+use gastereo_io::{colormap, disparity, images};
+use gastereo_models::weights::{load_pth, load_safetensors, save_safetensors, Checkpoint};
+use gastereo_models::Arch;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "gastereo", version, about = "GA-Net stereo matching on any GPU (wgpu) or the CPU")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Computes the disparity of LEFT against RIGHT, or of every pair in a list (--list).
+    Infer(InferArgs),
+    /// Lists the GPU adapters wgpu finds.
+    Devices,
+    /// Converts a PyTorch checkpoint (.pth, zip or legacy format) to safetensors.
+    Convert {
+        checkpoint: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Recorded in the metadata, so that `infer` needs no --arch.
+        #[arg(long, default_value = "ganet-deep")]
+        arch: Arch,
+        #[arg(long, default_value_t = 192)]
+        max_disp: usize,
+    },
+}
+
+#[derive(clap::Args)]
+struct InferArgs {
+    left: Option<PathBuf>,
+    right: Option<PathBuf>,
+    /// Output file; the format follows the extension: .exr, .pfm, .png (16-bit, d·256) or .npy.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Also writes a colorized PNG (KITTI colormap).
+    #[arg(long)]
+    color: Option<PathBuf>,
+    /// Weights (safetensors; `gastereo convert` makes them from an official .pth).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Architecture; by default the one recorded in the weights.
+    #[arg(long)]
+    arch: Option<Arch>,
+    /// Maximum disparity; by default the one recorded in the weights, else 192.
+    #[arg(long)]
+    max_disp: Option<usize>,
+    #[arg(long, value_enum, default_value = "auto")]
+    device: Device,
+    /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder); outputs go to
+    /// --out-dir, named after the left image.
+    #[arg(long, requires = "out_dir", conflicts_with_all = ["left", "right", "output"])]
+    list: Option<PathBuf>,
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Output format in --list mode.
+    #[arg(long, default_value = "exr")]
+    format: String,
+    /// Process only shard I of N (1 ≤ I ≤ N) of the list, to spread one job over N machines.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// In --list mode, skip pairs whose output already exists (to resume an interrupted job).
+    #[arg(long)]
+    skip_existing: bool,
+}
+
+fn parse_shard(s: &str) -> std::result::Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 2/8")?;
+    let (i, n): (usize, usize) =
+        (i.parse().map_err(|_| "I is not a number")?, n.parse().map_err(|_| "N is not a number")?);
+    if n == 0 || i == 0 || i > n {
+        return Err(format!("shard {i}/{n}: need 1 ≤ I ≤ N"));
+    }
+    Ok((i, n))
+}
+
+fn open_weights(path: &Path) -> Result<Checkpoint> {
+    if !path.exists() {
+        return Err(Error::file(path, "no such file"));
+    }
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("pth") | Some("pt") | Some("tar") => load_pth(path),
+        _ => load_safetensors(path),
+    }
+}
+
+fn engine(args: &InferArgs) -> Result<(Engine, usize)> {
+    let model = args.model.as_ref().ok_or_else(|| {
+        Error::Invalid(
+            "no default model is built in yet: pass --model WEIGHTS.safetensors \
+             (`gastereo convert CHECKPOINT.pth` makes one from an official GA-Net checkpoint)"
+                .into(),
+        )
+    })?;
+    let ckpt = open_weights(model)?;
+    let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
+    let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
+    Ok((Engine::new(&ckpt, arch, max_disp, args.device)?, max_disp))
+}
+
+fn infer_one(
+    engine: &mut Engine,
+    left: &Path,
+    right: &Path,
+    output: &Path,
+    color: Option<&Path>,
+    max_disp: usize,
+) -> Result<()> {
+    disparity::Format::of(output)?;
+    let (l, r) = (images::read_rgb(left)?, images::read_rgb(right)?);
+    if (l.width, l.height) != (r.width, r.height) {
+        return Err(Error::Invalid(format!(
+            "{} is {}×{} but {} is {}×{}",
+            left.display(),
+            l.width,
+            l.height,
+            right.display(),
+            r.width,
+            r.height
+        )));
+    }
+    let disp = engine.infer(&l, &r)?;
+    disparity::write(output, &disp)?;
+    if let Some(c) = color {
+        colormap::write_png(c, &disp, max_disp as f32)?;
+    }
+    Ok(())
+}
+
+fn infer(args: InferArgs) -> Result<()> {
+    if let Some(list) = &args.list {
+        return infer_list(&args, list);
+    }
+    let (Some(left), Some(right), Some(output)) = (&args.left, &args.right, &args.output) else {
+        return Err(Error::Invalid("infer needs LEFT RIGHT -o OUTPUT (or --list PAIRS --out-dir DIR)".into()));
+    };
+    for p in [left, right] {
+        if !p.exists() {
+            return Err(Error::file(p, "no such file"));
+        }
+    }
+    let (mut engine, max_disp) = engine(&args)?;
+    let started = std::time::Instant::now();
+    infer_one(&mut engine, left, right, output, args.color.as_deref(), max_disp)?;
+    eprintln!("{} written in {:.2} s on {}", output.display(), started.elapsed().as_secs_f64(), engine.device_name());
+    Ok(())
+}
+
+fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(list).map_err(|e| Error::file(list, e))?;
+    let base = list.parent().unwrap_or(Path::new("."));
+    let mut pairs = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        match fields.as_slice() {
+            [] => continue,
+            [l, r] => pairs.push((base.join(l), base.join(r))),
+            _ => return Err(Error::file(list, format!("line {}: expected \"LEFT RIGHT\", got {line:?}", n + 1))),
+        }
+    }
+    let (i, n) = args.shard.unwrap_or((1, 1));
+    let mine: Vec<_> = pairs.into_iter().enumerate().filter(|(k, _)| k % n == i - 1).map(|(_, p)| p).collect();
+    let out_dir = args.out_dir.as_ref().expect("clap requires it");
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
+    let outputs: Vec<PathBuf> = mine
+        .iter()
+        .map(|(l, _)| out_dir.join(format!("{}.{}", l.file_stem().unwrap_or_default().to_string_lossy(), args.format)))
+        .collect();
+    if let Some(first) = outputs.first() {
+        disparity::Format::of(first)?;
+    }
+    let (mut engine, max_disp) = engine(args)?;
+    let bar = indicatif::ProgressBar::new(mine.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} pairs, {elapsed} elapsed, about {eta} left  {msg}",
+        )
+        .expect("valid template"),
+    );
+    let mut failed = Vec::new();
+    for ((l, r), out) in mine.iter().zip(&outputs) {
+        bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
+        if !(args.skip_existing && out.exists()) {
+            if let Err(e) = infer_one(&mut engine, l, r, out, None, max_disp) {
+                bar.println(format!("error: {e}"));
+                failed.push(e);
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_with_message("done");
+    match failed.len() {
+        0 => Ok(()),
+        k => Err(Error::Invalid(format!("{k} of {} pairs failed (see above); the others were written", mine.len()))),
+    }
+}
+
+fn devices() -> Result<()> {
+    let found = gastereo_gpu::adapters();
+    if found.is_empty() {
+        return Err(Error::Gpu("no adapter found (without a GPU, install mesa-vulkan-drivers for lavapipe)".into()));
+    }
+    for a in found {
+        println!("{}  ({:?}, {:?}, driver {} {})", a.name, a.device_type, a.backend, a.driver, a.driver_info);
+    }
+    Ok(())
+}
+
+fn convert(checkpoint: &Path, output: &Path, arch: Arch, max_disp: usize) -> Result<()> {
+    let mut ckpt = load_pth(checkpoint)?;
+    ckpt.arch = Some(arch);
+    ckpt.max_disp = Some(max_disp);
+    // Check now that the weights fit the architecture, not at the first `infer`.
+    let probe = gastereo_models::ganet::build(arch, max_disp, 1, arch.multiple(), arch.multiple())?;
+    gastereo_models::weights::bind(&ckpt, &probe, arch)?;
+    gastereo_io::disparity::atomically(output, |tmp| save_safetensors(tmp, &ckpt))?;
+    eprintln!("{} tensors for {arch} written to {}", ckpt.tensors.len(), output.display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Infer(args) => infer(args),
+        Command::Devices => devices(),
+        Command::Convert { checkpoint, output, arch, max_disp } => convert(&checkpoint, &output, arch, max_disp),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! The `gastereo` command end to end, on a small crop of the Aloe pair with deterministic weights:
+//! every output format, repeatability, devices, batch mode and the error paths.
+
+use gastereo_core::Tensor;
+use gastereo_io::disparity;
+use gastereo_models::synthetic::synthetic_weights;
+use gastereo_models::weights::{save_safetensors, Checkpoint};
+use gastereo_models::{ganet, Arch};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const ALOE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/middlebury2006-aloe");
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gastereo-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn gastereo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gastereo")).args(args).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A `w × h` crop of an Aloe view at (x0, y0), as PNG.
+fn crop(view: &str, dir: &Path, w: u32, h: u32) -> PathBuf {
+    let img = image::open(Path::new(ALOE).join(view)).expect("the Aloe pair in ../shared").to_rgb8();
+    let out = dir.join(view.replace(".jpg", ".png"));
+    image::imageops::crop_imm(&img, 600, 500, w, h).to_image().save(&out).unwrap();
+    out
+}
+
+/// Deterministic GA-Net11 weights (max disparity 12) as safetensors.
+fn weights(dir: &Path) -> PathBuf {
+    let graph = ganet::build(Arch::Ganet11, 12, 1, 48, 48).unwrap();
+    let tensors = synthetic_weights(&graph, 3).into_iter().collect();
+    let path = dir.join("ganet11.safetensors");
+    save_safetensors(&path, &Checkpoint { path: path.clone(), tensors, arch: Some(Arch::Ganet11), max_disp: Some(12) })
+        .unwrap();
+    path
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn max_diff(a: &Tensor<f32>, b: &Tensor<f32>) -> f32 {
+    assert_eq!(a.shape(), b.shape());
+    a.data().iter().zip(b.data()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+#[test]
+fn cli_infer_writes_every_format_with_the_same_values() {
+    let dir = scratch("formats");
+    let (left, right, model) = (crop("left.jpg", &dir, 61, 50), crop("right.jpg", &dir, 61, 50), weights(&dir));
+    let exr = dir.join("disp.exr");
+    let color = dir.join("disp_color.png");
+    let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&exr), "--model", s(&model), "--color", s(&color)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let reference = disparity::read(&exr).unwrap();
+    assert_eq!(reference.shape(), [50, 61]);
+    assert!(reference.data().iter().all(|v| v.is_finite()));
+    assert!(image::open(&color).unwrap().width() == 61);
+    for (ext, tolerance) in [("pfm", 0.0), ("npy", 0.0), ("png", 0.5 / 256.0)] {
+        let out = dir.join(format!("disp.{ext}"));
+        let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let got = disparity::read(&out).unwrap();
+        // Disparities below 1/256 px are stored as 1/256 in KITTI's PNG convention.
+        let got = if ext == "png" {
+            Tensor::from_vec(
+                got.shape(),
+                got.data().iter().zip(reference.data()).map(|(&g, &r)| if r <= 1.0 / 256.0 { r } else { g }).collect(),
+            )
+        } else {
+            got
+        };
+        assert!(max_diff(&got, &reference) <= tolerance, "{ext}: {} from the EXR", max_diff(&got, &reference));
+    }
+}
+
+#[test]
+fn cli_infer_is_bit_identical_across_runs_and_close_across_devices() {
+    let dir = scratch("repeat");
+    let (left, right, model) = (crop("left.jpg", &dir, 50, 40), crop("right.jpg", &dir, 50, 40), weights(&dir));
+    let run = |device: &str, name: &str| {
+        let out = dir.join(name);
+        let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model), "--device", device]);
+        assert!(o.status.success(), "{device}: {}", stderr(&o));
+        std::fs::read(&out).unwrap()
+    };
+    assert_eq!(run("gpu", "a.npy"), run("gpu", "b.npy"), "two GPU runs differ");
+    assert_eq!(run("cpu", "c.npy"), run("cpu", "d.npy"), "two CPU runs differ");
+    let (g, c) = (disparity::read(&dir.join("a.npy")).unwrap(), disparity::read(&dir.join("c.npy")).unwrap());
+    assert!(max_diff(&g, &c) <= 0.01, "GPU and CPU differ by {} px", max_diff(&g, &c));
+}
+
+#[test]
+fn cli_batch_mode_shards_the_list() {
+    let dir = scratch("batch");
+    let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
+    let list = dir.join("pairs.txt");
+    std::fs::copy(&left, dir.join("second.png")).unwrap();
+    std::fs::write(&list, format!("{} {}\n\nsecond.png {}\n", s(&left), s(&right), s(&right))).unwrap();
+    let out = dir.join("out");
+    let o = gastereo(&["infer", "--list", s(&list), "--out-dir", s(&out), "--model", s(&model), "--shard", "2/2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("second.exr").exists() && !out.join("left.exr").exists());
+    let o = gastereo(&["infer", "--list", s(&list), "--out-dir", s(&out), "--model", s(&model), "--format", "pfm"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("left.pfm").exists() && out.join("second.pfm").exists());
+}
+
+/// Every bad input exits non-zero with one line naming the problem, and never panics.
+fn fails_with(args: &[&str], needle: &str) {
+    let o = gastereo(args);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: not one line: {err}");
+    assert!(err.contains(needle), "{args:?}: {err:?} does not mention {needle:?}");
+}
+
+#[test]
+fn cli_errors_are_one_line_and_name_the_problem() {
+    let dir = scratch("errors");
+    let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
+    let out = dir.join("d.exr");
+    let (l, r, o, m) = (s(&left), s(&right), s(&out), s(&model));
+    fails_with(&["infer", "nope.png", r, "-o", o, "--model", m], "nope.png: no such file");
+    fails_with(&["infer", l, r, "-o", o], "--model");
+    fails_with(&["infer", l, r, "-o", s(&dir.join("d.txt")), "--model", m], "unknown disparity format");
+    let small = dir.join("small.png");
+    image::RgbImage::new(20, 30).save(&small).unwrap();
+    fails_with(&["infer", l, s(&small), "-o", o, "--model", m], "40×30");
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, b"definitely not safetensors").unwrap();
+    fails_with(&["infer", l, r, "-o", o, "--model", s(&garbage)], "not a valid safetensors file");
+    fails_with(&["infer", l, r, "-o", o, "--model", m, "--arch", "ganet-deep"], "is missing for ganet-deep");
+    let graph = ganet::build(Arch::Ganet11, 12, 1, 48, 48).unwrap();
+    let mut tensors: std::collections::BTreeMap<_, _> = synthetic_weights(&graph, 3).into_iter().collect();
+    let bad = "cost_agg.conv1a.conv.weight";
+    tensors.insert(bad.into(), Tensor::zeros(&[48, 32, 3, 3, 1]));
+    let wrong = dir.join("wrong.safetensors");
+    save_safetensors(
+        &wrong,
+        &Checkpoint { path: wrong.clone(), tensors, arch: Some(Arch::Ganet11), max_disp: Some(12) },
+    )
+    .unwrap();
+    fails_with(&["infer", l, r, "-o", o, "--model", s(&wrong)], "[48, 32, 3, 3, 1]");
+    fails_with(&["infer", l, r, "-o", o, "--model", m, "--max-disp", "13"], "multiple of 12");
+    fails_with(&["convert", s(&dir.join("missing.pth")), "-o", s(&dir.join("w.safetensors"))], "missing.pth");
+    assert!(!out.exists(), "a failed run left {out:?} behind");
+}
