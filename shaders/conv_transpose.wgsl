@@ -25,7 +25,10 @@ struct Geometry {
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;
 
 const WG: u32 = 64u;
-const OB: u32 = 4u;
+// Register block: OB output channels × WB output columns of one phase (q, q + s, q + 2s, …), which
+// share their taps and read WB consecutive input columns.
+const OB: u32 = 8u;
+const WB: u32 = 4u;
 
 // First tap of the phase of output coordinate `q` along one axis.
 fn first_tap(q: u32, s: u32, pad: u32) -> u32 {
@@ -40,19 +43,31 @@ fn source(q: u32, k: u32, s: u32, pad: u32, size: u32) -> i32 {
     return select(-1, r, r < i32(size));
 }
 
+// x at input column `c` of a row, or 0 outside.
+fn x_at(row: u32, c: i32) -> f32 {
+    return select(0.0, x[row + u32(clamp(c, 0, i32(g.in_w) - 1))], c >= 0 && c < i32(g.in_w));
+}
+
 @compute @workgroup_size(WG)
 fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                           @builtin(local_invocation_index) li: u32) {
     let idx = (wg.x + wg.y * nwg.x) * WG + li;
     if idx >= g.total { return; }
+    // Output columns per phase, rounded up to whole blocks.
+    let blocks = ((g.out_w + g.s_w - 1u) / g.s_w + WB - 1u) / WB;
     var r = idx;
-    let qw = r % g.out_w; r = r / g.out_w;
+    let jb = r % blocks; r = r / blocks;
+    let phase = r % g.s_w; r = r / g.s_w;
     let qh = r % g.out_h; r = r / g.out_h;
     let qd = r % g.out_d; r = r / g.out_d;
     let o_first = r * OB;
+    let q0 = phase + g.s_w * jb * WB;
     let kvol = g.k_d * g.k_h * g.k_w;
     let in_slab = g.in_d * g.in_h * g.in_w;
-    var acc = vec4<f32>(0.0);
+    // Weight columns of the OB output channels; past the chunk they repeat the last one.
+    var wo: array<u32, OB>;
+    for (var oo = 0u; oo < OB; oo++) { wo[oo] = (g.o0 + min(o_first + oo, g.o_len - 1u)) * kvol; }
+    var acc: array<vec4<f32>, OB>;
     for (var i = 0u; i < g.i_len; i++) {
         let x_chan = g.base_x + i * in_slab;
         let w_chan = g.base_w + i * g.out_total * kvol;
@@ -62,17 +77,13 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
             for (var kh = first_tap(qh, g.s_h, g.p_h); kh < g.k_h; kh += g.s_h) {
                 let ih = source(qh, kh, g.s_h, g.p_h, g.in_h);
                 if ih < 0 { continue; }
-                for (var kw = first_tap(qw, g.s_w, g.p_w); kw < g.k_w; kw += g.s_w) {
-                    let iw = source(qw, kw, g.s_w, g.p_w, g.in_w);
-                    if iw < 0 { continue; }
-                    let xv = x[x_chan + (u32(id) * g.in_h + u32(ih)) * g.in_w + u32(iw)];
-                    let k = (kd * g.k_h + kh) * g.k_w + kw;
-                    for (var oo = 0u; oo < OB; oo++) {
-                        let o = o_first + oo;
-                        if o < g.o_len {
-                            acc[oo] += xv * w[w_chan + (g.o0 + o) * kvol + k];
-                        }
-                    }
+                let row = x_chan + (u32(id) * g.in_h + u32(ih)) * g.in_w;
+                for (var kw = first_tap(phase, g.s_w, g.p_w); kw < g.k_w; kw += g.s_w) {
+                    // (q0 + p − kw) is a multiple of s: the input column of the block's first output.
+                    let c = (i32(q0 + g.p_w) - i32(kw)) / i32(g.s_w);
+                    let xv = vec4<f32>(x_at(row, c), x_at(row, c + 1), x_at(row, c + 2), x_at(row, c + 3));
+                    let k = w_chan + (kd * g.k_h + kh) * g.k_w + kw;
+                    for (var oo = 0u; oo < OB; oo++) { acc[oo] += w[k + wo[oo]] * xv; }
                 }
             }
         }
@@ -81,7 +92,12 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.o_len { break; }
-        let at = g.base_y + o * out_slab + (qd * g.out_h + qh) * g.out_w + qw;
-        y[at] = acc[oo] + select(0.0, y[at], g.accumulate != 0u);
+        let row = g.base_y + o * out_slab + (qd * g.out_h + qh) * g.out_w;
+        for (var j = 0u; j < WB; j++) {
+            let q = q0 + j * g.s_w;
+            if q < g.out_w {
+                y[row + q] = acc[oo][j] + select(0.0, y[row + q], g.accumulate != 0u);
+            }
+        }
     }
 }

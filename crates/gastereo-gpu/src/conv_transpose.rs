@@ -9,7 +9,8 @@ use gastereo_core::{ConvGeometry, ConvParams, Result};
 shader!("conv_transpose");
 
 const WG: usize = 64;
-const OB: usize = 4;
+const OB: usize = 8;
+const WB: usize = 4;
 
 /// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
 pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
@@ -22,7 +23,8 @@ pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> R
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
             for b in pieces(t.b, b_per) {
                 let (wy, base_y) = out.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
-                let invocations = b.1.div_ceil(OB) * bs;
+                let per_phase = t.big[2].div_ceil(t.stride[2]).div_ceil(WB) * t.stride[2];
+                let invocations = b.1.div_ceil(OB) * t.big[0] * t.big[1] * per_phase;
                 let mut p = t.words(a, b);
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
