@@ -31,7 +31,8 @@ fn golden() -> Golden {
         let data = v.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect();
         Tensor::from_vec(v.shape(), data)
     };
-    let disp = Arch::ALL.iter().map(|a| (a.name().to_string(), f64s(&format!("{}/disp", a.name())))).collect();
+    let official = [Arch::GanetDeep, Arch::Ganet11];
+    let disp = official.iter().map(|a| (a.name().to_string(), f64s(&format!("{}/disp", a.name())))).collect();
     Golden { left: f32s("left"), right: f32s("right"), disp }
 }
 
@@ -78,4 +79,22 @@ fn models_ganet_deep_matches_pytorch() {
 #[test]
 fn models_ganet11_matches_pytorch() {
     check(Arch::Ganet11);
+}
+
+/// GA-Net-1 has no official implementation to compare with: the GPU against the CPU reference.
+#[test]
+fn models_ganet1_gpu_matches_cpu() {
+    let (n, h, w) = (1, 32, 80);
+    let graph = ganet::build(Arch::Ganet1, 16, n, h, w).unwrap();
+    let mut feeds = synthetic_weights(&graph, SEED);
+    let mut rng = gastereo_core::SeededRng::new(3);
+    feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
+    feeds.insert("right".into(), rng.normal(&[n, 3, h, w], 1.0));
+    let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
+    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
+    let disp = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
+    let err = max_abs_diff(&disp, &cpu.to_f64());
+    println!("GPUCHECK ganet-1 GPU vs CPU: max |disparity difference| {err:.2e} px");
+    assert!(err <= 0.01, "{err} px");
 }

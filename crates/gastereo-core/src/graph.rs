@@ -96,6 +96,34 @@ impl Graph {
         last
     }
 
+    /// Floating-point operations of one run: 2 per multiply-add of the (transposed) convolutions,
+    /// and the few per element of the other ops (SGA: 4 directions × 10; LGA: 75 taps × 2).
+    pub fn flops(&self) -> f64 {
+        let numel = |v: Value| self.shape(v).iter().product::<usize>() as f64;
+        self.nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| match n.op {
+                Op::Conv(_) => {
+                    let w = self.shape(n.inputs[1]);
+                    2.0 * numel(i) * w[1..].iter().product::<usize>() as f64
+                }
+                Op::ConvTranspose(_) => {
+                    let w = self.shape(n.inputs[1]);
+                    2.0 * numel(n.inputs[0]) * (w[1] * w[2..].iter().product::<usize>()) as f64
+                }
+                Op::Sga => 40.0 * numel(i),
+                Op::Lga => 150.0 * numel(i),
+                Op::Resize(_) => 16.0 * numel(i),
+                Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression => {
+                    4.0 * numel(n.inputs[0])
+                }
+                Op::Relu | Op::Add => numel(i),
+                _ => 0.0,
+            })
+            .sum()
+    }
+
     fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {
         self.nodes.push(Node { op, inputs: inputs.to_vec(), shape });
         self.nodes.len() - 1

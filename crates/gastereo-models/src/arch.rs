@@ -10,26 +10,38 @@ pub enum Arch {
     GanetDeep,
     /// `models/GANet11.py`: 11 3D convolutions, 4 SGA, 2 LGA.
     Ganet11,
+    /// The paper's real-time GA-Net-1 (gastereo's definition, see `ganet1`): 1/4 resolution, one 3D
+    /// convolution, one SGA, no LGA.
+    Ganet1,
 }
 
 impl Arch {
-    pub const ALL: [Arch; 2] = [Arch::GanetDeep, Arch::Ganet11];
+    pub const ALL: [Arch; 3] = [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1];
 
     pub fn name(self) -> &'static str {
         match self {
             Arch::GanetDeep => "ganet-deep",
             Arch::Ganet11 => "ganet11",
+            Arch::Ganet1 => "ganet-1",
         }
     }
 
-    /// Inputs are zero-padded to a multiple of this (the feature net goes down to 1/48).
+    /// Inputs are zero-padded to a multiple of this (how far the feature net goes down: 1/48, or
+    /// 1/16 for GA-Net-1).
     pub fn multiple(self) -> usize {
-        48
+        match self {
+            Arch::GanetDeep | Arch::Ganet11 => 48,
+            Arch::Ganet1 => 16,
+        }
     }
 
-    /// The maximum disparity must be a multiple of this (1/3 resolution, then halved twice).
+    /// The maximum disparity must be a multiple of this: the cost volume's scale (1/3, 1/4),
+    /// times 4 where its disparity axis is halved twice.
     pub fn max_disp_multiple(self) -> usize {
-        12
+        match self {
+            Arch::GanetDeep | Arch::Ganet11 => 12,
+            Arch::Ganet1 => 4,
+        }
     }
 }
 

@@ -7,8 +7,8 @@ use gastereo_core::graph::{Graph, Value};
 use gastereo_core::{Error, Result};
 use std::collections::HashMap;
 
-/// The graph of `arch` for a batch of `n` padded images of `height × width` (multiples of 48)
-/// and disparities 0..=`max_disp` (a multiple of 12). Inputs "left" and "right" (N, 3, H, W),
+/// The graph of `arch` for a batch of `n` padded images of `height × width` (multiples of
+/// `arch.multiple()`) and disparities 0..=`max_disp` (a multiple of `arch.max_disp_multiple()`). Inputs "left" and "right" (N, 3, H, W),
 /// output the disparity (N, H, W).
 pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
     let m = arch.multiple();
@@ -16,7 +16,11 @@ pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize)
         return Err(Error::shape("ganet", format!("input {height}×{width} is not a multiple of {m}")));
     }
     if !max_disp.is_multiple_of(arch.max_disp_multiple()) || max_disp == 0 {
-        return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of 12")));
+        let k = arch.max_disp_multiple();
+        return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of {k} for {arch}")));
+    }
+    if arch == Arch::Ganet1 {
+        return crate::ganet1::build(max_disp, n, height, width);
     }
     let mut b = Builder::new();
     let left = b.graph.input("left", &[n, 3, height, width]);
@@ -196,6 +200,7 @@ pub fn unused_at_inference(arch: Arch, key: &str) -> bool {
     let training_heads: &[&str] = match arch {
         Arch::GanetDeep => &["cost_agg.disp0.", "cost_agg.disp1.", "cost_agg.deconv0b."],
         Arch::Ganet11 => &["cost_agg.disp0."],
+        Arch::Ganet1 => &[],
     };
     key.ends_with("num_batches_tracked") || training_heads.iter().any(|p| key.starts_with(p))
 }

@@ -4,6 +4,7 @@
 pub mod arch;
 mod builder;
 pub mod ganet;
+pub mod ganet1;
 pub mod preprocess;
 pub mod synthetic;
 pub mod weights;

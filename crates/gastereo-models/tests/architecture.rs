@@ -37,3 +37,22 @@ fn ganet_rejects_sizes_the_official_code_cannot_run() {
     let err = ganet::build(Arch::Ganet11, 100, 1, 48, 96).unwrap_err().to_string();
     assert!(err.contains("100"), "{err}");
 }
+
+#[test]
+fn ganet1_is_light_enough_for_real_time() {
+    // 1000×300 pads to 1008×304 (multiples of 16).
+    let g = ganet::build(Arch::Ganet1, 192, 1, 304, 1008).unwrap();
+    let params: usize = g
+        .params()
+        .iter()
+        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+        .map(|(_, s)| s.iter().product::<usize>())
+        .sum();
+    let gflop = g.flops() * 1e-9;
+    println!("GA-Net-1: {params} parameters, {gflop:.1} GFLOP at 1000x300");
+    assert!((250_000..600_000).contains(&params), "{params} parameters (the paper: about 0.5 M)");
+    assert!(gflop <= 50.0, "{gflop} GFLOP");
+    let deep = ganet::build(Arch::GanetDeep, 192, 1, 384, 1248).unwrap().flops() * 1e-9;
+    println!("GA-Net-deep: {deep:.0} GFLOP at 1248x384");
+    assert!(deep > 10.0 * gflop);
+}

@@ -1,0 +1,81 @@
+//! GA-Net-1, the paper's real-time model ("Complexity and Real-time Models"): features and the
+//! cost volume at 1/4 resolution, one 3D convolution, one SGA layer, no LGA, trilinear
+//! up-sampling, softmin and regression. The paper gives no layer table and no code or weights were
+//! released, so this is gastereo's definition, built from the official blocks and names:
+//!
+//! | module | layers | output (of an H × W input) |
+//! |---|---|---|
+//! | `feature.conv_start` | 3×3 conv 3→32; 5×5 conv s2 32→32; 3×3 conv s2 32→32; 3×3 conv | 32 × H/4 × W/4 |
+//! | `feature.conv1a`, `conv2a` | 3×3 conv s2 32→48, 48→64 | 64 × H/16 |
+//! | `feature.deconv2a`, `deconv1a` | `Conv2x` deconvs 64→48, 48→32 with skips | 32 × H/4 |
+//! | `conv_x`, `conv_y` | 3×3 conv 32→16 (left, right heads) | 16 × H/4 |
+//! | cost volume | concatenation, max_disp/4 + 1 planes | 32 × (D/4+1) × H/4 |
+//! | `guidance.conv`, `guidance.weight_sg1` | 3×3 conv 32→32 on the left features; 3×3 conv 32→320 | 320 × H/4 |
+//! | `cost_agg.conv_start` | 3×3×3 conv 32→16, BN, no ReLU (the one 3D convolution) | 16 × (D/4+1) × H/4 |
+//! | `cost_agg.sga1` | SGA, BN + ReLU, skip, ReLU (`SGABlock(refine=False)`) | 16 × (D/4+1) × H/4 |
+//! | `cost_agg.disp1` | 3×3×3 conv 16→1, trilinear to (D+1) × H × W, softmin, regression | H × W |
+//!
+//! About 0.34 M parameters (the paper: about 0.5 M) and 45 GFLOP at 1000×300 (see `flops`).
+
+use crate::builder::{Builder, Kind};
+use gastereo_core::graph::{Graph, Value};
+use gastereo_core::Result;
+
+pub fn build(max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
+    let mut b = Builder::new();
+    let left = b.graph.input("left", &[n, 3, height, width]);
+    let right = b.graph.input("right", &[n, 3, height, width]);
+    let k3: &[usize] = &[3, 3];
+    let fl = b.module("feature", |b| feature(b, left))?;
+    let fr = b.module("feature", |b| feature(b, right))?;
+    let x = b.basic_conv("conv_x", fl, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let y = b.basic_conv("conv_y", fr, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let cv = b.graph.cost_volume(x, y, max_disp / 4 + 1)?;
+    let sg = b.module("guidance", |b| {
+        let g = b.basic_conv("conv", fl, 32, Kind::Conv2d, k3, 1, 1, true)?;
+        b.module("weight_sg1", |b| b.conv(g, 320, Kind::Conv2d, k3, 1, 1))
+    })?;
+    let disp = b.module("cost_agg", |b| {
+        let x = b.basic_conv("conv_start", cv, 16, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
+        let x = sga_block(b, x, sg)?;
+        b.module("disp1", |b| {
+            let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+            let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
+            let c = b.graph.resize(c, &[max_disp + 1, 4 * h, 4 * w])?;
+            let c = b.graph.reshape(c, &[n, max_disp + 1, 4 * h, 4 * w])?;
+            let p = b.graph.softmin(c)?;
+            b.graph.disparity_regression(p)
+        })
+    })?;
+    b.graph.set_outputs(&[disp]);
+    Ok(b.graph)
+}
+
+fn feature(b: &mut Builder, x: Value) -> Result<Value> {
+    let k3: &[usize] = &[3, 3];
+    let rem0 = b.module("conv_start", |b| {
+        let x = b.basic_conv("0", x, 32, Kind::Conv2d, k3, 1, 1, true)?;
+        let x = b.basic_conv("1", x, 32, Kind::Conv2d, &[5, 5], 2, 2, true)?;
+        let x = b.basic_conv("2", x, 32, Kind::Conv2d, k3, 2, 1, true)?;
+        b.basic_conv("3", x, 32, Kind::Conv2d, k3, 1, 1, true)
+    })?;
+    let rem1 = b.basic_conv("conv1a", rem0, 48, Kind::Conv2d, k3, 2, 1, true)?;
+    let x = b.basic_conv("conv2a", rem1, 64, Kind::Conv2d, k3, 2, 1, true)?;
+    let x = b.conv2x("deconv2a", x, rem1, 48, Kind::Deconv2d, true)?;
+    b.conv2x("deconv1a", x, rem0, 32, Kind::Deconv2d, true)
+}
+
+/// `SGABlock(refine=False)`: SGA with L1-normalized weights, BN + ReLU, the skip, ReLU.
+fn sga_block(b: &mut Builder, x: Value, guidance: Value) -> Result<Value> {
+    let [n, c, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+    b.module("sga1", |b| {
+        let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
+        let g = b.graph.l1_normalize(g, 2)?;
+        let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
+        let y = b.graph.sga(x, g)?;
+        let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
+        let y = b.graph.relu(y);
+        let y = b.graph.add(y, x)?;
+        Ok(b.graph.relu(y))
+    })
+}
