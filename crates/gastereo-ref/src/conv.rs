@@ -5,38 +5,37 @@
 
 use gastereo_core::{ConvGeometry, ConvParams, Real, Result, Tensor};
 
-/// Every tap of a (transposed) convolution as (small index, big index, kernel index), flattened
-/// over (D, H, W). The small side is the output of a convolution (the input of a transposed one); a
-/// big-side position is `small · s − p + k`, and out-of-range taps are left out.
-pub(crate) fn taps(small: [usize; 3], big: [usize; 3], g: &ConvGeometry) -> Vec<(usize, usize, usize)> {
-    let mut out = Vec::new();
+/// Calls `f(small index, big index, kernel index)` for every tap of a (transposed) convolution,
+/// indices flattened over (D, H, W). The small side is the output of a convolution (the input of a
+/// transposed one); a big-side position is `small · s − p + k`, and out-of-range taps are skipped.
+pub(crate) fn for_each_tap(
+    small: [usize; 3],
+    big: [usize; 3],
+    g: &ConvGeometry,
+    mut f: impl FnMut(usize, usize, usize),
+) {
+    // The taps along one axis of one small-side position: (kernel index, big-side index).
+    let axis = |a: usize, pos: usize| {
+        (0..g.kernel[a]).filter_map(move |k| {
+            let v = (pos * g.stride[a] + k) as isize - g.padding[a] as isize;
+            (v >= 0 && (v as usize) < big[a]).then_some((k, v as usize))
+        })
+    };
     for sd in 0..small[0] {
         for sh in 0..small[1] {
             for sw in 0..small[2] {
                 let s_idx = (sd * small[1] + sh) * small[2] + sw;
-                for kd in 0..g.kernel[0] {
-                    for kh in 0..g.kernel[1] {
-                        for kw in 0..g.kernel[2] {
-                            let pos = [sd, sh, sw];
-                            let k = [kd, kh, kw];
-                            let mut b = [0usize; 3];
-                            let inside = (0..3).all(|a| {
-                                let v = (pos[a] * g.stride[a] + k[a]) as isize - g.padding[a] as isize;
-                                b[a] = v as usize;
-                                v >= 0 && (v as usize) < big[a]
-                            });
-                            if inside {
-                                let b_idx = (b[0] * big[1] + b[1]) * big[2] + b[2];
-                                let k_idx = (kd * g.kernel[1] + kh) * g.kernel[2] + kw;
-                                out.push((s_idx, b_idx, k_idx));
-                            }
+                for (kd, bd) in axis(0, sd) {
+                    for (kh, bh) in axis(1, sh) {
+                        for (kw, bw) in axis(2, sw) {
+                            let k_idx = (kd * g.kernel[1] + kh) * g.kernel[2] + kw;
+                            f(s_idx, (bd * big[1] + bh) * big[2] + bw, k_idx);
                         }
                     }
                 }
             }
         }
     }
-    out
 }
 
 pub fn conv<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
@@ -44,7 +43,6 @@ pub fn conv<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tens
     let (ci, co) = (g.in_channels, g.out_channels);
     let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let taps = taps(g.out_dims, g.in_dims, &g);
     let mut y = Tensor::zeros(&g.out_shape(x.shape().len()));
     let (xd, wd, yd) = (x.data(), w.data(), y.data_mut());
     for n in 0..g.batch {
@@ -53,9 +51,7 @@ pub fn conv<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tens
             for i in 0..ci {
                 let xi = &xd[(n * ci + i) * big..][..big];
                 let wk = &wd[(o * ci + i) * kn..][..kn];
-                for &(s, b, k) in &taps {
-                    yo[s] = yo[s] + wk[k] * xi[b];
-                }
+                for_each_tap(g.out_dims, g.in_dims, &g, |s, b, k| yo[s] = yo[s] + wk[k] * xi[b]);
             }
         }
     }
@@ -74,7 +70,6 @@ pub fn conv_backward<T: Real>(
     let (ci, co) = (g.in_channels, g.out_channels);
     let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let taps = taps(g.out_dims, g.in_dims, &g);
     let mut gx = Tensor::zeros(x.shape());
     let mut gw = Tensor::zeros(w.shape());
     for n in 0..g.batch {
@@ -83,12 +78,11 @@ pub fn conv_backward<T: Real>(
             for i in 0..ci {
                 let base_x = (n * ci + i) * big;
                 let base_w = (o * ci + i) * kn;
-                for &(s, b, k) in &taps {
-                    let gxd = gx.data_mut();
+                let (gxd, gwd) = (gx.data_mut(), gw.data_mut());
+                for_each_tap(g.out_dims, g.in_dims, &g, |s, b, k| {
                     gxd[base_x + b] = gxd[base_x + b] + w.data()[base_w + k] * go[s];
-                    let gwd = gw.data_mut();
                     gwd[base_w + k] = gwd[base_w + k] + x.data()[base_x + b] * go[s];
-                }
+                });
             }
         }
     }

@@ -2,7 +2,7 @@
 //!
 //! By definition each input element scatters into the output: `y[n,o,P·s − p + k] += x[n,i,P] · w[i,o,k]`.
 
-use crate::conv::taps;
+use crate::conv::for_each_tap;
 use gastereo_core::{ConvGeometry, ConvParams, Real, Result, Tensor};
 
 pub fn conv_transpose<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
@@ -10,7 +10,6 @@ pub fn conv_transpose<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> R
     let (ci, co) = (g.in_channels, g.out_channels);
     let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let taps = taps(g.in_dims, g.out_dims, &g);
     let mut y = Tensor::zeros(&g.out_shape(x.shape().len()));
     let (xd, wd, yd) = (x.data(), w.data(), y.data_mut());
     for n in 0..g.batch {
@@ -19,9 +18,7 @@ pub fn conv_transpose<T: Real>(x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> R
             for o in 0..co {
                 let yo = &mut yd[(n * co + o) * big..][..big];
                 let wk = &wd[(i * co + o) * kn..][..kn];
-                for &(s, b, k) in &taps {
-                    yo[b] = yo[b] + xi[s] * wk[k];
-                }
+                for_each_tap(g.in_dims, g.out_dims, &g, |s, b, k| yo[b] = yo[b] + xi[s] * wk[k]);
             }
         }
     }
@@ -45,7 +42,6 @@ pub fn conv_transpose_backward<T: Real>(
     let (ci, co) = (g.in_channels, g.out_channels);
     let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let taps = taps(g.in_dims, g.out_dims, &g);
     let mut gx = Tensor::zeros(x.shape());
     let mut gw = Tensor::zeros(w.shape());
     for n in 0..g.batch {
@@ -54,12 +50,11 @@ pub fn conv_transpose_backward<T: Real>(
             for o in 0..co {
                 let go = &gy.data()[(n * co + o) * big..][..big];
                 let base_w = (i * co + o) * kn;
-                for &(s, b, k) in &taps {
-                    let gxd = gx.data_mut();
+                let (gxd, gwd) = (gx.data_mut(), gw.data_mut());
+                for_each_tap(g.in_dims, g.out_dims, &g, |s, b, k| {
                     gxd[base_x + s] = gxd[base_x + s] + w.data()[base_w + k] * go[b];
-                    let gwd = gw.data_mut();
                     gwd[base_w + k] = gwd[base_w + k] + x.data()[base_x + s] * go[b];
-                }
+                });
             }
         }
     }

@@ -20,26 +20,25 @@ pub fn axis_taps<T: Real>(input: usize, output: usize) -> Vec<(usize, usize, T)>
         .collect()
 }
 
-/// Every (output index, input index, weight) of the separable interpolation.
-fn weights<T: Real>(input: [usize; 3], out: [usize; 3]) -> Vec<(usize, usize, T)> {
+/// Calls `f(output index, input index, weight)` for the 8 taps of every output position of one
+/// slab: the product of the axes' taps.
+fn for_each_tap<T: Real>(input: [usize; 3], out: [usize; 3], mut f: impl FnMut(usize, usize, T)) {
     let t: Vec<Vec<(usize, usize, T)>> = (0..3).map(|a| axis_taps(input[a], out[a])).collect();
-    let mut w = Vec::new();
+    let one = T::one();
     for (od, &(d0, d1, ld)) in t[0].iter().enumerate() {
         for (oh, &(h0, h1, lh)) in t[1].iter().enumerate() {
             for (ow, &(w0, w1, lw)) in t[2].iter().enumerate() {
                 let o = (od * out[1] + oh) * out[2] + ow;
-                let one = T::one();
                 for (d, fd) in [(d0, one - ld), (d1, ld)] {
                     for (h, fh) in [(h0, one - lh), (h1, lh)] {
                         for (x, fw) in [(w0, one - lw), (w1, lw)] {
-                            w.push((o, (d * input[1] + h) * input[2] + x, fd * fh * fw));
+                            f(o, (d * input[1] + h) * input[2] + x, fd * fh * fw);
                         }
                     }
                 }
             }
         }
     }
-    w
 }
 
 pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
@@ -48,12 +47,9 @@ pub fn resize<T: Real>(x: &Tensor<T>, size: &[usize]) -> Result<Tensor<T>> {
     let mut shape = x.shape()[..2].to_vec();
     shape.extend_from_slice(size);
     let mut y = Tensor::zeros(&shape);
-    let w = weights::<T>(input, out);
     for nc in 0..slabs {
-        for &(o, i, f) in &w {
-            let v = &mut y.data_mut()[nc * so + o];
-            *v = *v + f * x.data()[nc * si + i];
-        }
+        let (src, dst) = (&x.data()[nc * si..][..si], &mut y.data_mut()[nc * so..][..so]);
+        for_each_tap(input, out, |o, i, f: T| dst[o] = dst[o] + f * src[i]);
     }
     Ok(y)
 }
@@ -63,12 +59,9 @@ pub fn resize_backward<T: Real>(x_shape: &[usize], gy: &Tensor<T>) -> Result<Ten
     let (slabs, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
     let (si, so) = (input.iter().product::<usize>(), out.iter().product::<usize>());
     let mut gx = Tensor::zeros(x_shape);
-    let w = weights::<T>(input, out);
     for nc in 0..slabs {
-        for &(o, i, f) in &w {
-            let v = &mut gx.data_mut()[nc * si + i];
-            *v = *v + f * gy.data()[nc * so + o];
-        }
+        let (src, dst) = (&gy.data()[nc * so..][..so], &mut gx.data_mut()[nc * si..][..si]);
+        for_each_tap(input, out, |o, i, f: T| dst[i] = dst[i] + f * src[o]);
     }
     Ok(gx)
 }
