@@ -151,7 +151,14 @@ fn infer(args: InferArgs) -> Result<()> {
     let (mut engine, max_disp) = engine(&args)?;
     let started = std::time::Instant::now();
     infer_one(&mut engine, left, right, output, args.color.as_deref(), max_disp)?;
-    eprintln!("{} written in {:.2} s on {}", output.display(), started.elapsed().as_secs_f64(), engine.device_name());
+    let peak = engine.peak_bytes().map(|b| format!(", peak device memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
+    eprintln!(
+        "{} written in {:.2} s on {}{}",
+        output.display(),
+        started.elapsed().as_secs_f64(),
+        engine.device_name(),
+        peak.unwrap_or_default()
+    );
     Ok(())
 }
 

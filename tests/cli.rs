@@ -156,3 +156,33 @@ fn cli_errors_are_one_line_and_name_the_problem() {
     fails_with(&["convert", s(&dir.join("missing.pth")), "-o", s(&dir.join("w.safetensors"))], "missing.pth");
     assert!(!out.exists(), "a failed run left {out:?} behind");
 }
+
+#[test]
+fn cli_accepts_gray_rgba_and_16_bit_images() {
+    let dir = scratch("kinds");
+    let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
+    let base = dir.join("base.npy");
+    let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&base), "--model", s(&model)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let base = disparity::read(&base).unwrap();
+    let (l, r) = (image::open(&left).unwrap(), image::open(&right).unwrap());
+    let variants: [(&str, fn(&image::DynamicImage) -> image::DynamicImage); 3] = [
+        ("rgba", |i| image::DynamicImage::ImageRgba8(i.to_rgba8())),
+        ("rgb16", |i| image::DynamicImage::ImageRgb16(i.to_rgb16())),
+        ("gray16", |i| image::DynamicImage::ImageLuma16(i.to_luma16())),
+    ];
+    for (name, convert) in variants {
+        let (lp, rp) = (dir.join(format!("l_{name}.png")), dir.join(format!("r_{name}.png")));
+        convert(&l).save(&lp).unwrap();
+        convert(&r).save(&rp).unwrap();
+        let out = dir.join(format!("{name}.npy"));
+        let o = gastereo(&["infer", s(&lp), s(&rp), "-o", s(&out), "--model", s(&model)]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let got = disparity::read(&out).unwrap();
+        assert_eq!(got.shape(), base.shape());
+        if name != "gray16" {
+            // Same colours (RGBA drops alpha; 16-bit is a rescaling the standardization removes).
+            assert!(max_diff(&got, &base) <= 1e-3, "{name}: {}", max_diff(&got, &base));
+        }
+    }
+}
