@@ -93,7 +93,7 @@ impl Gpu {
         });
         self.with_encoder(|encoder| {
             let mut timing = self.timing.lock().unwrap();
-            let timestamp_writes = timing.as_mut().and_then(|t| t.next_pass());
+            let timestamp_writes = timing.as_mut().map(|t| t.next_pass(&self.device));
             let mut pass = encoder
                 .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes });
             pass.set_pipeline(&pipeline);

@@ -1,27 +1,33 @@
 use super::device::Gpu;
 use gastereo_core::{Error, Result};
 
-/// Timestamp queries around every compute pass recorded while timing is on.
+/// Timestamp queries around every compute pass recorded while timing is on, in as many query sets
+/// as the passes need.
 pub struct Timing {
-    queries: wgpu::QuerySet,
-    resolve: wgpu::Buffer,
-    capacity: u32,
+    sets: Vec<wgpu::QuerySet>,
     used: u32,
 }
 
-const MAX_PASSES: u32 = 2048;
+/// Queries per set: wgpu's `QUERY_SET_MAX_QUERIES`, two per pass.
+const QUERIES: u32 = 4096;
 
 impl Timing {
-    pub(crate) fn next_pass(&mut self) -> Option<wgpu::ComputePassTimestampWrites<'_>> {
-        if self.used + 2 > self.capacity {
-            return None;
+    /// The timestamp writes of the next pass, opening a new query set when the last one is full.
+    pub(crate) fn next_pass(&mut self, device: &wgpu::Device) -> wgpu::ComputePassTimestampWrites<'_> {
+        if self.used == QUERIES || self.sets.is_empty() {
+            self.sets.push(device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("kernel timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: QUERIES,
+            }));
+            self.used = 0;
         }
         self.used += 2;
-        Some(wgpu::ComputePassTimestampWrites {
-            query_set: &self.queries,
+        wgpu::ComputePassTimestampWrites {
+            query_set: self.sets.last().expect("just made"),
             beginning_of_pass_write_index: Some(self.used - 2),
             end_of_pass_write_index: Some(self.used - 1),
-        })
+        }
     }
 }
 
@@ -33,19 +39,7 @@ impl Gpu {
             return false;
         }
         self.flush();
-        let capacity = MAX_PASSES * 2;
-        let queries = self.device.create_query_set(&wgpu::QuerySetDescriptor {
-            label: Some("kernel timestamps"),
-            ty: wgpu::QueryType::Timestamp,
-            count: capacity,
-        });
-        let resolve = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("timestamps"),
-            size: capacity as u64 * 8,
-            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        *self.timing.lock().unwrap() = Some(Timing { queries, resolve, capacity, used: 0 });
+        *self.timing.lock().unwrap() = Some(Timing { sets: Vec::new(), used: 0 });
         true
     }
 
@@ -55,15 +49,21 @@ impl Gpu {
         let Some(t) = self.timing.lock().unwrap().take() else {
             return Err(Error::Gpu("timing was not started".into()));
         };
-        if t.used == 0 {
-            return Ok((0.0, 0));
-        }
-        let bytes = t.used as u64 * 8;
-        self.with_encoder(|e| e.resolve_query_set(&t.queries, 0..t.used, &t.resolve, 0));
-        let raw = self.read_back(&t.resolve, bytes)?;
-        let stamps: Vec<u64> = bytemuck::pod_collect_to_vec(&raw);
         let period = self.queue.get_timestamp_period() as f64 * 1e-9;
-        let total: u64 = stamps.chunks(2).map(|p| p[1].wrapping_sub(p[0])).sum();
-        Ok((total as f64 * period, t.used / 2))
+        let (mut ticks, mut passes) = (0u64, 0u32);
+        for (i, set) in t.sets.iter().enumerate() {
+            let used = if i + 1 == t.sets.len() { t.used } else { QUERIES };
+            let resolve = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: used as u64 * 8,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            self.with_encoder(|e| e.resolve_query_set(set, 0..used, &resolve, 0));
+            let stamps: Vec<u64> = bytemuck::pod_collect_to_vec(&self.read_back(&resolve, used as u64 * 8)?);
+            ticks += stamps.chunks(2).map(|p| p[1].wrapping_sub(p[0])).sum::<u64>();
+            passes += used / 2;
+        }
+        Ok((ticks as f64 * period, passes))
     }
 }
