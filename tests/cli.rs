@@ -166,7 +166,8 @@ fn cli_accepts_gray_rgba_and_16_bit_images() {
     assert!(o.status.success(), "{}", stderr(&o));
     let base = disparity::read(&base).unwrap();
     let (l, r) = (image::open(&left).unwrap(), image::open(&right).unwrap());
-    let variants: [(&str, fn(&image::DynamicImage) -> image::DynamicImage); 3] = [
+    type Convert = fn(&image::DynamicImage) -> image::DynamicImage;
+    let variants: [(&str, Convert); 3] = [
         ("rgba", |i| image::DynamicImage::ImageRgba8(i.to_rgba8())),
         ("rgb16", |i| image::DynamicImage::ImageRgb16(i.to_rgb16())),
         ("gray16", |i| image::DynamicImage::ImageLuma16(i.to_luma16())),

@@ -149,4 +149,25 @@ impl Builder {
             b.basic_conv("conv2", cat, out, plain, three, 1, 1, relu)
         })
     }
+
+    /// `SGABlock`: SGA with the guidance L1-normalized per group of 5, BN + ReLU, with `refine` a
+    /// 3D conv + BN (`conv_refine`), then the skip and a ReLU.
+    pub fn sga_block(&mut self, name: &str, x: Value, guidance: Value, refine: bool) -> Result<Value> {
+        let [n, c, _, h, w] = *self.graph.shape(x) else {
+            return Err(Error::shape("model", format!("{name}: SGA needs a 5D volume, got {:?}", self.graph.shape(x))));
+        };
+        self.module(name, |b| {
+            let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
+            let g = b.graph.l1_normalize(g, 2)?;
+            let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
+            let y = b.graph.sga(x, g)?;
+            let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
+            let mut y = b.graph.relu(y);
+            if refine {
+                y = b.basic_conv("conv_refine", y, c, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
+            }
+            let y = b.graph.add(y, x)?;
+            Ok(b.graph.relu(y))
+        })
+    }
 }

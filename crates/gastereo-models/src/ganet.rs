@@ -128,22 +128,6 @@ fn guidance(b: &mut Builder, arch: Arch, x: Value) -> Result<Guidance> {
     Ok(Guidance { sg, lg1, lg2 })
 }
 
-/// `SGABlock(refine=True)`: SGA with L1-normalized weights, BN + ReLU, a 3D conv + BN, the skip, ReLU.
-fn sga_block(b: &mut Builder, name: &str, x: Value, guidance: Value) -> Result<Value> {
-    let [n, c, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
-    b.module(name, |b| {
-        let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
-        let g = b.graph.l1_normalize(g, 2)?;
-        let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
-        let y = b.graph.sga(x, g)?;
-        let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
-        let y = b.graph.relu(y);
-        let y = b.basic_conv("conv_refine", y, c, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
-        let y = b.graph.add(y, x)?;
-        Ok(b.graph.relu(y))
-    })
-}
-
 /// `DispAgg`: one channel, trilinear to full resolution and `max_disp + 1` bins, LGA2, softmin, LGA2,
 /// L1 renormalization, regression.
 fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_disp: usize) -> Result<Value> {
@@ -168,30 +152,30 @@ fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_d
 fn cost_aggregation(b: &mut Builder, arch: Arch, cv: Value, g: &Guidance, max_disp: usize) -> Result<Value> {
     let k3: &[usize] = &[3, 3, 3];
     let x = b.basic_conv("conv_start", cv, 32, Kind::Conv3d, k3, 1, 1, false)?;
-    let x = sga_block(b, "sga1", x, g.sg["sg1"])?;
+    let x = b.sga_block("sga1", x, g.sg["sg1"], true)?;
     let rem0 = x;
     let x = b.basic_conv("conv1a", x, 48, Kind::Conv3d, k3, 2, 1, true)?;
-    let x = sga_block(b, "sga11", x, g.sg["sg11"])?;
+    let x = b.sga_block("sga11", x, g.sg["sg11"], true)?;
     let rem1 = x;
     let x = b.basic_conv("conv2a", x, 64, Kind::Conv3d, k3, 2, 1, true)?;
     let rem2 = x;
     let x = b.conv2x("deconv2a", x, rem1, 48, Kind::Deconv3d, true)?;
-    let x = sga_block(b, "sga12", x, g.sg["sg12"])?;
+    let x = b.sga_block("sga12", x, g.sg["sg12"], true)?;
     let rem1 = x;
     let x = b.conv2x("deconv1a", x, rem0, 32, Kind::Deconv3d, false)?;
-    let x = sga_block(b, "sga2", x, g.sg["sg2"])?;
+    let x = b.sga_block("sga2", x, g.sg["sg2"], true)?;
     if arch == Arch::Ganet11 {
         return disp_agg(b, "disp1", x, g.lg1, g.lg2, max_disp);
     }
     let rem0 = x;
     let x = b.conv2x("conv1b", x, rem1, 48, Kind::Conv3d, true)?;
-    let x = sga_block(b, "sga13", x, g.sg["sg13"])?;
+    let x = b.sga_block("sga13", x, g.sg["sg13"], true)?;
     let rem1 = x;
     let x = b.conv2x("conv2b", x, rem2, 64, Kind::Conv3d, true)?;
     let x = b.conv2x("deconv2b", x, rem1, 48, Kind::Deconv3d, true)?;
-    let x = sga_block(b, "sga14", x, g.sg["sg14"])?;
+    let x = b.sga_block("sga14", x, g.sg["sg14"], true)?;
     let x = b.conv2x("deconv1b", x, rem0, 32, Kind::Deconv3d, false)?;
-    let x = sga_block(b, "sga3", x, g.sg["sg3"])?;
+    let x = b.sga_block("sga3", x, g.sg["sg3"], true)?;
     disp_agg(b, "disp2", x, g.lg1, g.lg2, max_disp)
 }
 

@@ -37,7 +37,7 @@ pub fn build(max_disp: usize, n: usize, height: usize, width: usize) -> Result<G
     })?;
     let disp = b.module("cost_agg", |b| {
         let x = b.basic_conv("conv_start", cv, 16, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
-        let x = sga_block(b, x, sg)?;
+        let x = b.sga_block("sga1", x, sg, false)?;
         b.module("disp1", |b| {
             let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
             let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
@@ -63,19 +63,4 @@ fn feature(b: &mut Builder, x: Value) -> Result<Value> {
     let x = b.basic_conv("conv2a", rem1, 64, Kind::Conv2d, k3, 2, 1, true)?;
     let x = b.conv2x("deconv2a", x, rem1, 48, Kind::Deconv2d, true)?;
     b.conv2x("deconv1a", x, rem0, 32, Kind::Deconv2d, true)
-}
-
-/// `SGABlock(refine=False)`: SGA with L1-normalized weights, BN + ReLU, the skip, ReLU.
-fn sga_block(b: &mut Builder, x: Value, guidance: Value) -> Result<Value> {
-    let [n, c, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
-    b.module("sga1", |b| {
-        let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
-        let g = b.graph.l1_normalize(g, 2)?;
-        let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
-        let y = b.graph.sga(x, g)?;
-        let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
-        let y = b.graph.relu(y);
-        let y = b.graph.add(y, x)?;
-        Ok(b.graph.relu(y))
-    })
 }
