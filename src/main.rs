@@ -40,8 +40,9 @@ struct InferArgs {
     left: Option<PathBuf>,
     right: Option<PathBuf>,
     /// Output file; the format follows the extension: .exr, .pfm, .png (16-bit, d·256) or .npy.
+    /// Give -o several times to write several formats from one run.
     #[arg(short, long)]
-    output: Option<PathBuf>,
+    output: Vec<PathBuf>,
     /// Also writes a colorized PNG (KITTI colormap).
     #[arg(long)]
     color: Option<PathBuf>,
@@ -111,11 +112,13 @@ fn infer_one(
     engine: &mut Engine,
     left: &Path,
     right: &Path,
-    output: &Path,
+    outputs: &[PathBuf],
     color: Option<&Path>,
     max_disp: usize,
 ) -> Result<()> {
-    disparity::Format::of(output)?;
+    for o in outputs {
+        disparity::Format::of(o)?;
+    }
     let (l, r) = (images::read_rgb(left)?, images::read_rgb(right)?);
     if (l.width, l.height) != (r.width, r.height) {
         return Err(Error::Invalid(format!(
@@ -129,7 +132,9 @@ fn infer_one(
         )));
     }
     let disp = engine.infer(&l, &r)?;
-    disparity::write(output, &disp)?;
+    for o in outputs {
+        disparity::write(o, &disp)?;
+    }
     if let Some(c) = color {
         colormap::write_png(c, &disp, max_disp as f32)?;
     }
@@ -140,9 +145,12 @@ fn infer(args: InferArgs) -> Result<()> {
     if let Some(list) = &args.list {
         return infer_list(&args, list);
     }
-    let (Some(left), Some(right), Some(output)) = (&args.left, &args.right, &args.output) else {
+    let (Some(left), Some(right)) = (&args.left, &args.right) else {
         return Err(Error::Invalid("infer needs LEFT RIGHT -o OUTPUT (or --list PAIRS --out-dir DIR)".into()));
     };
+    if args.output.is_empty() {
+        return Err(Error::Invalid("infer needs -o OUTPUT (.exr, .pfm, .png or .npy)".into()));
+    }
     for p in [left, right] {
         if !p.exists() {
             return Err(Error::file(p, "no such file"));
@@ -150,11 +158,12 @@ fn infer(args: InferArgs) -> Result<()> {
     }
     let (mut engine, max_disp) = engine(&args)?;
     let started = std::time::Instant::now();
-    infer_one(&mut engine, left, right, output, args.color.as_deref(), max_disp)?;
+    infer_one(&mut engine, left, right, &args.output, args.color.as_deref(), max_disp)?;
+    let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
     let peak = engine.peak_bytes().map(|b| format!(", peak device memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
         "{} written in {:.2} s on {}{}",
-        output.display(),
+        written.join(", "),
         started.elapsed().as_secs_f64(),
         engine.device_name(),
         peak.unwrap_or_default()
@@ -196,7 +205,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     for ((l, r), out) in mine.iter().zip(&outputs) {
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
         if !(args.skip_existing && out.exists()) {
-            if let Err(e) = infer_one(&mut engine, l, r, out, None, max_disp) {
+            if let Err(e) = infer_one(&mut engine, l, r, std::slice::from_ref(out), None, max_disp) {
                 bar.println(format!("error: {e}"));
                 failed.push(e);
             }

@@ -57,29 +57,37 @@ fn max_diff(a: &Tensor<f32>, b: &Tensor<f32>) -> f32 {
 fn cli_infer_writes_every_format_with_the_same_values() {
     let dir = scratch("formats");
     let (left, right, model) = (crop("left.jpg", &dir, 61, 50), crop("right.jpg", &dir, 61, 50), weights(&dir));
-    let exr = dir.join("disp.exr");
+    let out = |ext: &str| dir.join(format!("disp.{ext}"));
     let color = dir.join("disp_color.png");
-    let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&exr), "--model", s(&model), "--color", s(&color)]);
+    let o = gastereo(&[
+        "infer",
+        s(&left),
+        s(&right),
+        "-o",
+        s(&out("exr")),
+        "-o",
+        s(&out("pfm")),
+        "-o",
+        s(&out("npy")),
+        "-o",
+        s(&out("png")),
+        "--model",
+        s(&model),
+        "--color",
+        s(&color),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let reference = disparity::read(&exr).unwrap();
+    let reference = disparity::read(&out("exr")).unwrap();
     assert_eq!(reference.shape(), [50, 61]);
     assert!(reference.data().iter().all(|v| v.is_finite()));
-    assert!(image::open(&color).unwrap().width() == 61);
-    for (ext, tolerance) in [("pfm", 0.0), ("npy", 0.0), ("png", 0.5 / 256.0)] {
-        let out = dir.join(format!("disp.{ext}"));
-        let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model)]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let got = disparity::read(&out).unwrap();
-        // Disparities below 1/256 px are stored as 1/256 in KITTI's PNG convention.
-        let got = if ext == "png" {
-            Tensor::from_vec(
-                got.shape(),
-                got.data().iter().zip(reference.data()).map(|(&g, &r)| if r <= 1.0 / 256.0 { r } else { g }).collect(),
-            )
-        } else {
-            got
-        };
-        assert!(max_diff(&got, &reference) <= tolerance, "{ext}: {} from the EXR", max_diff(&got, &reference));
+    assert_eq!(image::open(&color).unwrap().width(), 61);
+    for ext in ["pfm", "npy"] {
+        assert_eq!(disparity::read(&out(ext)).unwrap(), reference, "{ext} differs from the EXR");
+    }
+    // KITTI's PNG: d·256 rounded, and at least 1/256 where d is below that (0 means invalid).
+    let png = disparity::read(&out("png")).unwrap();
+    for (&p, &r) in png.data().iter().zip(reference.data()) {
+        assert!((p - r.max(1.0 / 256.0)).abs() <= 0.5 / 256.0 + 1e-6, "png {p} vs {r}");
     }
 }
 

@@ -1,6 +1,6 @@
 //! Disparity maps (H × W, f32) to and from files, the format chosen by the extension:
 //! `.exr` (one f32 channel "Y"), `.pfm` (rows bottom to top, little-endian), `.png` (16-bit, KITTI's
-//! d·256 rounded, 0 = invalid) and `.npy` (float32, C order).
+//! d·256 rounded, at least 1; 0 = invalid) and `.npy` (float32, C order).
 
 use gastereo_core::{Error, Result, Tensor};
 use std::path::Path;
@@ -64,9 +64,10 @@ fn pfm_bytes(disp: &Tensor<f32>) -> Vec<u8> {
     out
 }
 
-/// KITTI's convention: `max(round(d·256), 1)` for finite d ≥ 0 (clamped to 65535), 0 otherwise.
+/// KITTI's convention: `max(round(d·256), 1)` (at most 65535) for finite d, so that small and
+/// negative predictions stay valid; 0 (invalid) for NaN and infinities.
 fn to_png16(d: f32) -> u16 {
-    if d.is_finite() && d >= 0.0 {
+    if d.is_finite() {
         (d * 256.0).round().clamp(1.0, 65535.0) as u16
     } else {
         0
