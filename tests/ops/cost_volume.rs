@@ -71,3 +71,21 @@ mod gpu {
         }
     }
 }
+
+/// The fused path GA-Net's first 3D convolution takes: the volume is built per input-channel chunk
+/// (here chunks straddle the left/right halves on the 2 KiB device). Tolerance 1e-4 + 1e-4 rel.
+#[test]
+fn cost_volume_gpu_conv_of_the_volume_matches_ref() {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_core::ConvParams;
+    let shape = [1, 3, 4, 9];
+    let (l, r) = (uniform32(103, &shape, -1.0, 1.0), uniform32(104, &shape, -1.0, 1.0));
+    let w = uniform32(105, &[5, 6, 3, 3, 3], -1.0, 1.0);
+    let p = ConvParams::conv3d(1, 1);
+    let want = gastereo_ref::conv::conv(&cost_volume(&l, &r, 4).unwrap(), &w, p).unwrap();
+    for gpu in gpus() {
+        let (ld, rd, wd) = (gpu.upload(&l).unwrap(), gpu.upload(&r).unwrap(), gpu.upload(&w).unwrap());
+        let got = gastereo_gpu::cost_volume::cost_volume_conv(gpu, (&ld, &rd), 4, &wd, p).unwrap();
+        assert_close("conv of the cost volume", gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+    }
+}

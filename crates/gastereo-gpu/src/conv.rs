@@ -93,8 +93,19 @@ impl Taps {
     }
 }
 
+/// Where the big side of [`to_small`] comes from: a tensor, or a function making channels
+/// `b0..b0 + len` of sample `n` on demand (as (len, …)), for inputs too big to exist whole.
+pub(crate) enum Big<'a> {
+    Tensor(&'a GpuTensor),
+    Produced(&'a dyn Fn(usize, (usize, usize)) -> Result<GpuTensor>),
+}
+
 /// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernel).
 pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
+    to_small_from(gpu, t, Big::Tensor(big), w)
+}
+
+pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.small_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
@@ -103,7 +114,15 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
             let (wy, base_y) = out.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
             for (j, b) in pieces(t.b, b_per).enumerate() {
-                let (wx, base_x) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
+                let produced = match &big {
+                    Big::Tensor(_) => None,
+                    Big::Produced(make) => Some(make(n, b)?),
+                };
+                let (wx, base_x) = match (&big, &produced) {
+                    (_, Some(chunk)) => chunk.window(gpu, 0, b.1 * bs)?,
+                    (Big::Tensor(x), None) => x.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?,
+                    (Big::Produced(_), None) => unreachable!("produced above"),
+                };
                 let invocations = a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
                 let mut p = t.words(a, b);
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
@@ -150,8 +169,8 @@ pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTenso
     Ok(gw)
 }
 
-fn conv_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
-    let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
+pub(crate) fn conv_taps(x: &[usize], w: &GpuTensor, p: ConvParams) -> Result<Taps> {
+    let g = ConvGeometry::conv(x, w.shape(), p)?;
     Ok(Taps {
         batch: g.batch,
         a: g.out_channels,
@@ -161,13 +180,13 @@ fn conv_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
         kernel: g.kernel,
         stride: g.stride,
         padding: g.padding,
-        rank: x.shape().len(),
+        rank: x.len(),
     })
 }
 
 /// `Conv2d` / `Conv3d` without bias; weight (Co, Ci, k…).
 pub fn conv(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
-    let t = conv_taps(x, w, p)?;
+    let t = conv_taps(x.shape(), w, p)?;
     to_small(gpu, &t, x, w)
 }
 
@@ -179,7 +198,7 @@ pub fn conv_backward(
     gy: &GpuTensor,
     p: ConvParams,
 ) -> Result<(GpuTensor, GpuTensor)> {
-    let t = conv_taps(x, w, p)?;
+    let t = conv_taps(x.shape(), w, p)?;
     t.check("conv_backward", "output gradient", gy, &t.small_shape())?;
     Ok((to_big(gpu, &t, gy, w)?, weight_grad(gpu, &t, gy, x)?))
 }

@@ -81,3 +81,45 @@ pub fn cost_volume_backward(gpu: &Gpu, feature_shape: &[usize], gy: &GpuTensor) 
     })?;
     Ok((gl, gr))
 }
+
+/// Channels `c0..c0 + len` (of the 2C) of sample `n` of the cost volume, as (len, planes, H, W).
+pub fn cost_volume_slice(
+    gpu: &Gpu,
+    (left, right): (&GpuTensor, &GpuTensor),
+    planes: usize,
+    n: usize,
+    (c0, len): (usize, usize),
+) -> Result<GpuTensor> {
+    let [_, c, h, w] = shapes::cost_volume(left.shape(), right.shape())?;
+    let (hw, slab) = (h * w, planes * h * w);
+    let out = gpu.empty(&[len, planes, h, w])?;
+    for (half, lo, hi) in [(0, c0, (c0 + len).min(c)), (1, c0.max(c), c0 + len)] {
+        if lo >= hi {
+            continue;
+        }
+        let src = if half == 0 { left } else { right };
+        let (wf, bf) = src.window(gpu, (n * c + lo - half * c) * hw, (hi - lo) * hw)?;
+        let (wc, bc) = out.window(gpu, (lo - c0) * slab, (hi - lo) * slab)?;
+        let mut params = [hi - lo, half, planes, h, w].map(|v| v as u32).to_vec();
+        params.extend([bf, bc]);
+        let kernel = Kernel { shader: &SHADER, entry: "cost_volume_forward" };
+        gpu.dispatch(kernel, &params, &[wf, wc], grid(((hi - lo) * slab).div_ceil(WG)));
+    }
+    Ok(out)
+}
+
+/// `conv(cost_volume(left, right, planes), w)` without the cost volume ever existing whole: each
+/// chunk of input channels the convolution sums over is built when it is needed. GA-Net's first
+/// 3D convolution takes its 64-channel volume this way (2.6 GiB at 1296×1152, more than one buffer).
+pub fn cost_volume_conv(
+    gpu: &Gpu,
+    (left, right): (&GpuTensor, &GpuTensor),
+    planes: usize,
+    w: &GpuTensor,
+    p: gastereo_core::ConvParams,
+) -> Result<GpuTensor> {
+    let [n, c, h, wd] = shapes::cost_volume(left.shape(), right.shape())?;
+    let t = crate::conv::conv_taps(&[n, 2 * c, planes, h, wd], w, p)?;
+    let make = |sample: usize, chunk: (usize, usize)| cost_volume_slice(gpu, (left, right), planes, sample, chunk);
+    crate::conv::to_small_from(gpu, &t, crate::conv::Big::Produced(&make), w)
+}

@@ -13,6 +13,8 @@ use std::collections::HashMap;
 enum Held<'a> {
     Own(GpuTensor),
     Fed(&'a GpuTensor),
+    /// A cost volume left to the convolution that reads it (see [`fused_cost_volumes`]).
+    Deferred,
 }
 
 impl Held<'_> {
@@ -20,8 +22,30 @@ impl Held<'_> {
         match self {
             Held::Own(t) => t,
             Held::Fed(t) => t,
+            Held::Deferred => unreachable!("a deferred cost volume is only read by its convolution"),
         }
     }
+}
+
+/// Cost volumes whose only reader is a convolution: they are built chunk by chunk inside it
+/// (`cost_volume_conv`) instead of whole. Maps the cost volume node to its convolution node.
+fn fused_cost_volumes(graph: &Graph) -> HashMap<usize, usize> {
+    let mut readers: HashMap<usize, Vec<usize>> = HashMap::new();
+    for (j, n) in graph.nodes().iter().enumerate() {
+        for &v in &n.inputs {
+            readers.entry(v).or_default().push(j);
+        }
+    }
+    graph
+        .nodes()
+        .iter()
+        .enumerate()
+        .filter(|(i, n)| matches!(n.op, Op::CostVolume(_)) && !graph.outputs().contains(i))
+        .filter_map(|(i, _)| match readers.get(&i).map(Vec::as_slice) {
+            Some(&[j]) if matches!(graph.node(j).op, Op::Conv(_)) && graph.node(j).inputs[0] == i => Some((i, j)),
+            _ => None,
+        })
+        .collect()
 }
 
 fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
@@ -32,7 +56,14 @@ fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
 pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Result<Vec<GpuTensor>> {
-    let last_use = graph.last_uses();
+    let fused = fused_cost_volumes(graph);
+    let mut last_use = graph.last_uses();
+    // A deferred cost volume's features must live until its convolution.
+    for (&cv, &conv) in &fused {
+        for &v in &graph.node(cv).inputs {
+            last_use[v] = last_use[v].max(conv);
+        }
+    }
     let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
     for (i, node) in graph.nodes().iter().enumerate() {
         // A reshape takes over its input's buffer where this is the input's last use.
@@ -43,6 +74,25 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
                     values[i] = Some(Held::Own(t.reshape(shape)));
                     continue;
                 }
+            }
+        }
+        if fused.contains_key(&i) {
+            values[i] = Some(Held::Deferred);
+            continue;
+        }
+        if let (Op::Conv(p), Some(&cv)) = (&node.op, node.inputs.first()) {
+            if let (Some(Held::Deferred), Op::CostVolume(planes)) = (&values[cv], &graph.node(cv).op) {
+                let feats = &graph.node(cv).inputs;
+                let get = |v: usize| values[v].as_ref().expect("inputs are computed before use").get();
+                let (left, right) = (get(feats[0]), get(feats[1]));
+                let out = cost_volume::cost_volume_conv(gpu, (left, right), *planes, get(node.inputs[1]), *p)?;
+                for &v in node.inputs.iter().chain(feats) {
+                    if last_use[v] == i {
+                        values[v] = None;
+                    }
+                }
+                values[i] = Some(Held::Own(out));
+                continue;
             }
         }
         let out = {
@@ -95,6 +145,7 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
         .map(|&o| match values[o].take().expect("outputs are kept") {
             Held::Own(t) => Ok(t),
             Held::Fed(t) => copy_of(gpu, t, t.shape()),
+            Held::Deferred => unreachable!("outputs are never deferred"),
         })
         .collect()
 }
