@@ -45,3 +45,18 @@ fn conv_gpu_3d_matches_ref() {
     // 11 output channels: one full block of 8 and a partial one; 19 columns: two of 8 and 3.
     CONV.gpu_check("conv3d 11 ch W=19", &[1, 3, 2, 3, 19], &[11, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 48);
 }
+
+/// `Conv2x`'s concatenation read in place by the convolution after it (chunks stay within a part).
+#[test]
+fn conv_gpu_of_concat_matches_ref() {
+    use crate::common::{assert_close, gpus, uniform32};
+    let (a, b) = (uniform32(140, &[2, 5, 3, 4, 7], -1.0, 1.0), uniform32(141, &[2, 3, 3, 4, 7], -1.0, 1.0));
+    let w = uniform32(142, &[4, 8, 3, 3, 3], -1.0, 1.0);
+    let p = ConvParams::conv3d(1, 1);
+    let want = gastereo_ref::conv::conv(&gastereo_ref::elementwise::concat(&[&a, &b]).unwrap(), &w, p).unwrap();
+    for gpu in gpus() {
+        let (ad, bd, wd) = (gpu.upload(&a).unwrap(), gpu.upload(&b).unwrap(), gpu.upload(&w).unwrap());
+        let got = gastereo_gpu::conv::conv_of_concat(gpu, &[&ad, &bd], &wd, p).unwrap();
+        assert_close("conv of a concatenation", gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+    }
+}

@@ -93,10 +93,12 @@ impl Taps {
     }
 }
 
-/// Where the big side of [`to_small`] comes from: a tensor, or a function making channels
-/// `b0..b0 + len` of sample `n` on demand (as (len, …)), for inputs too big to exist whole.
+/// Where the big side of [`to_small`] comes from: a tensor; tensors concatenated along channels
+/// (read in place, each chunk within one part); or a function making channels `b0..b0 + len` of
+/// sample `n` on demand, as (len, …). The last two serve inputs too big to exist whole.
 pub(crate) enum Big<'a> {
     Tensor(&'a GpuTensor),
+    Parts(&'a [&'a GpuTensor]),
     Produced(&'a dyn Fn(usize, (usize, usize)) -> Result<GpuTensor>),
 }
 
@@ -109,34 +111,56 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
     let out = gpu.empty(&t.small_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
+    // (part, channel offset of the part, its channels): chunks of b never straddle two parts.
+    let parts: Vec<(Option<&GpuTensor>, usize, usize)> = match &big {
+        Big::Tensor(x) => vec![(Some(*x), 0, t.b)],
+        Big::Parts(list) => {
+            list.iter().scan(0, |o, p| Some((Some(*p), std::mem::replace(o, *o + p.dim(1)), p.dim(1)))).collect()
+        }
+        Big::Produced(_) => vec![(None, 0, t.b)],
+    };
     for n in 0..t.batch {
         for a in pieces(t.a, a_per) {
             let (wy, base_y) = out.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
-            for (j, b) in pieces(t.b, b_per).enumerate() {
-                let produced = match &big {
-                    Big::Tensor(_) => None,
-                    Big::Produced(make) => Some(make(n, b)?),
+            let chunks =
+                parts.iter().flat_map(|&(part, offset, c)| pieces(c, b_per).map(move |b| (part, offset, c, b)));
+            for (j, (part, offset, c, (b0, len))) in chunks.enumerate() {
+                let produced = match (&big, part) {
+                    (Big::Produced(make), _) => Some(make(n, (b0, len))?),
+                    _ => None,
                 };
-                let (wx, base_x) = match (&big, &produced) {
-                    (_, Some(chunk)) => chunk.window(gpu, 0, b.1 * bs)?,
-                    (Big::Tensor(x), None) => x.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?,
-                    (Big::Produced(_), None) => unreachable!("produced above"),
+                let (wx, base_x) = match (part, &produced) {
+                    (Some(x), _) => x.window(gpu, (n * c + b0) * bs, len * bs)?,
+                    (None, Some(chunk)) => chunk.window(gpu, 0, len * bs)?,
+                    (None, None) => unreachable!("produced above"),
                 };
                 let invocations = a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
-                let mut p = t.words(a, b);
+                let mut p = t.words(a, (offset + b0, len));
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
-                gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "conv_forward" },
-                    &p,
-                    &windows,
-                    grid(invocations.div_ceil(WG)),
-                );
+                let kernel = Kernel { shader: &SHADER, entry: "conv_forward" };
+                gpu.dispatch(kernel, &p, &windows, grid(invocations.div_ceil(WG)));
             }
         }
     }
     Ok(out)
+}
+
+/// `conv(concat(parts), w)` without the concatenation: each chunk of input channels is read from
+/// its part in place. GA-Net's `Conv2x` concatenates 64 channels at 1/3 resolution, 2.6 GiB at
+/// 1296×1152.
+pub fn conv_of_concat(gpu: &Gpu, parts: &[&GpuTensor], w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
+    let first = parts.first().ok_or_else(|| Error::shape("conv", "no parts to concatenate"))?;
+    let mut shape = first.shape().to_vec();
+    shape[1] = parts.iter().map(|p| p.dim(1)).sum();
+    for part in parts {
+        if part.shape()[0] != shape[0] || part.shape()[2..] != shape[2..] {
+            return Err(Error::shape("concat", format!("{:?} vs {:?} outside dim 1", part.shape(), first.shape())));
+        }
+    }
+    let t = conv_taps(&shape, w, p)?;
+    to_small_from(gpu, &t, Big::Parts(parts), w)
 }
 
 /// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]` (the `conv_weight_grad` kernel).

@@ -13,7 +13,7 @@ use std::collections::HashMap;
 enum Held<'a> {
     Own(GpuTensor),
     Fed(&'a GpuTensor),
-    /// A cost volume left to the convolution that reads it (see [`fused_cost_volumes`]).
+    /// A cost volume or concatenation left to the convolution that reads it (see [`deferred`]).
     Deferred,
 }
 
@@ -27,9 +27,11 @@ impl Held<'_> {
     }
 }
 
-/// Cost volumes whose only reader is a convolution: they are built chunk by chunk inside it
-/// (`cost_volume_conv`) instead of whole. Maps the cost volume node to its convolution node.
-fn fused_cost_volumes(graph: &Graph) -> HashMap<usize, usize> {
+/// Cost volumes and concatenations whose only reader is a convolution: the convolution reads them
+/// chunk by chunk (`cost_volume_conv`, `conv_of_concat`) and they never exist whole. At 1/3
+/// resolution both are 64-channel volumes, more than one buffer can hold at Middlebury sizes.
+/// Maps each such node to its convolution.
+fn deferred(graph: &Graph) -> HashMap<usize, usize> {
     let mut readers: HashMap<usize, Vec<usize>> = HashMap::new();
     for (j, n) in graph.nodes().iter().enumerate() {
         for &v in &n.inputs {
@@ -40,7 +42,7 @@ fn fused_cost_volumes(graph: &Graph) -> HashMap<usize, usize> {
         .nodes()
         .iter()
         .enumerate()
-        .filter(|(i, n)| matches!(n.op, Op::CostVolume(_)) && !graph.outputs().contains(i))
+        .filter(|(i, n)| matches!(n.op, Op::CostVolume(_) | Op::Concat) && !graph.outputs().contains(i))
         .filter_map(|(i, _)| match readers.get(&i).map(Vec::as_slice) {
             Some(&[j]) if matches!(graph.node(j).op, Op::Conv(_)) && graph.node(j).inputs[0] == i => Some((i, j)),
             _ => None,
@@ -56,9 +58,9 @@ fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
 pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Result<Vec<GpuTensor>> {
-    let fused = fused_cost_volumes(graph);
+    let fused = deferred(graph);
     let mut last_use = graph.last_uses();
-    // A deferred cost volume's features must live until its convolution.
+    // A deferred value's inputs must live until its convolution.
     for (&cv, &conv) in &fused {
         for &v in &graph.node(cv).inputs {
             last_use[v] = last_use[v].max(conv);
@@ -80,13 +82,19 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
             values[i] = Some(Held::Deferred);
             continue;
         }
-        if let (Op::Conv(p), Some(&cv)) = (&node.op, node.inputs.first()) {
-            if let (Some(Held::Deferred), Op::CostVolume(planes)) = (&values[cv], &graph.node(cv).op) {
-                let feats = &graph.node(cv).inputs;
+        if let (Op::Conv(p), Some(&src)) = (&node.op, node.inputs.first()) {
+            if let Some(Held::Deferred) = &values[src] {
+                let from = &graph.node(src).inputs;
                 let get = |v: usize| values[v].as_ref().expect("inputs are computed before use").get();
-                let (left, right) = (get(feats[0]), get(feats[1]));
-                let out = cost_volume::cost_volume_conv(gpu, (left, right), *planes, get(node.inputs[1]), *p)?;
-                for &v in node.inputs.iter().chain(feats) {
+                let w = get(node.inputs[1]);
+                let out = match &graph.node(src).op {
+                    Op::CostVolume(planes) => {
+                        cost_volume::cost_volume_conv(gpu, (get(from[0]), get(from[1])), *planes, w, *p)?
+                    }
+                    Op::Concat => conv::conv_of_concat(gpu, &from.iter().map(|&v| get(v)).collect::<Vec<_>>(), w, *p)?,
+                    _ => unreachable!("only cost volumes and concatenations are deferred"),
+                };
+                for &v in node.inputs.iter().chain(from) {
                     if last_use[v] == i {
                         values[v] = None;
                     }
