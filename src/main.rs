@@ -151,6 +151,10 @@ fn infer(args: InferArgs) -> Result<()> {
     if args.output.is_empty() {
         return Err(Error::Invalid("infer needs -o OUTPUT (.exr, .pfm, .png or .npy)".into()));
     }
+    // Bad arguments fail before the weights load.
+    for o in &args.output {
+        disparity::Format::of(o)?;
+    }
     for p in [left, right] {
         if !p.exists() {
             return Err(Error::file(p, "no such file"));
