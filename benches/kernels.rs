@@ -43,7 +43,7 @@ fn time(gpu: &Gpu, samples: usize, mut work: impl FnMut()) -> (f64, &'static str
     for _ in 0..samples {
         if gpu.start_timing() {
             work();
-            seconds.push(gpu.stop_timing().unwrap().0);
+            seconds.push(gpu.stop_timing().unwrap().seconds);
         } else {
             clock = "wall clock";
             let t = Instant::now();

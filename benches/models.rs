@@ -1,6 +1,6 @@
 //! Whole-model benchmark: a GA-Net architecture with deterministic weights on a random pair of
 //! the given size, on the default adapter; prints the time (wall clock and GPU timestamps), the
-//! peak device memory and the adapter.
+//! peak device memory, the adapter and the slowest kernels.
 //!
 //!     cargo bench --bench models -- ganet-deep 384 1248      # arch, height, width (multiples of 48)
 
@@ -30,12 +30,15 @@ fn main() {
     let out = executor::run(&gpu, &graph, &feeds).unwrap();
     let disp = gpu.download(&out[0]).unwrap();
     let wall = start.elapsed().as_secs_f64();
-    let kernels =
-        if timed { format!("{:.2} s in kernels", gpu.stop_timing().unwrap().0) } else { "no timestamps".into() };
+    let times = timed.then(|| gpu.stop_timing().unwrap());
+    let kernels = times.as_ref().map_or("no timestamps".into(), |t| format!("{:.2} s in kernels", t.seconds));
     let finite = disp.data().iter().all(|v| v.is_finite());
     println!(
         "{arch} {w}x{h}: {wall:.2} s wall ({kernels}), peak device memory {:.2} GiB, output finite: {finite}, on {}",
         gpu.peak_bytes() as f64 / (1u64 << 30) as f64,
         gpu.name()
     );
+    for (kernel, seconds, passes) in times.iter().flat_map(|t| t.by_kernel.iter().take(12)) {
+        println!("  {kernel:<40} {seconds:>9.3} s  {passes:>6} passes");
+    }
 }

@@ -71,6 +71,20 @@ impl Engine {
 
     /// The disparity of `left` (H × W) against `right`, which must be the same size.
     pub fn infer(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Tensor<f32>> {
+        self.run(left, right, None)
+    }
+
+    /// [`Engine::infer`], telling `progress` the fraction of the model's work done (0…1) as it goes.
+    pub fn infer_with_progress(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<Tensor<f32>> {
+        self.run(left, right, Some(progress))
+    }
+
+    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut dyn FnMut(f64)>) -> Result<Tensor<f32>> {
         if (left.width, left.height) != (right.width, right.height) {
             return Err(Error::Invalid(format!(
                 "left image is {}×{} but right image is {}×{}",
@@ -90,7 +104,10 @@ impl Engine {
                 let (lt, rt) = (gpu.upload(&l.tensor)?, gpu.upload(&r.tensor)?);
                 weights.insert("left".into(), lt);
                 weights.insert("right".into(), rt);
-                let out = gastereo_gpu::executor::run(gpu, graph, weights);
+                let out = match progress {
+                    Some(p) => gastereo_gpu::executor::run_with_progress(gpu, graph, weights, p),
+                    None => gastereo_gpu::executor::run(gpu, graph, weights),
+                };
                 weights.remove("left");
                 weights.remove("right");
                 gpu.download(&out?[0])?
@@ -98,7 +115,7 @@ impl Engine {
             Backend::Cpu { weights } => {
                 weights.insert("left".into(), l.tensor.clone());
                 weights.insert("right".into(), r.tensor);
-                let out = gastereo_ref::executor::run(graph, weights);
+                let out = gastereo_ref::executor::run_with_progress(graph, weights, progress.unwrap_or(&mut |_| {}));
                 weights.remove("left");
                 weights.remove("right");
                 out?.remove(0)

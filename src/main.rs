@@ -115,6 +115,7 @@ fn infer_one(
     outputs: &[PathBuf],
     color: Option<&Path>,
     max_disp: usize,
+    progress: Option<&mut dyn FnMut(f64)>,
 ) -> Result<()> {
     for o in outputs {
         disparity::Format::of(o)?;
@@ -131,7 +132,10 @@ fn infer_one(
             r.height
         )));
     }
-    let disp = engine.infer(&l, &r)?;
+    let disp = match progress {
+        Some(p) => engine.infer_with_progress(&l, &r, p)?,
+        None => engine.infer(&l, &r)?,
+    };
     for o in outputs {
         disparity::write(o, &disp)?;
     }
@@ -162,7 +166,19 @@ fn infer(args: InferArgs) -> Result<()> {
     }
     let (mut engine, max_disp) = engine(&args)?;
     let started = std::time::Instant::now();
-    infer_one(&mut engine, left, right, &args.output, args.color.as_deref(), max_disp)?;
+    // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
+    // and hours on the CPU reference).
+    let bar = indicatif::ProgressBar::new(1000).with_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{percent:>3}}% on {}, {{elapsed}} elapsed, about {{eta}} left",
+            engine.device_name()
+        ))
+        .expect("valid template"),
+    );
+    let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
+    let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
+    infer_one(&mut engine, left, right, &args.output, args.color.as_deref(), max_disp, progress)?;
+    bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
     let peak = engine.peak_bytes().map(|b| format!(", peak device memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
@@ -209,7 +225,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     for ((l, r), out) in mine.iter().zip(&outputs) {
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
         if !(args.skip_existing && out.exists()) {
-            if let Err(e) = infer_one(&mut engine, l, r, std::slice::from_ref(out), None, max_disp) {
+            if let Err(e) = infer_one(&mut engine, l, r, std::slice::from_ref(out), None, max_disp, None) {
                 bar.println(format!("error: {e}"));
                 failed.push(e);
             }

@@ -98,3 +98,32 @@ fn models_ganet1_gpu_matches_cpu() {
     println!("GPUCHECK ganet-1 GPU vs CPU: max |disparity difference| {err:.2e} px");
     assert!(err <= 0.01, "{err} px");
 }
+
+/// Progress reports rise to exactly 1 and change nothing in the result, on both executors.
+#[test]
+fn models_progress_rises_to_one_and_changes_nothing() {
+    let (n, h, w) = (1, 32, 80);
+    let graph = ganet::build(Arch::Ganet1, 16, n, h, w).unwrap();
+    let mut feeds = synthetic_weights(&graph, SEED);
+    let mut rng = gastereo_core::SeededRng::new(4);
+    feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
+    feeds.insert("right".into(), rng.normal(&[n, 3, h, w], 1.0));
+    let rising = |told: &[f64], least: usize| {
+        assert!(told.len() >= least, "only {} reports", told.len());
+        assert!(told.windows(2).all(|p| p[0] < p[1]), "{told:?}");
+        assert_eq!(told.last(), Some(&1.0));
+    };
+
+    let mut told = Vec::new();
+    let cpu = gastereo_ref::executor::run_with_progress(&graph, &feeds, &mut |f| told.push(f)).unwrap();
+    rising(&told, 10);
+    assert_eq!(cpu, gastereo_ref::executor::run(&graph, &feeds).unwrap());
+
+    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
+    let mut told = Vec::new();
+    let out = gastereo_gpu::executor::run_with_progress(&gpu, &graph, &on_device, &mut |f| told.push(f)).unwrap();
+    rising(&told, 10);
+    let plain = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
+    assert_eq!(gpu.download(&out[0]).unwrap(), plain);
+}

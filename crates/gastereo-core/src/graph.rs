@@ -99,29 +99,29 @@ impl Graph {
     /// Floating-point operations of one run: 2 per multiply-add of the (transposed) convolutions,
     /// and the few per element of the other ops (SGA: 4 directions × 10; LGA: 75 taps × 2).
     pub fn flops(&self) -> f64 {
+        (0..self.nodes.len()).map(|i| self.node_flops(i)).sum()
+    }
+
+    /// The share of [`Graph::flops`] of node `v`.
+    pub fn node_flops(&self, v: Value) -> f64 {
         let numel = |v: Value| self.shape(v).iter().product::<usize>() as f64;
-        self.nodes
-            .iter()
-            .enumerate()
-            .map(|(i, n)| match n.op {
-                Op::Conv(_) => {
-                    let w = self.shape(n.inputs[1]);
-                    2.0 * numel(i) * w[1..].iter().product::<usize>() as f64
-                }
-                Op::ConvTranspose(_) => {
-                    let w = self.shape(n.inputs[1]);
-                    2.0 * numel(n.inputs[0]) * (w[1] * w[2..].iter().product::<usize>()) as f64
-                }
-                Op::Sga => 40.0 * numel(i),
-                Op::Lga => 150.0 * numel(i),
-                Op::Resize(_) => 16.0 * numel(i),
-                Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression => {
-                    4.0 * numel(n.inputs[0])
-                }
-                Op::Relu | Op::Add => numel(i),
-                _ => 0.0,
-            })
-            .sum()
+        let n = &self.nodes[v];
+        match n.op {
+            Op::Conv(_) => {
+                let w = self.shape(n.inputs[1]);
+                2.0 * numel(v) * w[1..].iter().product::<usize>() as f64
+            }
+            Op::ConvTranspose(_) => {
+                let w = self.shape(n.inputs[1]);
+                2.0 * numel(n.inputs[0]) * (w[1] * w[2..].iter().product::<usize>()) as f64
+            }
+            Op::Sga => 40.0 * numel(v),
+            Op::Lga => 150.0 * numel(v),
+            Op::Resize(_) => 16.0 * numel(v),
+            Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression => 4.0 * numel(n.inputs[0]),
+            Op::Relu | Op::Add => numel(v),
+            _ => 0.0,
+        }
     }
 
     fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {

@@ -1,6 +1,7 @@
 //! Runs a [`Graph`] on the GPU. Every kernel goes into the one open command encoder, submitted when
-//! a result is read back; every value returns its buffer to the pool after its last use, so the
-//! pool's peak is the graph's peak memory for this input size.
+//! a result is read back (or, to report progress, about every percent of the work); every value
+//! returns its buffer to the pool after its last use, so the pool's peak is the graph's peak memory
+//! for this input size.
 
 use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::runtime::{Gpu, GpuTensor};
@@ -9,6 +10,8 @@ use crate::{resize, sga, softmin};
 use gastereo_core::graph::{Graph, Op};
 use gastereo_core::{Error, Result};
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 enum Held<'a> {
     Own(GpuTensor),
@@ -58,6 +61,76 @@ fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
 pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Result<Vec<GpuTensor>> {
+    record(gpu, graph, feeds, None)
+}
+
+/// [`run`], waiting for the device and telling `progress` the fraction of the graph's FLOPs done
+/// (0…1) as it goes: the work is submitted in about a hundred parts.
+pub fn run_with_progress(
+    gpu: &Gpu,
+    graph: &Graph,
+    feeds: &HashMap<String, GpuTensor>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<GpuTensor>> {
+    let mut parts = Parts { finished: Arc::new(AtomicU64::new(0)), told: 0.0, pending: Vec::new(), progress };
+    let out = record(gpu, graph, feeds, Some(&mut parts))?;
+    for index in std::mem::take(&mut parts.pending) {
+        gpu.wait_for(index)?;
+        parts.tell();
+    }
+    Ok(out)
+}
+
+/// The submissions of a run with progress. Some adapters run a submission before `submit`
+/// returns (lavapipe), others long after: the fraction is told when a part completes.
+struct Parts<'a> {
+    /// Fraction done (f64 bits) of the last completed part, set by its completion callback.
+    finished: Arc<AtomicU64>,
+    told: f64,
+    pending: Vec<wgpu::SubmissionIndex>,
+    progress: &'a mut dyn FnMut(f64),
+}
+
+impl Parts<'_> {
+    fn submit(&mut self, gpu: &Gpu, fraction: f64) -> Result<()> {
+        let Some(index) = gpu.submit() else { return Ok(()) };
+        let finished = self.finished.clone();
+        gpu.when_done(move || finished.store(fraction.to_bits(), Ordering::Relaxed));
+        self.pending.push(index);
+        gpu.poll_now()?;
+        self.tell();
+        Ok(())
+    }
+
+    fn tell(&mut self) {
+        let f = f64::from_bits(self.finished.load(Ordering::Relaxed));
+        if f > self.told {
+            self.told = f;
+            (self.progress)(f);
+        }
+    }
+}
+
+/// Records the graph's kernels; with `parts`, submits whenever another percent of the FLOPs is
+/// recorded.
+fn record(
+    gpu: &Gpu,
+    graph: &Graph,
+    feeds: &HashMap<String, GpuTensor>,
+    mut parts: Option<&mut Parts>,
+) -> Result<Vec<GpuTensor>> {
+    let total = graph.flops().max(1.0);
+    let (mut done, mut submitted) = (0.0, 0.0);
+    let mut part_done = |i: usize| -> Result<()> {
+        done += graph.node_flops(i);
+        if let Some(parts) = parts.as_deref_mut() {
+            if done - submitted >= total / 100.0 || i + 1 == graph.nodes().len() {
+                submitted = done;
+                parts.submit(gpu, done / total)?;
+            }
+        }
+        Ok(())
+    };
     let fused = deferred(graph);
     let mut last_use = graph.last_uses();
     // A deferred value's inputs must live until its convolution.
@@ -74,6 +147,7 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
             if last_use[src] == i {
                 if let Some(Held::Own(t)) = values[src].take_if(|h| matches!(h, Held::Own(_))) {
                     values[i] = Some(Held::Own(t.reshape(shape)));
+                    part_done(i)?;
                     continue;
                 }
             }
@@ -100,6 +174,7 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
                     }
                 }
                 values[i] = Some(Held::Own(out));
+                part_done(i)?;
                 continue;
             }
         }
@@ -146,6 +221,7 @@ pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Resu
             }
         }
         values[i] = Some(out);
+        part_done(i)?;
     }
     graph
         .outputs()

@@ -14,7 +14,7 @@ pub mod lga;
 pub mod smooth_l1;
 pub mod softmin;
 
-pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor};
+pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor, KernelTimes};
 pub mod batch_norm;
 pub mod conv;
 pub mod conv_transpose;

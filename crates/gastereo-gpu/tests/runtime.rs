@@ -48,9 +48,12 @@ fn runtime_timestamps_measure_the_recorded_kernels() {
     }
     let x = gpu.upload(&SeededRng::new(6).uniform(&[64, 1024], -1.0, 1.0)).unwrap();
     let y = gastereo_gpu::elementwise::relu(&gpu, &x).unwrap();
-    let (seconds, passes) = gpu.stop_timing().unwrap();
-    assert_eq!(passes, 1);
-    assert!(seconds > 0.0 && seconds < 10.0, "{seconds}");
+    let times = gpu.stop_timing().unwrap();
+    assert_eq!(times.passes, 1);
+    assert!(times.seconds > 0.0 && times.seconds < 10.0, "{}", times.seconds);
+    assert_eq!(times.by_kernel.len(), 1);
+    let (kernel, seconds, passes) = &times.by_kernel[0];
+    assert_eq!((kernel.as_str(), *seconds, *passes), ("elementwise::relu", times.seconds, 1));
     drop(y);
 }
 

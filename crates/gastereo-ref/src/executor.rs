@@ -8,6 +8,18 @@ use std::collections::HashMap;
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights by name; returns its outputs.
 pub fn run<T: Real>(graph: &Graph, feeds: &HashMap<String, Tensor<T>>) -> Result<Vec<Tensor<T>>> {
+    run_with_progress(graph, feeds, &mut |_| {})
+}
+
+/// [`run`], telling `progress` the fraction of the graph's FLOPs done (0…1) after every op that
+/// has any.
+pub fn run_with_progress<T: Real>(
+    graph: &Graph,
+    feeds: &HashMap<String, Tensor<T>>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<Tensor<T>>> {
+    let total = graph.flops().max(1.0);
+    let mut done = 0.0;
     let last_use = graph.last_uses();
     let mut values: Vec<Option<Tensor<T>>> = vec![None; graph.nodes().len()];
     for (i, node) in graph.nodes().iter().enumerate() {
@@ -52,6 +64,11 @@ pub fn run<T: Real>(graph: &Graph, feeds: &HashMap<String, Tensor<T>>) -> Result
             }
         }
         values[i] = Some(out);
+        let flops = graph.node_flops(i);
+        if flops > 0.0 {
+            done += flops;
+            progress(done / total);
+        }
     }
     Ok(graph.outputs().iter().map(|&o| values[o].clone().expect("outputs are kept")).collect())
 }

@@ -51,9 +51,31 @@ impl Gpu {
 
     /// Submits the recorded work.
     pub fn flush(&self) {
-        if let Some(encoder) = self.encoder.lock().unwrap().take() {
-            self.queue.submit([encoder.finish()]);
-        }
+        self.submit();
+    }
+
+    /// Submits the recorded work and returns its index, if there was any.
+    pub(crate) fn submit(&self) -> Option<wgpu::SubmissionIndex> {
+        let encoder = self.encoder.lock().unwrap().take()?;
+        Some(self.queue.submit([encoder.finish()]))
+    }
+
+    /// Calls `f` once everything submitted so far has run (from a later poll).
+    pub(crate) fn when_done(&self, f: impl FnOnce() + Send + 'static) {
+        self.queue.on_submitted_work_done(f);
+    }
+
+    /// Fires the callbacks of the work finished so far, without waiting.
+    pub(crate) fn poll_now(&self) -> gastereo_core::Result<()> {
+        self.device.poll(wgpu::PollType::Poll).map(|_| ()).map_err(|e| gastereo_core::Error::Gpu(format!("poll: {e}")))
+    }
+
+    /// Blocks until submission `index` has run.
+    pub(crate) fn wait_for(&self, index: wgpu::SubmissionIndex) -> gastereo_core::Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .map(|_| ())
+            .map_err(|e| gastereo_core::Error::Gpu(format!("poll: {e}")))
     }
 
     /// Records one dispatch of `kernel` with its parameters (binding 0, a uniform of u32 words;
@@ -93,7 +115,8 @@ impl Gpu {
         });
         self.with_encoder(|encoder| {
             let mut timing = self.timing.lock().unwrap();
-            let timestamp_writes = timing.as_mut().map(|t| t.next_pass(&self.device));
+            let timestamp_writes =
+                timing.as_mut().map(|t| t.next_pass(&self.device, format!("{}::{}", kernel.shader.name, kernel.entry)));
             let mut pass = encoder
                 .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes });
             pass.set_pipeline(&pipeline);

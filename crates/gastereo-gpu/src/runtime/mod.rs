@@ -13,3 +13,4 @@ pub use device::{adapters, Gpu, GpuOptions};
 pub use dispatch::{grid, Kernel, Shader, Window};
 pub use split::pieces;
 pub use tensor::{Blocks, GpuTensor};
+pub use timing::KernelTimes;
