@@ -27,9 +27,10 @@ enum Command {
         checkpoint: PathBuf,
         #[arg(short, long)]
         output: PathBuf,
-        /// Recorded in the metadata, so that `infer` needs no --arch.
-        #[arg(long, default_value = "ganet-deep")]
-        arch: Arch,
+        /// Recorded in the metadata, so that `infer` needs no --arch; by default the architecture
+        /// whose tensors the checkpoint holds.
+        #[arg(long)]
+        arch: Option<Arch>,
         #[arg(long, default_value_t = 192)]
         max_disp: usize,
     },
@@ -37,7 +38,9 @@ enum Command {
 
 #[derive(clap::Args)]
 struct InferArgs {
+    /// Left (reference) image: PNG or JPEG, 8 or 16 bit, gray, RGB or RGBA; the disparity is its.
     left: Option<PathBuf>,
+    /// Right image, the same size as the left.
     right: Option<PathBuf>,
     /// Output file; the format follows the extension: .exr, .pfm, .png (16-bit, d·256) or .npy.
     /// Give -o several times to write several formats from one run.
@@ -250,13 +253,33 @@ fn devices() -> Result<()> {
     Ok(())
 }
 
-fn convert(checkpoint: &Path, output: &Path, arch: Arch, max_disp: usize) -> Result<()> {
+fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize) -> Result<()> {
     let mut ckpt = load_pth(checkpoint)?;
+    // Check now that the weights fit the architecture, not at the first `infer`.
+    let fits = |arch: Arch| -> Result<()> {
+        let probe = gastereo_models::ganet::build(arch, max_disp, 1, arch.multiple(), arch.multiple())?;
+        gastereo_models::weights::bind(&ckpt, &probe, arch).map(|_| ())
+    };
+    let arch = match arch {
+        Some(arch) => fits(arch).map(|_| arch)?,
+        None => {
+            let mut misfits = Vec::new();
+            let found = Arch::ALL.into_iter().find(|&a| match fits(a) {
+                Ok(()) => true,
+                Err(Error::Weights { detail, .. }) => {
+                    misfits.push(detail);
+                    false
+                }
+                Err(e) => {
+                    misfits.push(e.to_string());
+                    false
+                }
+            });
+            found.ok_or_else(|| Error::weights(checkpoint, format!("fits no architecture: {}", misfits.join("; "))))?
+        }
+    };
     ckpt.arch = Some(arch);
     ckpt.max_disp = Some(max_disp);
-    // Check now that the weights fit the architecture, not at the first `infer`.
-    let probe = gastereo_models::ganet::build(arch, max_disp, 1, arch.multiple(), arch.multiple())?;
-    gastereo_models::weights::bind(&ckpt, &probe, arch)?;
     gastereo_io::disparity::atomically(output, |tmp| save_safetensors(tmp, &ckpt))?;
     eprintln!("{} tensors for {arch} written to {}", ckpt.tensors.len(), output.display());
     Ok(())

@@ -162,6 +162,9 @@ fn cli_errors_are_one_line_and_name_the_problem() {
     fails_with(&["infer", l, r, "-o", o, "--model", s(&wrong)], "[48, 32, 3, 3, 1]");
     fails_with(&["infer", l, r, "-o", o, "--model", m, "--max-disp", "13"], "multiple of 12");
     fails_with(&["convert", s(&dir.join("missing.pth")), "-o", s(&dir.join("w.safetensors"))], "missing.pth");
+    let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/not_ganet.pth");
+    fails_with(&["convert", s(&other), "-o", s(&dir.join("w.safetensors"))], "fits no architecture");
+    assert!(!dir.join("w.safetensors").exists(), "a failed convert left its output behind");
     assert!(!out.exists(), "a failed run left {out:?} behind");
 }
 

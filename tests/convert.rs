@@ -81,7 +81,9 @@ fn convert_cli_writes_safetensors_that_run_like_their_twin() {
         let bin = env!("CARGO_BIN_EXE_gastereo");
         let o = Command::new(bin)
             .args(["convert", fixture(file).to_str().unwrap(), "-o", converted.to_str().unwrap()])
-            .args(["--arch", "ganet11", "--max-disp", "12"])
+            .args(["--max-disp", "12"])
+            // The zip checkpoint names its architecture, the legacy one leaves it to be recognised.
+            .args(if i == 0 { &["--arch", "ganet11"][..] } else { &[] })
             .output()
             .unwrap();
         assert!(o.status.success(), "{file}: {}", String::from_utf8_lossy(&o.stderr));
