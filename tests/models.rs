@@ -81,15 +81,21 @@ fn models_ganet11_matches_pytorch() {
     check(Arch::Ganet11);
 }
 
-/// GA-Net-1 has no official implementation to compare with: the GPU against the CPU reference.
-#[test]
-fn models_ganet1_gpu_matches_cpu() {
+/// A small GA-Net-1 with deterministic weights and a random pair drawn from `seed`.
+fn ganet1_problem(seed: u64) -> (gastereo_core::graph::Graph, HashMap<String, Tensor<f32>>) {
     let (n, h, w) = (1, 32, 80);
     let graph = ganet::build(Arch::Ganet1, 16, n, h, w).unwrap();
     let mut feeds = synthetic_weights(&graph, SEED);
-    let mut rng = gastereo_core::SeededRng::new(3);
+    let mut rng = gastereo_core::SeededRng::new(seed);
     feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
     feeds.insert("right".into(), rng.normal(&[n, 3, h, w], 1.0));
+    (graph, feeds)
+}
+
+/// GA-Net-1 has no official implementation to compare with: the GPU against the CPU reference.
+#[test]
+fn models_ganet1_gpu_matches_cpu() {
+    let (graph, feeds) = ganet1_problem(3);
     let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
     let gpu = Gpu::new(&GpuOptions::default()).unwrap();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
@@ -102,12 +108,7 @@ fn models_ganet1_gpu_matches_cpu() {
 /// Progress reports rise to exactly 1 and change nothing in the result, on both executors.
 #[test]
 fn models_progress_rises_to_one_and_changes_nothing() {
-    let (n, h, w) = (1, 32, 80);
-    let graph = ganet::build(Arch::Ganet1, 16, n, h, w).unwrap();
-    let mut feeds = synthetic_weights(&graph, SEED);
-    let mut rng = gastereo_core::SeededRng::new(4);
-    feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
-    feeds.insert("right".into(), rng.normal(&[n, 3, h, w], 1.0));
+    let (graph, feeds) = ganet1_problem(4);
     let rising = |told: &[f64], least: usize| {
         assert!(told.len() >= least, "only {} reports", told.len());
         assert!(told.windows(2).all(|p| p[0] < p[1]), "{told:?}");
