@@ -1,4 +1,4 @@
-//! Kernel benchmarks: conv3d (forward) and SGA (forward, four directions), timed with GPU
+//! Kernel benchmarks: conv3d (forward; also in bindings of 3 channels) and SGA (forward, four directions), timed with GPU
 //! timestamps where the adapter has them (wall clock otherwise), with the adapter's name.
 //!
 //!     cargo bench --bench kernels                   # small shapes, fine on lavapipe
@@ -66,8 +66,8 @@ fn main() {
     let x = gpu.upload(&rng.uniform(&s.conv, -1.0, 1.0)).unwrap();
     let wt = gpu.upload(&rng.uniform(&[s.conv_out, c, 3, 3, 3], -0.1, 0.1)).unwrap();
     let p = ConvParams::conv3d(1, 1);
-    let (secs, clock) = time(&gpu, s.samples, || drop(conv::conv(&gpu, &x, &wt, p).unwrap()));
     let flops = 2.0 * (n * s.conv_out * c * 27 * d * h * w) as f64;
+    let (secs, clock) = time(&gpu, s.samples, || drop(conv::conv(&gpu, &x, &wt, p).unwrap()));
     println!(
         "conv3d {:?} -> {} ch, k3 s1 p1: {:.3} ms, {:.1} GFLOP/s ({clock}, median of {})",
         s.conv,
@@ -76,7 +76,19 @@ fn main() {
         flops / secs * 1e-9,
         s.samples
     );
-
+    // The same with bindings of 3 channels, as GA-Net's 1/3-scale volumes at Middlebury size get
+    // on 128 MiB bindings: chunks of 3 output × 3 input channels.
+    let slab = (d * h * w * 4) as u64;
+    let narrow = Gpu::new(&GpuOptions { max_binding_bytes: Some(3 * slab), ..Default::default() }).unwrap();
+    let (xn, wn) =
+        (narrow.upload(&gpu.download(&x).unwrap()).unwrap(), narrow.upload(&gpu.download(&wt).unwrap()).unwrap());
+    let (secs, clock) = time(&narrow, s.samples, || drop(conv::conv(&narrow, &xn, &wn, p).unwrap()));
+    println!(
+        "conv3d, same, in 3-channel bindings: {:.3} ms, {:.1} GFLOP/s ({clock}, median of {})",
+        secs * 1e3,
+        flops / secs * 1e-9,
+        s.samples
+    );
     let [n, c, d, h, w] = s.sga;
     let cost = gpu.upload(&rng.uniform(&s.sga, -1.0, 1.0)).unwrap();
     let guidance = gpu.upload(&rng.uniform(&[n, 20 * c, h, w], -0.2, 0.2)).unwrap();

@@ -32,8 +32,10 @@ struct Geometry {
 @group(0) @binding(3) var<storage, read_write> gw: array<f32>;
 
 const WG: u32 = 64u;
-// Register block of conv_forward: OB output channels × WB consecutive output columns.
-const OB: u32 = 8u;
+// Register block of conv_forward: OB (1–8) output channels × WB consecutive output columns. OB is
+// set per pipeline to the channels a dispatch covers when fewer than 8 fit one binding (3 at
+// Middlebury size): the unused rows are compiled away instead of computed.
+override OB: u32 = 8u;
 const WB: u32 = 8u;
 
 fn linear(wg: vec3<u32>, n: vec3<u32>, li: u32) -> u32 {
@@ -113,34 +115,48 @@ fn conv_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                     let v0 = w[w0 + k];
                     a0 += v0 * xv;
                     b0 += v0 * xu;
-                    let v1 = w[w1 + k];
-                    a1 += v1 * xv;
-                    b1 += v1 * xu;
-                    let v2 = w[w2 + k];
-                    a2 += v2 * xv;
-                    b2 += v2 * xu;
-                    let v3 = w[w3 + k];
-                    a3 += v3 * xv;
-                    b3 += v3 * xu;
-                    let v4 = w[w4 + k];
-                    a4 += v4 * xv;
-                    b4 += v4 * xu;
-                    let v5 = w[w5 + k];
-                    a5 += v5 * xv;
-                    b5 += v5 * xu;
-                    let v6 = w[w6 + k];
-                    a6 += v6 * xv;
-                    b6 += v6 * xu;
-                    let v7 = w[w7 + k];
-                    a7 += v7 * xv;
-                    b7 += v7 * xu;
+                    if OB > 1u {
+                        let v1 = w[w1 + k];
+                        a1 += v1 * xv;
+                        b1 += v1 * xu;
+                    }
+                    if OB > 2u {
+                        let v2 = w[w2 + k];
+                        a2 += v2 * xv;
+                        b2 += v2 * xu;
+                    }
+                    if OB > 3u {
+                        let v3 = w[w3 + k];
+                        a3 += v3 * xv;
+                        b3 += v3 * xu;
+                    }
+                    if OB > 4u {
+                        let v4 = w[w4 + k];
+                        a4 += v4 * xv;
+                        b4 += v4 * xu;
+                    }
+                    if OB > 5u {
+                        let v5 = w[w5 + k];
+                        a5 += v5 * xv;
+                        b5 += v5 * xu;
+                    }
+                    if OB > 6u {
+                        let v6 = w[w6 + k];
+                        a6 += v6 * xv;
+                        b6 += v6 * xu;
+                    }
+                    if OB > 7u {
+                        let v7 = w[w7 + k];
+                        a7 += v7 * xv;
+                        b7 += v7 * xu;
+                    }
                 }
             }
         }
     }
     let small_slab = g.small_d * g.small_h * g.small_w;
-    let lo = array<vec4<f32>, OB>(a0, a1, a2, a3, a4, a5, a6, a7);
-    let hi = array<vec4<f32>, OB>(b0, b1, b2, b3, b4, b5, b6, b7);
+    let lo = array<vec4<f32>, 8>(a0, a1, a2, a3, a4, a5, a6, a7);
+    let hi = array<vec4<f32>, 8>(b0, b1, b2, b3, b4, b5, b6, b7);
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.a_len { break; }

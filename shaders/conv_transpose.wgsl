@@ -25,9 +25,10 @@ struct Geometry {
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;
 
 const WG: u32 = 64u;
-// Register block: OB output channels × WB output columns of one phase (q, q + s, q + 2s, …), which
-// share their taps and read WB consecutive input columns.
-const OB: u32 = 8u;
+// Register block: OB (1–8) output channels × WB output columns of one phase (q, q + s, q + 2s, …),
+// which share their taps and read WB consecutive input columns. OB is set per pipeline to the
+// channels a dispatch covers when fewer than 8 fit one binding.
+override OB: u32 = 8u;
 const WB: u32 = 4u;
 
 // First tap of the phase of output coordinate `q` along one axis.
@@ -65,9 +66,9 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
     let kvol = g.k_d * g.k_h * g.k_w;
     let in_slab = g.in_d * g.in_h * g.in_w;
     // Weight columns of the OB output channels; past the chunk they repeat the last one.
-    var wo: array<u32, OB>;
+    var wo: array<u32, 8>;
     for (var oo = 0u; oo < OB; oo++) { wo[oo] = (g.o0 + min(o_first + oo, g.o_len - 1u)) * kvol; }
-    var acc: array<vec4<f32>, OB>;
+    var acc: array<vec4<f32>, 8>;
     for (var i = 0u; i < g.i_len; i++) {
         let x_chan = g.base_x + i * in_slab;
         let w_chan = g.base_w + i * g.out_total * kvol;

@@ -15,8 +15,24 @@ use gastereo_core::{ConvGeometry, ConvParams, Error, Result};
 shader!("conv");
 
 const WG: usize = 64;
-const OB: usize = 8;
+/// Output channels per invocation at most (the shaders' `OB` override, see [`block_override`]).
+pub(crate) const OB: usize = 8;
 const WB: usize = 8;
+
+/// Channels per chunk rounded down to whole register blocks where a chunk holds more than one.
+pub(crate) fn whole_blocks(per_chunk: usize) -> usize {
+    if per_chunk > OB {
+        per_chunk / OB * OB
+    } else {
+        per_chunk
+    }
+}
+
+/// The register block of a chunk of `channels`: `OB`, or fewer where the chunk is smaller.
+pub(crate) fn block_override(channels: usize) -> (usize, [(&'static str, u32); 1]) {
+    let ob = channels.min(OB);
+    (ob, [("OB", ob as u32)])
+}
 
 /// The tap relation of a (transposed) convolution in small/big terms.
 #[derive(Clone, Copy, Debug)]
@@ -110,6 +126,7 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
 pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.small_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
+    let a_per = whole_blocks(a_per);
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
     // (part, channel offset of the part, its channels): chunks of b never straddle two parts.
     let parts: Vec<(Option<&GpuTensor>, usize, usize)> = match &big {
@@ -135,12 +152,13 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
                     (None, Some(chunk)) => chunk.window(gpu, 0, len * bs)?,
                     (None, None) => unreachable!("produced above"),
                 };
-                let invocations = a.1.div_ceil(OB) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
+                let (ob, overrides) = block_override(a.1);
+                let invocations = a.1.div_ceil(ob) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
                 let mut p = t.words(a, (offset + b0, len));
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
                 let kernel = Kernel { shader: &SHADER, entry: "conv_forward" };
-                gpu.dispatch(kernel, &p, &windows, grid(invocations.div_ceil(WG)));
+                gpu.dispatch_with(kernel, &overrides, &p, &windows, grid(invocations.div_ceil(WG)));
             }
         }
     }

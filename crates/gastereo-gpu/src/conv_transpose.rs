@@ -1,7 +1,7 @@
 //! Transposed convolutions without bias (see `gastereo_ref::conv_transpose`), computed as stride-1
 //! phase convolutions: every output element gathers the taps of its phase, nothing is scattered.
 
-use crate::conv::{to_small, weight_grad, Taps};
+use crate::conv::{block_override, to_small, weight_grad, whole_blocks, Taps};
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
 use gastereo_core::{ConvGeometry, ConvParams, Result};
@@ -9,13 +9,13 @@ use gastereo_core::{ConvGeometry, ConvParams, Result};
 shader!("conv_transpose");
 
 const WG: usize = 64;
-const OB: usize = 8;
 const WB: usize = 4;
 
 /// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
 pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.big_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv_transpose")?;
+    let b_per = whole_blocks(b_per);
     let (ss, bs, kv): (usize, usize, usize) = (t.small.iter().product(), t.big.iter().product(), t.kvol());
     for n in 0..t.batch {
         for (j, a) in pieces(t.a, a_per).enumerate() {
@@ -24,12 +24,14 @@ pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> R
             for b in pieces(t.b, b_per) {
                 let (wy, base_y) = out.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
                 let per_phase = t.big[2].div_ceil(t.stride[2]).div_ceil(WB) * t.stride[2];
-                let invocations = b.1.div_ceil(OB) * t.big[0] * t.big[1] * per_phase;
+                let (ob, overrides) = block_override(b.1);
+                let invocations = b.1.div_ceil(ob) * t.big[0] * t.big[1] * per_phase;
                 let mut p = t.words(a, b);
                 p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
                 let windows = [wx, ww, wy];
-                gpu.dispatch(
+                gpu.dispatch_with(
                     Kernel { shader: &SHADER, entry: "conv_transpose_forward" },
+                    &overrides,
                     &p,
                     &windows,
                     grid(invocations.div_ceil(WG)),

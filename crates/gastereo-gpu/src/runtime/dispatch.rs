@@ -81,7 +81,20 @@ impl Gpu {
     /// Records one dispatch of `kernel` with its parameters (binding 0, a uniform of u32 words;
     /// floats go in as bits) and its storage windows (bindings 1…, in the shader's order).
     pub fn dispatch(&self, kernel: Kernel, params: &[u32], windows: &[Window<'_>], groups: [u32; 3]) {
-        let pipeline = self.pipelines.get(&self.device, kernel);
+        self.dispatch_with(kernel, &[], params, windows, groups);
+    }
+
+    /// [`Gpu::dispatch`] of a variant of `kernel`, its `override` constants set to `overrides`
+    /// (one pipeline per variant, made on first use).
+    pub fn dispatch_with(
+        &self,
+        kernel: Kernel,
+        overrides: &[(&'static str, u32)],
+        params: &[u32],
+        windows: &[Window<'_>],
+        groups: [u32; 3],
+    ) {
+        let pipeline = self.pipelines.get(&self.device, kernel, overrides);
         // Kernels may declare more words than an entry point fills (unused bases): pad with zeros.
         let mut words = params.to_vec();
         words.resize(params.len().max(PARAM_WORDS).div_ceil(4) * 4, 0);
@@ -115,8 +128,10 @@ impl Gpu {
         });
         self.with_encoder(|encoder| {
             let mut timing = self.timing.lock().unwrap();
-            let timestamp_writes =
-                timing.as_mut().map(|t| t.next_pass(&self.device, format!("{}::{}", kernel.shader.name, kernel.entry)));
+            let timestamp_writes = timing.as_mut().map(|t| {
+                let variant: String = overrides.iter().map(|(k, v)| format!("[{k}={v}]")).collect();
+                t.next_pass(&self.device, format!("{}::{}{variant}", kernel.shader.name, kernel.entry))
+            });
             let mut pass = encoder
                 .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes });
             pass.set_pipeline(&pipeline);
