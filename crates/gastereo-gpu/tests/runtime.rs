@@ -63,3 +63,23 @@ fn runtime_unknown_adapter_is_an_error_listing_the_adapters() {
     let msg = err.to_string();
     assert!(msg.contains("no-such-gpu") && msg.contains("found"), "{msg}");
 }
+
+/// Threads sharing one device record into its one encoder and reuse each other's freed buffers:
+/// work must still run in the order it was recorded (a submission racing a later one did not).
+#[test]
+fn runtime_threads_sharing_a_device_get_their_own_results() {
+    let gpu = gpu();
+    std::thread::scope(|s| {
+        for seed in 0..4 {
+            let gpu = &gpu;
+            s.spawn(move || {
+                for round in 0..40 {
+                    let x = SeededRng::new(seed * 100 + round).uniform(&[3, 1000], -1.0, 1.0);
+                    let want: Vec<f32> = x.data().iter().map(|v| v.max(0.0)).collect();
+                    let y = gastereo_gpu::elementwise::relu(gpu, &gpu.upload(&x).unwrap()).unwrap();
+                    assert_eq!(gpu.download(&y).unwrap().data(), &want[..], "thread {seed}, round {round}");
+                }
+            });
+        }
+    });
+}

@@ -56,7 +56,9 @@ impl Gpu {
 
     /// Submits the recorded work and returns its index, if there was any.
     pub(crate) fn submit(&self) -> Option<wgpu::SubmissionIndex> {
-        let encoder = self.encoder.lock().unwrap().take()?;
+        // Held until submitted: another thread's work recorded after this must run after it.
+        let mut slot = self.encoder.lock().unwrap();
+        let encoder = slot.take()?;
         Some(self.queue.submit([encoder.finish()]))
     }
 
