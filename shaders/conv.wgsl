@@ -5,6 +5,9 @@
 //
 // Each dispatch binds one sample's channel chunk of every tensor; `accumulate` adds to the output
 // instead of overwriting it, so chunks over the summed channels (or samples) chain exactly.
+// conv_forward writes its chunk through up to three windows of `a_win` channels each (small_out,
+// small_out1, small_out2): where one binding holds fewer channels than a register block (3 of
+// GA-Net's 1/3-scale volumes at Middlebury size), the block still covers 8.
 
 struct Geometry {
     // Channel counts of the whole tensors (weight strides) and the chunks this dispatch covers.
@@ -19,6 +22,7 @@ struct Geometry {
     base_big: u32, base_w: u32, base_small: u32,
     accumulate: u32,
     total: u32,
+    a_win: u32, base_small1: u32, base_small2: u32,
 }
 
 @group(0) @binding(0) var<uniform> g: Geometry;
@@ -26,6 +30,8 @@ struct Geometry {
 @group(0) @binding(1) var<storage, read> big: array<f32>;
 @group(0) @binding(2) var<storage, read> w: array<f32>;
 @group(0) @binding(3) var<storage, read_write> small_out: array<f32>;
+@group(0) @binding(4) var<storage, read_write> small_out1: array<f32>;
+@group(0) @binding(5) var<storage, read_write> small_out2: array<f32>;
 // conv_weight_grad: small = output gradient (channels a), big = input (channels b), w = gradient rows a0...
 @group(0) @binding(1) var<storage, read> small_in: array<f32>;
 @group(0) @binding(2) var<storage, read> big_in: array<f32>;
@@ -160,13 +166,28 @@ fn conv_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.a_len { break; }
-        let at = g.base_small + o * small_slab + (od * g.small_h + oh) * g.small_w + ow0;
+        let win = o / g.a_win;
+        let at = (o - win * g.a_win) * small_slab + (od * g.small_h + oh) * g.small_w + ow0;
         for (var j = 0u; j < WB; j++) {
             if ow0 + j < g.small_w {
-                let v = select(hi[oo][j % 4u], lo[oo][j % 4u], j < 4u);
-                small_out[at + j] = v + select(0.0, small_out[at + j], g.accumulate != 0u);
+                store(win, at + j, select(hi[oo][j % 4u], lo[oo][j % 4u], j < 4u));
             }
         }
+    }
+}
+
+// Writes (or, when accumulating, adds) `v` at element `at` of output window `win`.
+fn store(win: u32, at: u32, v: f32) {
+    let keep = g.accumulate != 0u;
+    if win == 0u {
+        let i = g.base_small + at;
+        small_out[i] = v + select(0.0, small_out[i], keep);
+    } else if win == 1u {
+        let i = g.base_small1 + at;
+        small_out1[i] = v + select(0.0, small_out1[i], keep);
+    } else {
+        let i = g.base_small2 + at;
+        small_out2[i] = v + select(0.0, small_out2[i], keep);
     }
 }
 

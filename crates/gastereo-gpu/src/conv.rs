@@ -123,11 +123,16 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
     to_small_from(gpu, t, Big::Tensor(big), w)
 }
 
+/// Output windows one `conv_forward` dispatch writes through (see `shaders/conv.wgsl`).
+const OUT_WINDOWS: usize = 3;
+
 pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.small_shape())?;
-    let (a_per, b_per) = t.chunk_plan(gpu, "conv")?;
-    let a_per = whole_blocks(a_per);
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
+    // Output channels per window, and per dispatch (up to OUT_WINDOWS windows, one weight window).
+    let a_win = gpu.units_per_window(ss, "conv")?;
+    let a_per = whole_blocks((a_win * OUT_WINDOWS).min(gpu.units_per_window(t.b * kv, "conv weight")?));
+    let b_per = gpu.units_per_window(bs, "conv")?;
     // (part, channel offset of the part, its channels): chunks of b never straddle two parts.
     let parts: Vec<(Option<&GpuTensor>, usize, usize)> = match &big {
         Big::Tensor(x) => vec![(Some(*x), 0, t.b)],
@@ -138,7 +143,14 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
     };
     for n in 0..t.batch {
         for a in pieces(t.a, a_per) {
-            let (wy, base_y) = out.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
+            // Windows past the chunk's channels repeat the first; the shader never writes them.
+            let mut wy = Vec::with_capacity(OUT_WINDOWS);
+            for (c0, len) in pieces(a.1, a_win) {
+                wy.push(out.window(gpu, (n * t.a + a.0 + c0) * ss, len * ss)?);
+            }
+            while wy.len() < OUT_WINDOWS {
+                wy.push(wy[0]);
+            }
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
             let chunks =
                 parts.iter().flat_map(|&(part, offset, c)| pieces(c, b_per).map(move |b| (part, offset, c, b)));
@@ -155,8 +167,9 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
                 let (ob, overrides) = block_override(a.1);
                 let invocations = a.1.div_ceil(ob) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
                 let mut p = t.words(a, (offset + b0, len));
-                p.extend([base_x, base_w, base_y, (j > 0) as u32, invocations as u32]);
-                let windows = [wx, ww, wy];
+                p.extend([base_x, base_w, wy[0].1, (j > 0) as u32, invocations as u32]);
+                p.extend([a_win as u32, wy[1].1, wy[2].1]);
+                let windows = [wx, ww, wy[0].0, wy[1].0, wy[2].0];
                 let kernel = Kernel { shader: &SHADER, entry: "conv_forward" };
                 gpu.dispatch_with(kernel, &overrides, &p, &windows, grid(invocations.div_ceil(WG)));
             }
