@@ -17,12 +17,17 @@ struct Geometry {
     base_x: u32, base_w: u32, base_y: u32,
     accumulate: u32,
     total: u32,
+    // Output channels per window: a dispatch writes through up to three (y, y1, y2), so that a
+    // register block covers 8 channels where one binding holds fewer.
+    o_win: u32, base_y1: u32, base_y2: u32,
 }
 
 @group(0) @binding(0) var<uniform> g: Geometry;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(2) var<storage, read> w: array<f32>;
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;
+@group(0) @binding(4) var<storage, read_write> y1: array<f32>;
+@group(0) @binding(5) var<storage, read_write> y2: array<f32>;
 
 const WG: u32 = 64u;
 // Register block: OB (1–8) output channels × WB output columns of one phase (q, q + s, q + 2s, …),
@@ -93,12 +98,28 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.o_len { break; }
-        let row = g.base_y + o * out_slab + (qd * g.out_h + qh) * g.out_w;
+        let win = o / g.o_win;
+        let row = (o - win * g.o_win) * out_slab + (qd * g.out_h + qh) * g.out_w;
         for (var j = 0u; j < WB; j++) {
             let q = q0 + j * g.s_w;
             if q < g.out_w {
-                y[row + q] = acc[oo][j] + select(0.0, y[row + q], g.accumulate != 0u);
+                store(win, row + q, acc[oo][j]);
             }
         }
+    }
+}
+
+// Writes (or, when accumulating, adds) `v` at element `at` of output window `win`.
+fn store(win: u32, at: u32, v: f32) {
+    let keep = g.accumulate != 0u;
+    if win == 0u {
+        let i = g.base_y + at;
+        y[i] = v + select(0.0, y[i], keep);
+    } else if win == 1u {
+        let i = g.base_y1 + at;
+        y1[i] = v + select(0.0, y1[i], keep);
+    } else {
+        let i = g.base_y2 + at;
+        y2[i] = v + select(0.0, y2[i], keep);
     }
 }

@@ -8,7 +8,7 @@
 //! and the weight gradient (`conv_weight_grad`).
 
 use crate::conv_transpose::to_big;
-use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
+use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
 use crate::shader;
 use gastereo_core::{ConvGeometry, ConvParams, Error, Result};
 
@@ -123,8 +123,28 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
     to_small_from(gpu, t, Big::Tensor(big), w)
 }
 
-/// Output windows one `conv_forward` dispatch writes through (see `shaders/conv.wgsl`).
-const OUT_WINDOWS: usize = 3;
+/// Output windows one `conv_forward` or `conv_transpose_forward` dispatch writes through.
+pub(crate) const OUT_WINDOWS: usize = 3;
+
+/// The windows of channels `first..first + len` of `out` (slabs of `slab` elements), `per_window`
+/// channels each, with their element bases; those past the chunk repeat the first (never written).
+pub(crate) fn out_windows<'a>(
+    gpu: &Gpu,
+    out: &'a GpuTensor,
+    first: usize,
+    len: usize,
+    per_window: usize,
+    slab: usize,
+) -> Result<Vec<(Window<'a>, u32)>> {
+    let mut windows = Vec::with_capacity(OUT_WINDOWS);
+    for (c0, n) in pieces(len, per_window) {
+        windows.push(out.window(gpu, (first + c0) * slab, n * slab)?);
+    }
+    while windows.len() < OUT_WINDOWS {
+        windows.push(windows[0]);
+    }
+    Ok(windows)
+}
 
 pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Result<GpuTensor> {
     let out = gpu.empty(&t.small_shape())?;
@@ -143,14 +163,7 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
     };
     for n in 0..t.batch {
         for a in pieces(t.a, a_per) {
-            // Windows past the chunk's channels repeat the first; the shader never writes them.
-            let mut wy = Vec::with_capacity(OUT_WINDOWS);
-            for (c0, len) in pieces(a.1, a_win) {
-                wy.push(out.window(gpu, (n * t.a + a.0 + c0) * ss, len * ss)?);
-            }
-            while wy.len() < OUT_WINDOWS {
-                wy.push(wy[0]);
-            }
+            let wy = out_windows(gpu, &out, n * t.a + a.0, a.1, a_win, ss)?;
             let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
             let chunks =
                 parts.iter().flat_map(|&(part, offset, c)| pieces(c, b_per).map(move |b| (part, offset, c, b)));
