@@ -173,10 +173,11 @@ fn infer(args: InferArgs) -> Result<()> {
     // and hours on the CPU reference).
     let bar = indicatif::ProgressBar::new(1000).with_style(
         indicatif::ProgressStyle::with_template(&format!(
-            "{{bar:40}} {{percent:>3}}% on {}, {{elapsed}} elapsed, about {{eta}} left",
+            "{{bar:40}} {{percent:>3}}% on {}, {{elapsed}} elapsed, about {{left}} left",
             engine.device_name()
         ))
-        .expect("valid template"),
+        .expect("valid template")
+        .with_key("left", time_left),
     );
     let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
     let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
@@ -192,6 +193,18 @@ fn infer(args: InferArgs) -> Result<()> {
         peak.unwrap_or_default()
     );
     Ok(())
+}
+
+/// Time left at the whole run's average rate. Kernels differ several-fold in FLOP/s, so the
+/// recent rate that indicatif's `{eta}` uses swings (12 to 53 min within minutes on an 84-min run).
+fn time_left(state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write) {
+    let done = state.fraction() as f64;
+    if done > 0.0 {
+        let left = state.elapsed().mul_f64((1.0 - done) / done);
+        let _ = write!(w, "{:#}", indicatif::HumanDuration(left));
+    } else {
+        let _ = write!(w, "?");
+    }
 }
 
 fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
