@@ -172,3 +172,53 @@ fn batch_norm_matches_pytorch() {
         assert_close64(&format!("{} bias grad", case.name), &gb, case.get("grad_bias"), 1e-12, 1e-12);
     }
 }
+
+/// Inference and training, forward and backward, on the native CPU backend, with the GPU's
+/// tolerances (the CPU sums per channel in f64).
+#[test]
+fn batch_norm_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::batch_norm as c;
+    let p = BatchNormParams::default();
+    for shape in [vec![3, 4, 3, 5, 7], vec![2, 5, 9, 1], vec![1, 3, 17, 23]] {
+        let ch = shape[1];
+        let st = BatchNormState {
+            weight: uniform32(110, &[ch], -1.5, 1.5),
+            bias: uniform32(111, &[ch], -0.5, 0.5),
+            running_mean: uniform32(112, &[ch], -0.5, 0.5),
+            running_var: uniform32(113, &[ch], 0.2, 2.0),
+        };
+        let bn = c::BatchNormTensors {
+            weight: &st.weight,
+            bias: &st.bias,
+            running_mean: &st.running_mean,
+            running_var: &st.running_var,
+        };
+        let x = uniform32(114, &shape, -2.0, 3.0);
+        let gy = uniform32(115, &shape, -1.0, 1.0);
+        let name = |what: &str| format!("batch_norm {what} {shape:?}");
+        let y = batch_norm_inference(&x, &st, p).unwrap();
+        assert_close_cpu(
+            &name("inference"),
+            &on_cpu("bn", || c::batch_norm_inference(&x, &bn, p).unwrap()),
+            &y,
+            1e-5,
+            1e-5,
+        );
+        let (gx, gg, gb) = batch_norm_inference_backward(&x, &st, &gy, p).unwrap();
+        let (cgx, cgg, cgb) = on_cpu("bn", || c::batch_norm_inference_backward(&x, &bn, &gy, p).unwrap());
+        assert_close_cpu(&name("inference input grad"), &cgx, &gx, 1e-5, 1e-5);
+        assert_close_cpu(&name("inference weight grad"), &cgg, &gg, 1e-4, 1e-4);
+        assert_close_cpu(&name("inference bias grad"), &cgb, &gb, 1e-4, 1e-4);
+        let BatchNormTrain { y, stats, running_mean: rm, running_var: rv } = batch_norm_train(&x, &st, p).unwrap();
+        let (cy, crm, crv) = on_cpu("bn", || c::batch_norm_train(&x, &bn, p).unwrap());
+        assert_close_cpu(&name("train"), &cy, &y, 1e-4, 1e-4);
+        assert_close_cpu(&name("train running_mean"), &crm, &rm, 1e-5, 1e-5);
+        assert_close_cpu(&name("train running_var"), &crv, &rv, 1e-5, 1e-5);
+        let (gx, gg, gb) = batch_norm_train_backward(&x, &st, &stats, &gy, p).unwrap();
+        let (cgx, cgg, cgb) = on_cpu("bn", || c::batch_norm_train_backward(&x, &bn, &gy, p).unwrap());
+        assert_close_cpu(&name("train input grad"), &cgx, &gx, 1e-4, 1e-4);
+        assert_close_cpu(&name("train weight grad"), &cgg, &gg, 1e-4, 1e-4);
+        assert_close_cpu(&name("train bias grad"), &cgb, &gb, 1e-4, 1e-4);
+    }
+}

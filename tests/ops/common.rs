@@ -77,26 +77,45 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
     [get(None), get(Some(tiny))]
 }
 
-/// Asserts `|gpu − cpu| ≤ atol + rtol·|cpu|` everywhere and reports the largest absolute error.
+/// Asserts `|gpu − reference| ≤ atol + rtol·|reference|` everywhere and reports the largest absolute error.
 pub fn assert_close(name: &str, gpu: &Gpu, got: &Tensor<f32>, want: &Tensor<f32>, atol: f32, rtol: f32) -> f32 {
+    let on = format!("{} (binding {} B)", gpu.name(), gpu.max_binding_bytes());
+    assert_close_on("GPUCHECK", name, &on, got, want, atol, rtol)
+}
+
+/// As [`assert_close`], for the native CPU backend (see [`on_cpu`]).
+pub fn assert_close_cpu(name: &str, got: &Tensor<f32>, want: &Tensor<f32>, atol: f32, rtol: f32) -> f32 {
+    assert_close_on("CPUCHECK", name, "the native CPU backend", got, want, atol, rtol)
+}
+
+fn assert_close_on(
+    tag: &str,
+    name: &str,
+    on: &str,
+    got: &Tensor<f32>,
+    want: &Tensor<f32>,
+    atol: f32,
+    rtol: f32,
+) -> f32 {
     assert_eq!(got.shape(), want.shape(), "{name}: shape");
     let mut worst = 0.0f32;
     for (i, (&g, &w)) in got.data().iter().zip(want.data()).enumerate() {
         let err = (g - w).abs();
-        assert!(
-            err <= atol + rtol * w.abs(),
-            "{name} on {} (binding {} B): element {i} is {g}, CPU says {w}",
-            gpu.name(),
-            gpu.max_binding_bytes()
-        );
+        assert!(err <= atol + rtol * w.abs(), "{name} on {on}: element {i} is {g}, the reference says {w}");
         worst = worst.max(err);
     }
-    println!(
-        "GPUCHECK {name}: max abs error {worst:.3e} (atol {atol:e}, rtol {rtol:e}; {} elements; binding {} B)",
-        want.numel(),
-        gpu.max_binding_bytes()
-    );
+    println!("{tag} {name}: max abs error {worst:.3e} (atol {atol:e}, rtol {rtol:e}; {} elements; {on})", want.numel());
     worst
+}
+
+/// Runs `f` on the native CPU backend with 1, 2 and 3 threads, asserts that the three results are
+/// bit-identical, and returns them.
+pub fn on_cpu<R: PartialEq + std::fmt::Debug + Send>(name: &str, f: impl Fn() -> R + Sync) -> R {
+    let runs: Vec<R> = [1, 2, 3].map(|threads| gastereo_cpu::Cpu::new(threads).install(&f)).into();
+    for (threads, r) in [2, 3].iter().zip(&runs[1..]) {
+        assert!(*r == runs[0], "{name}: {threads} threads give another result than 1 thread");
+    }
+    runs.into_iter().next().unwrap()
 }
 
 /// Seeded uniform f32 tensor.
@@ -182,6 +201,9 @@ type Bwd<T> = fn(&Tensor<T>, &Tensor<T>, &Tensor<T>, ConvParams) -> gastereo_cor
 type GpuFwd = fn(&Gpu, &GpuTensor, &GpuTensor, ConvParams) -> gastereo_core::Result<GpuTensor>;
 type GpuBwd = fn(&Gpu, &GpuTensor, &GpuTensor, &GpuTensor, ConvParams) -> gastereo_core::Result<(GpuTensor, GpuTensor)>;
 
+/// A seeded problem of a convolution-like op: name, input and weight shapes, parameters, seed.
+pub type ConvCase = (&'static str, &'static [usize], &'static [usize], ConvParams, u64);
+
 /// A convolution-like op (conv, conv_transpose) on both backends, in both precisions, so that its
 /// three kinds of checks are written once.
 pub struct ConvFamily {
@@ -191,6 +213,8 @@ pub struct ConvFamily {
     pub bwd64: Bwd<f64>,
     pub gpu_fwd: GpuFwd,
     pub gpu_bwd: GpuBwd,
+    pub cpu_fwd: Fwd<f32>,
+    pub cpu_bwd: Bwd<f32>,
 }
 
 impl ConvFamily {
@@ -209,13 +233,38 @@ impl ConvFamily {
         );
     }
 
-    /// Forward and both gradients on the GPU against the reference in f32. Tolerance 1e-4 absolute
-    /// + 1e-4 relative, for sums of up to a few hundred products in another order.
-    pub fn gpu_check(&self, name: &str, x: &[usize], w: &[usize], p: ConvParams, seed: u64) {
+    /// Seeded inputs, output gradient and the reference's forward and gradients in f32.
+    fn problem(&self, x: &[usize], w: &[usize], p: ConvParams, seed: u64) -> [Tensor<f32>; 6] {
         let (xh, wh) = (uniform32(seed, x, -1.0, 1.0), uniform32(seed + 1, w, -1.0, 1.0));
         let y = (self.fwd32)(&xh, &wh, p).unwrap();
         let gy = uniform32(seed + 2, y.shape(), -1.0, 1.0);
         let (gx, gw) = (self.bwd32)(&xh, &wh, &gy, p).unwrap();
+        [xh, wh, gy, y, gx, gw]
+    }
+
+    /// Forward and both gradients on the native CPU backend (1, 2 and 3 threads, bit-identical)
+    /// against the reference in f32, with the GPU's tolerance.
+    pub fn cpu_check(&self, cases: &[ConvCase]) {
+        for &(name, x, w, p, seed) in cases {
+            let [xh, wh, gy, y, gx, gw] = self.problem(x, w, p, seed);
+            let got = on_cpu(name, || (self.cpu_fwd)(&xh, &wh, p).unwrap());
+            assert_close_cpu(&format!("{name} forward"), &got, &y, 1e-4, 1e-4);
+            let (gxc, gwc) = on_cpu(name, || (self.cpu_bwd)(&xh, &wh, &gy, p).unwrap());
+            assert_close_cpu(&format!("{name} input grad"), &gxc, &gx, 1e-4, 1e-4);
+            assert_close_cpu(&format!("{name} weight grad"), &gwc, &gw, 1e-4, 1e-4);
+        }
+    }
+
+    /// Forward and both gradients on the GPU against the reference in f32. Tolerance 1e-4 absolute
+    /// + 1e-4 relative, for sums of up to a few hundred products in another order.
+    pub fn gpu_check(&self, cases: &[ConvCase]) {
+        for &(name, x, w, p, seed) in cases {
+            self.gpu_check_one(name, x, w, p, seed);
+        }
+    }
+
+    fn gpu_check_one(&self, name: &str, x: &[usize], w: &[usize], p: ConvParams, seed: u64) {
+        let [xh, wh, gy, y, gx, gw] = self.problem(x, w, p, seed);
         for gpu in gpus() {
             let (xd, wd, gyd) = (gpu.upload(&xh).unwrap(), gpu.upload(&wh).unwrap(), gpu.upload(&gy).unwrap());
             let yd = (self.gpu_fwd)(gpu, &xd, &wd, p).unwrap();

@@ -1,4 +1,4 @@
-use crate::common::ConvFamily;
+use crate::common::{ConvCase, ConvFamily};
 use gastereo_core::ConvParams;
 
 const CONV: ConvFamily = ConvFamily {
@@ -8,6 +8,8 @@ const CONV: ConvFamily = ConvFamily {
     bwd64: gastereo_ref::conv::conv_backward,
     gpu_fwd: gastereo_gpu::conv::conv,
     gpu_bwd: gastereo_gpu::conv::conv_backward,
+    cpu_fwd: gastereo_cpu::conv::conv,
+    cpu_bwd: gastereo_cpu::conv::conv_backward,
 };
 
 #[test]
@@ -28,22 +30,42 @@ fn conv_matches_pytorch() {
     CONV.torch_check("conv");
 }
 
+const CASES_2D: &[ConvCase] = &[
+    ("conv2d k3 s1 p1", &[2, 5, 9, 13], &[6, 5, 3, 3], ConvParams::conv2d(1, 1), 40),
+    ("conv2d k3 s2 p1", &[2, 6, 10, 7], &[7, 6, 3, 3], ConvParams::conv2d(2, 1), 41),
+    ("conv2d k5 s3 p2", &[1, 3, 11, 16], &[5, 3, 5, 5], ConvParams::conv2d(3, 2), 42),
+    ("conv2d H=1", &[1, 2, 1, 9], &[3, 2, 3, 3], ConvParams::conv2d(1, 1), 43),
+];
+
+const CASES_3D: &[ConvCase] = &[
+    ("conv3d k3 s1 p1", &[1, 4, 3, 7, 9], &[5, 4, 3, 3, 3], ConvParams::conv3d(1, 1), 44),
+    ("conv3d k3 s2 p1", &[2, 3, 5, 6, 7], &[6, 3, 3, 3, 3], ConvParams::conv3d(2, 1), 45),
+    ("conv3d D=1", &[1, 3, 1, 5, 6], &[2, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 46),
+    ("conv3d D=2 W=1", &[1, 2, 2, 5, 1], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 47),
+    // 11 output channels: one full block of 8 and a partial one; 19 columns: two of 8 and 3.
+    ("conv3d 11 ch W=19", &[1, 3, 2, 3, 19], &[11, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 48),
+    // More columns than one CPU tile (256), with several tiles per plane and a partial last one.
+    ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
+];
+
 #[test]
 fn conv_gpu_2d_matches_ref() {
-    CONV.gpu_check("conv2d k3 s1 p1", &[2, 5, 9, 13], &[6, 5, 3, 3], ConvParams::conv2d(1, 1), 40);
-    CONV.gpu_check("conv2d k3 s2 p1", &[2, 6, 10, 7], &[7, 6, 3, 3], ConvParams::conv2d(2, 1), 41);
-    CONV.gpu_check("conv2d k5 s3 p2", &[1, 3, 11, 16], &[5, 3, 5, 5], ConvParams::conv2d(3, 2), 42);
-    CONV.gpu_check("conv2d H=1", &[1, 2, 1, 9], &[3, 2, 3, 3], ConvParams::conv2d(1, 1), 43);
+    CONV.gpu_check(CASES_2D);
 }
 
 #[test]
 fn conv_gpu_3d_matches_ref() {
-    CONV.gpu_check("conv3d k3 s1 p1", &[1, 4, 3, 7, 9], &[5, 4, 3, 3, 3], ConvParams::conv3d(1, 1), 44);
-    CONV.gpu_check("conv3d k3 s2 p1", &[2, 3, 5, 6, 7], &[6, 3, 3, 3, 3], ConvParams::conv3d(2, 1), 45);
-    CONV.gpu_check("conv3d D=1", &[1, 3, 1, 5, 6], &[2, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 46);
-    CONV.gpu_check("conv3d D=2 W=1", &[1, 2, 2, 5, 1], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 47);
-    // 11 output channels: one full block of 8 and a partial one; 19 columns: two of 8 and 3.
-    CONV.gpu_check("conv3d 11 ch W=19", &[1, 3, 2, 3, 19], &[11, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 48);
+    CONV.gpu_check(CASES_3D);
+}
+
+#[test]
+fn conv_cpu_2d_matches_ref() {
+    CONV.cpu_check(CASES_2D);
+}
+
+#[test]
+fn conv_cpu_3d_matches_ref() {
+    CONV.cpu_check(CASES_3D);
 }
 
 /// `Conv2x`'s concatenation read in place by the convolution after it (chunks stay within a part).

@@ -89,3 +89,31 @@ fn cost_volume_gpu_conv_of_the_volume_matches_ref() {
         assert_close("conv of the cost volume", gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
     }
 }
+
+/// The cost volume, its backward and the convolution of the never-built volume on the native
+/// CPU backend.
+#[test]
+fn cost_volume_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_core::ConvParams;
+    use gastereo_cpu::cost_volume as c;
+    use gastereo_cpu::im2col::Source;
+    use gastereo_ref::cost_volume as r;
+    for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1)] {
+        let (l, rt) = (uniform32(100, &shape, -1.0, 1.0), uniform32(101, &shape, -1.0, 1.0));
+        let cv = r::cost_volume(&l, &rt, planes).unwrap();
+        let name = format!("cost_volume {shape:?} planes {planes}");
+        assert_close_cpu(&name, &on_cpu(&name, || c::cost_volume(&l, &rt, planes).unwrap()), &cv, 0.0, 0.0);
+        let gy = uniform32(102, cv.shape(), -1.0, 1.0);
+        let (gl, gr) = r::cost_volume_backward(&shape, &gy).unwrap();
+        let (cgl, cgr) = on_cpu(&name, || c::cost_volume_backward(&shape, &gy).unwrap());
+        assert_close_cpu(&format!("{name} left grad"), &cgl, &gl, 1e-5, 1e-5);
+        assert_close_cpu(&format!("{name} right grad"), &cgr, &gr, 1e-5, 1e-5);
+        let w = uniform32(105, &[5, 2 * shape[1], 3, 3, 3], -1.0, 1.0);
+        let p = ConvParams::conv3d(1, 1);
+        let want = gastereo_ref::conv::conv(&cv, &w, p).unwrap();
+        let src = Source::CostVolume { left: &l, right: &rt, planes };
+        let got = on_cpu(&name, || gastereo_cpu::conv::conv_of(&src, &w, p).unwrap());
+        assert_close_cpu(&format!("conv of {name}, never built"), &got, &want, 1e-4, 1e-4);
+    }
+}

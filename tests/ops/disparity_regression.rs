@@ -49,3 +49,26 @@ mod gpu {
         }
     }
 }
+
+/// Forward and backward on the native CPU backend; 1e-5 abs + 1e-5 rel.
+#[test]
+fn disparity_regression_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::disparity_regression as c;
+    use gastereo_ref::disparity_regression as r;
+    for shape in [vec![3, 5, 4, 9], vec![2, 13, 37, 41], vec![1, 1, 3, 1]] {
+        let p = uniform32(74, &shape, 0.0, 1.0);
+        let gy = uniform32(75, &[shape[0], shape[2], shape[3]], -1.0, 1.0);
+        let name = format!("disparity_regression {shape:?}");
+        let got = on_cpu(&name, || c::disparity_regression(&p).unwrap());
+        assert_close_cpu(&name, &got, &r::disparity_regression(&p).unwrap(), 1e-5, 1e-5);
+        let got = on_cpu(&name, || c::disparity_regression_backward(&shape, &gy).unwrap());
+        assert_close_cpu(
+            &format!("{name} backward"),
+            &got,
+            &r::disparity_regression_backward(&shape, &gy).unwrap(),
+            1e-5,
+            1e-5,
+        );
+    }
+}

@@ -60,3 +60,23 @@ mod gpu {
         }
     }
 }
+
+/// ReLU, add and concatenation (forward and backward) on the native CPU backend: exact.
+#[test]
+fn elementwise_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::elementwise as c;
+    use gastereo_ref::elementwise as r;
+    let shape = [3, 5, 7, 29];
+    let (x, y) = (uniform32(30, &shape, -1.0, 1.0), uniform32(31, &shape, -1.0, 1.0));
+    assert_close_cpu("relu", &on_cpu("relu", || c::relu(&x)), &r::relu(&x), 0.0, 0.0);
+    let got = on_cpu("relu_backward", || c::relu_backward(&x, &y).unwrap());
+    assert_close_cpu("relu backward", &got, &r::relu_backward(&x, &y).unwrap(), 0.0, 0.0);
+    assert_close_cpu("add", &on_cpu("add", || c::add(&x, &y).unwrap()), &r::add(&x, &y).unwrap(), 0.0, 0.0);
+    let (a, b) = (uniform32(32, &[2, 3, 4, 5, 6], -1.0, 1.0), uniform32(33, &[2, 1, 4, 5, 6], -1.0, 1.0));
+    let cat = r::concat(&[&a, &b]).unwrap();
+    assert_close_cpu("concat", &on_cpu("concat", || c::concat(&[&a, &b]).unwrap()), &cat, 0.0, 0.0);
+    let parts = on_cpu("concat_backward", || c::concat_backward(&cat, &[3, 1]).unwrap());
+    assert_close_cpu("concat backward 0", &parts[0], &a, 0.0, 0.0);
+    assert_close_cpu("concat backward 1", &parts[1], &b, 0.0, 0.0);
+}

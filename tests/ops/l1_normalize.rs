@@ -60,3 +60,20 @@ fn l1_normalize_matches_pytorch() {
         assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-12, 1e-12);
     }
 }
+
+/// Forward and backward on the native CPU backend; 1e-5 abs + 1e-5 rel.
+#[test]
+fn l1_normalize_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    for (shape, axis) in [(vec![2, 8, 5, 3, 7], 2), (vec![1, 75, 3, 5], 1), (vec![2, 9, 37, 41], 1)] {
+        let x = uniform32(70, &shape, -1.0, 1.0);
+        let gy = uniform32(71, &shape, -1.0, 1.0);
+        let name = format!("l1_normalize {shape:?} axis {axis}");
+        let y = gastereo_ref::l1_normalize::l1_normalize(&x, axis).unwrap();
+        let got = on_cpu(&name, || gastereo_cpu::l1_normalize::l1_normalize(&x, axis).unwrap());
+        assert_close_cpu(&name, &got, &y, 1e-5, 1e-5);
+        let gx = gastereo_ref::l1_normalize::l1_normalize_backward(&x, &gy, axis).unwrap();
+        let got = on_cpu(&name, || gastereo_cpu::l1_normalize::l1_normalize_backward(&x, &gy, axis).unwrap());
+        assert_close_cpu(&format!("{name} backward"), &got, &gx, 1e-5, 1e-5);
+    }
+}

@@ -64,3 +64,27 @@ mod gpu {
         }
     }
 }
+
+/// LGA and LGA2, forward and backward, on the native CPU backend; 1e-5 abs + 1e-4 rel.
+#[test]
+fn lga_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::lga as c;
+    use gastereo_ref::lga as r;
+    for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1], [1, 3, 6, 23]] {
+        let [n, _, h, w] = shape;
+        let x = uniform32(80, &shape, -1.0, 1.0);
+        let f = uniform32(81, &[n, 75, h, w], -0.1, 0.1);
+        let gy = uniform32(82, &shape, -1.0, 1.0);
+        let name = format!("lga {shape:?}");
+        assert_close_cpu(&name, &on_cpu(&name, || c::lga(&x, &f).unwrap()), &r::lga(&x, &f).unwrap(), 1e-5, 1e-4);
+        let (gx, gf) = r::lga_backward(&x, &f, &gy).unwrap();
+        let (cgx, cgf) = on_cpu(&name, || c::lga_backward(&x, &f, &gy).unwrap());
+        assert_close_cpu(&format!("{name} input grad"), &cgx, &gx, 1e-5, 1e-4);
+        assert_close_cpu(&format!("{name} filter grad"), &cgf, &gf, 1e-5, 1e-4);
+        let (gx, gf) = r::lga2_backward(&x, &f, &gy).unwrap();
+        let (cgx, cgf) = on_cpu(&name, || c::lga2_backward(&x, &f, &gy).unwrap());
+        assert_close_cpu(&format!("{name} lga2 input grad"), &cgx, &gx, 1e-5, 1e-4);
+        assert_close_cpu(&format!("{name} lga2 filter grad"), &cgf, &gf, 1e-5, 1e-4);
+    }
+}

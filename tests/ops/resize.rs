@@ -96,3 +96,28 @@ fn resize_matches_pytorch() {
         assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-12, 1e-12);
     }
 }
+
+/// Bilinear and trilinear, forward and backward, on the native CPU backend; 1e-5 abs + 1e-5 rel
+/// (products of the three axes' weights in another order).
+#[test]
+fn resize_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::resize as c;
+    use gastereo_ref::resize as r;
+    let cases: [(&[usize], &[usize], u64); 5] = [
+        (&[2, 3, 5, 7], &[15, 21], 60),
+        (&[1, 2, 4, 6], &[7, 5], 61),
+        (&[1, 1, 65, 4, 5], &[193, 12, 15], 62),
+        (&[2, 2, 3, 4, 1], &[5, 9, 3], 63),
+        (&[1, 1, 1, 1, 3], &[3, 3, 9], 64),
+    ];
+    for (shape, size, seed) in cases {
+        let x = uniform32(seed, shape, -1.0, 1.0);
+        let y = r::resize(&x, size).unwrap();
+        let gy = uniform32(seed + 1, y.shape(), -1.0, 1.0);
+        let name = format!("resize {shape:?} to {size:?}");
+        assert_close_cpu(&name, &on_cpu(&name, || c::resize(&x, size).unwrap()), &y, 1e-5, 1e-5);
+        let gx = on_cpu(&name, || c::resize_backward(shape, &gy).unwrap());
+        assert_close_cpu(&format!("{name} backward"), &gx, &r::resize_backward(shape, &gy).unwrap(), 1e-5, 1e-5);
+    }
+}

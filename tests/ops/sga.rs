@@ -108,3 +108,30 @@ mod gpu {
         check([1, 1, 70, 2, 3], 65);
     }
 }
+
+/// Forward (value and winning direction), inference and both gradients on the native CPU
+/// backend; forward 1e-5 abs + 1e-5 rel, gradients 1e-4 abs + 1e-4 rel.
+#[test]
+fn sga_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_cpu::sga as c;
+    use gastereo_ref::sga as r;
+    let shapes =
+        [[1, 2, 4, 3, 5], [2, 3, 7, 5, 9], [1, 1, 1, 4, 3], [1, 2, 3, 1, 6], [1, 2, 2, 5, 1], [1, 1, 70, 2, 3]];
+    for (seed, shape) in (60..).zip(shapes) {
+        let [n, ch, _, h, w] = shape;
+        let cost = uniform32(seed, &shape, -1.0, 1.0);
+        let guid = guidance(seed + 1, n, ch, h, w).to_f32();
+        let (out, mask) = r::sga(&cost, &guid).unwrap();
+        let gy = uniform32(seed + 2, &shape, -1.0, 1.0);
+        let (gc, gg) = r::sga_backward(&cost, &guid, &mask, &gy).unwrap();
+        let name = format!("sga {shape:?}");
+        let (cout, cmask) = on_cpu(&name, || c::sga(&cost, &guid).unwrap());
+        assert_close_cpu(&format!("{name} forward"), &cout, &out, 1e-5, 1e-5);
+        assert_eq!(cmask, mask, "{name}: winning directions");
+        assert_eq!(on_cpu(&name, || c::sga_inference(&cost, &guid).unwrap()), cout, "{name}: inference");
+        let (cgc, cgg) = on_cpu(&name, || c::sga_backward(&cost, &guid, &mask, &gy).unwrap());
+        assert_close_cpu(&format!("{name} cost grad"), &cgc, &gc, 1e-4, 1e-4);
+        assert_close_cpu(&format!("{name} guidance grad"), &cgg, &gg, 1e-4, 1e-4);
+    }
+}

@@ -70,3 +70,21 @@ fn smooth_l1_matches_pytorch() {
         assert_close64(&format!("{} grad", case.name), &g, case.get("grad_pred"), 1e-12, 1e-12);
     }
 }
+
+/// The loss and its gradient on the native CPU backend; 1e-5 relative (the CPU sums in f64).
+#[test]
+fn smooth_l1_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    for shape in [vec![2, 31, 47], vec![1, 1, 5]] {
+        let pred = uniform32(120, &shape, 0.0, 10.0);
+        let target = uniform32(121, &shape, 0.0, 12.0);
+        let name = format!("smooth_l1 {shape:?}");
+        let want = gastereo_ref::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap();
+        let (got, _) = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap());
+        assert!((got - want).abs() <= 1e-5 * want.abs(), "{name}: {got} vs {want}");
+        println!("CPUCHECK {name}: loss {got} vs {want}");
+        let gx = gastereo_ref::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7).unwrap();
+        let got = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7).unwrap());
+        assert_close_cpu(&format!("{name} backward"), &got, &gx, 1e-7, 1e-5);
+    }
+}

@@ -53,3 +53,19 @@ fn softmin_matches_pytorch() {
         assert_close64(&format!("{} grad", case.name), &gx, case.get("grad_x"), 1e-14, 1e-12);
     }
 }
+
+/// Forward and backward on the native CPU backend; 1e-6 abs + 1e-5 rel.
+#[test]
+fn softmin_cpu_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    for shape in [vec![3, 5, 4, 9], vec![2, 9, 37, 41], vec![1, 1, 3, 5]] {
+        let x = uniform32(72, &shape, -3.0, 3.0);
+        let gy = uniform32(73, &shape, -1.0, 1.0);
+        let name = format!("softmin {shape:?}");
+        let p = gastereo_ref::softmin::softmin(&x).unwrap();
+        assert_close_cpu(&name, &on_cpu(&name, || gastereo_cpu::softmin::softmin(&x).unwrap()), &p, 1e-6, 1e-5);
+        let gx = gastereo_ref::softmin::softmin_backward(&p, &gy).unwrap();
+        let got = on_cpu(&name, || gastereo_cpu::softmin::softmin_backward(&p, &gy).unwrap());
+        assert_close_cpu(&format!("{name} backward"), &got, &gx, 1e-6, 1e-5);
+    }
+}

@@ -11,11 +11,11 @@ pub struct ConvParams {
 }
 
 impl ConvParams {
-    pub fn conv2d(stride: usize, padding: usize) -> Self {
+    pub const fn conv2d(stride: usize, padding: usize) -> Self {
         ConvParams { stride: [1, stride, stride], padding: [0, padding, padding] }
     }
 
-    pub fn conv3d(stride: usize, padding: usize) -> Self {
+    pub const fn conv3d(stride: usize, padding: usize) -> Self {
         ConvParams { stride: [stride; 3], padding: [padding; 3] }
     }
 }

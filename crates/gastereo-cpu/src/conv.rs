@@ -1,0 +1,30 @@
+//! `Conv2d` / `Conv3d` without bias (weight (Co, Ci, k…)), as `gastereo-ref/src/conv.rs`: the
+//! forward and the input gradient as gathers into GEMMs, the weight gradient as a GEMM reduction
+//! (see [`crate::im2col`]).
+
+use crate::im2col::{self, Relation, Source};
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{ConvGeometry, ConvParams, Result, Tensor};
+
+/// The convolution of a source that may be a fused cost volume or concatenation.
+pub fn conv_of(src: &Source, w: &Tensor, p: ConvParams) -> Result<Tensor> {
+    let shape = src.shape();
+    let g = ConvGeometry::conv(&shape, w.shape(), p)?;
+    im2col::down(src, w.data(), g.out_channels, &Relation::of_conv(&g), &g.out_shape(shape.len()))
+}
+
+pub fn conv(x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Tensor> {
+    conv_of(&Source::Dense(x), w, p)
+}
+
+/// Gradients of [`conv`] for its input and its weight.
+pub fn conv_backward(x: &Tensor, w: &Tensor, gy: &Tensor, p: ConvParams) -> Result<(Tensor, Tensor)> {
+    let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
+    same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.shape().len()))?;
+    let rel = Relation::of_conv(&g);
+    // The input gradient is the transposed convolution of the output gradient by the same weight,
+    // whose (Co, Ci, k) layout is a transposed convolution's (in, out, k).
+    let gx = im2col::up(gy, w.data(), g.in_channels, &rel, x.shape())?;
+    let gw = im2col::weight_grad(gy, &Source::Dense(x), &rel);
+    Ok((gx, Tensor::from_vec(w.shape(), gw)))
+}

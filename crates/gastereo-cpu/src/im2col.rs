@@ -1,0 +1,463 @@
+//! The GEMM engine behind every (transposed) convolution and its gradients.
+//!
+//! A convolution relates a *big* side (`b = s·s' − p + k` along each axis) and a *small* side `s'`.
+//! Three products cover the forward and backward of both ops:
+//! - [`down`] (conv forward, transposed-conv input gradient): for a tile of small-side rows,
+//!   `Y[out, tile] = W[out, in·k³] · P[in·k³, tile]`, where `P` gathers the big side (a row-tiled
+//!   im2col that never exists for the whole volume);
+//! - [`up`] (transposed-conv forward, conv input gradient): per big-side row and parity class,
+//!   a gather of the small side with the taps of that class only (no zero insertion, no scatter);
+//! - [`weight_grad`]: `dW[a, b·k³] = Σ_tiles A[a, tile] · P[b·k³, tile]ᵀ`, over a fixed partition of
+//!   the tiles, so that the sum does not depend on the number of threads.
+//!
+//! Each GEMM runs single-threaded inside one rayon task (`Parallelism::None`): one level of
+//! parallelism, over tiles. Every output element is written by one task, in a fixed order.
+
+use crate::parallel::{reduction_ranges, Shared};
+use gastereo_core::{Error, Result, Tensor};
+use rayon::prelude::*;
+
+/// The side of an op that is gathered: a tensor, or a value the graph never builds whole.
+pub enum Source<'a> {
+    /// (N, C, H, W) or (N, C, D, H, W).
+    Dense(&'a Tensor),
+    /// Channel concatenation of its parts, read in place.
+    Concat(Vec<&'a Tensor>),
+    /// The concatenation cost volume of left and right features (N, C, H, W), `planes` deep: built
+    /// row by row as it is read.
+    CostVolume { left: &'a Tensor, right: &'a Tensor, planes: usize },
+}
+
+impl Source<'_> {
+    /// (N, C, [D, H, W]).
+    pub fn dims(&self) -> (usize, usize, [usize; 3]) {
+        let spatial = |t: &Tensor| gastereo_core::spatial3(t.shape()).expect("4D or 5D");
+        match self {
+            Source::Dense(t) => spatial(t),
+            Source::Concat(parts) => {
+                let (n, _, dims) = spatial(parts[0]);
+                (n, parts.iter().map(|p| p.dim(1)).sum(), dims)
+            }
+            Source::CostVolume { left, planes, .. } => {
+                let [n, c, h, w] = *left.shape() else { unreachable!("checked by the graph") };
+                (n, 2 * c, [*planes, h, w])
+            }
+        }
+    }
+
+    /// The shape of the value, as the graph has it.
+    pub fn shape(&self) -> Vec<usize> {
+        match self {
+            Source::Dense(t) => t.shape().to_vec(),
+            Source::Concat(parts) => {
+                let mut s = parts[0].shape().to_vec();
+                s[1] = parts.iter().map(|p| p.dim(1)).sum();
+                s
+            }
+            Source::CostVolume { .. } => {
+                let (n, c, [d, h, w]) = self.dims();
+                vec![n, c, d, h, w]
+            }
+        }
+    }
+
+    /// Row (n, c, d, h) of W values: borrowed where it exists, else built in `scratch`.
+    fn row<'s>(&'s self, n: usize, c: usize, d: usize, h: usize, scratch: &'s mut Vec<f32>) -> &'s [f32] {
+        let dense_row = |t: &'s Tensor, c: usize| {
+            let (_, cs, [dd, hh, ww]) = gastereo_core::spatial3(t.shape()).expect("4D or 5D");
+            &t.data()[(((n * cs + c) * dd + d) * hh + h) * ww..][..ww]
+        };
+        match self {
+            Source::Dense(t) => dense_row(t, c),
+            Source::Concat(parts) => {
+                let mut c = c;
+                for p in parts {
+                    if c < p.dim(1) {
+                        return dense_row(p, c);
+                    }
+                    c -= p.dim(1);
+                }
+                unreachable!("channel within the concatenation")
+            }
+            Source::CostVolume { left, right, .. } => {
+                let [_, fc, fh, fw] = *left.shape() else { unreachable!("checked by the graph") };
+                let (t, ch) = if c < fc { (left, c) } else { (right, c - fc) };
+                let src = &t.data()[((n * fc + ch) * fh + h) * fw..][..fw];
+                scratch.clear();
+                scratch.resize(fw, 0.0);
+                if d < fw {
+                    if c < fc {
+                        scratch[d..].copy_from_slice(&src[d..]);
+                    } else {
+                        scratch[d..].copy_from_slice(&src[..fw - d]);
+                    }
+                }
+                scratch
+            }
+        }
+    }
+}
+
+/// The index relation of a (transposed) convolution in big/small terms.
+#[derive(Clone, Copy, Debug)]
+pub struct Relation {
+    pub batch: usize,
+    pub small: [usize; 3],
+    pub big: [usize; 3],
+    pub kernel: [usize; 3],
+    pub stride: [usize; 3],
+    pub padding: [usize; 3],
+}
+
+impl Relation {
+    pub fn of_conv(g: &gastereo_core::ConvGeometry) -> Self {
+        let (small, big) = (g.out_dims, g.in_dims);
+        Relation { batch: g.batch, small, big, kernel: g.kernel, stride: g.stride, padding: g.padding }
+    }
+
+    pub fn of_conv_transpose(g: &gastereo_core::ConvGeometry) -> Self {
+        let (small, big) = (g.in_dims, g.out_dims);
+        Relation { batch: g.batch, small, big, kernel: g.kernel, stride: g.stride, padding: g.padding }
+    }
+
+    fn taps(&self) -> usize {
+        self.kernel.iter().product()
+    }
+
+    fn small_plane(&self) -> usize {
+        self.small.iter().product()
+    }
+
+    fn big_plane(&self) -> usize {
+        self.big.iter().product()
+    }
+
+    /// Small-side rows per tile of [`down`] and [`weight_grad`]: about 256 columns, which keeps
+    /// the gathered panel near L2 size for 64 input channels.
+    fn tile_rows(&self) -> usize {
+        256usize.div_ceil(self.small[2]).clamp(1, self.small[1])
+    }
+
+    /// The tiles (n, small d, first small h, rows) of [`down`], in a fixed order.
+    fn tiles(&self) -> Vec<(usize, usize, usize, usize)> {
+        let r = self.tile_rows();
+        let mut tiles = Vec::new();
+        for n in 0..self.batch {
+            for d in 0..self.small[0] {
+                for h0 in (0..self.small[1]).step_by(r) {
+                    tiles.push((n, d, h0, r.min(self.small[1] - h0)));
+                }
+            }
+        }
+        tiles
+    }
+}
+
+/// `Y = alpha·Y + A·B` (`accumulate` picks alpha 1 or 0) for row-major operands with the given
+/// row strides, and a column stride `dst_cs` for the destination.
+///
+/// # Safety
+/// The pointers cover the `m × k`, `k × n` and `m × n` ranges their strides describe.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_rm(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: *mut f32,
+    dst_rs: usize,
+    dst_cs: usize,
+    lhs: *const f32,
+    lhs_rs: usize,
+    lhs_cs: usize,
+    rhs: *const f32,
+    rhs_rs: usize,
+    rhs_cs: usize,
+    accumulate: bool,
+) {
+    gemm::gemm(
+        m,
+        n,
+        k,
+        dst,
+        dst_cs as isize,
+        dst_rs as isize,
+        accumulate,
+        lhs,
+        lhs_cs as isize,
+        lhs_rs as isize,
+        rhs,
+        rhs_cs as isize,
+        rhs_rs as isize,
+        if accumulate { 1.0 } else { 0.0 },
+        1.0,
+        false,
+        false,
+        false,
+        gemm::Parallelism::None,
+    )
+}
+
+/// Copies `dst[j] = row[j·stride + offset]` where that index is inside `row`, 0 elsewhere.
+fn gather_strided(dst: &mut [f32], row: &[f32], stride: usize, offset: isize) {
+    let len = row.len() as isize;
+    let s = stride as isize;
+    // First and end j with 0 ≤ j·s + offset < len.
+    let lo = if offset >= 0 { 0 } else { ((-offset) + s - 1) / s };
+    let hi = if offset >= len { 0 } else { ((len - offset + s - 1) / s).min(dst.len() as isize) };
+    let (lo, hi) = (lo.min(dst.len() as isize) as usize, hi.max(lo) as usize);
+    dst[..lo].fill(0.0);
+    dst[hi..].fill(0.0);
+    if stride == 1 {
+        let start = (lo as isize + offset) as usize;
+        dst[lo..hi].copy_from_slice(&row[start..start + hi - lo]);
+    } else {
+        for (j, v) in dst[lo..hi].iter_mut().enumerate() {
+            *v = row[((lo + j) as isize * s + offset) as usize];
+        }
+    }
+}
+
+/// The big-side panel of one [`down`] tile: rows (c, kd, kh, kw), columns (small h, small w).
+fn gather_down(
+    src: &Source,
+    rel: &Relation,
+    (n, sd, h0, rows): (usize, usize, usize, usize),
+    panel: &mut Vec<f32>,
+    row_scratch: &mut Vec<f32>,
+) {
+    let (_, channels, _) = src.dims();
+    let [kd_n, kh_n, kw_n] = rel.kernel;
+    let sw = rel.small[2];
+    let cols = rows * sw;
+    panel.resize(channels * rel.taps() * cols, 0.0);
+    for c in 0..channels {
+        for kd in 0..kd_n {
+            let bd = (sd * rel.stride[0] + kd) as isize - rel.padding[0] as isize;
+            for kh in 0..kh_n {
+                let base = ((c * kd_n + kd) * kh_n + kh) * kw_n;
+                for r in 0..rows {
+                    let bh = ((h0 + r) * rel.stride[1] + kh) as isize - rel.padding[1] as isize;
+                    let inside = (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh);
+                    let row = if inside { Some(src.row(n, c, bd as usize, bh as usize, row_scratch)) } else { None };
+                    for kw in 0..kw_n {
+                        let dst = &mut panel[(base + kw) * cols + r * sw..][..sw];
+                        match row {
+                            Some(row) => gather_strided(dst, row, rel.stride[2], kw as isize - rel.padding[2] as isize),
+                            None => dst.fill(0.0),
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `out[n, o, small] = Σ_{c,k} w[o, c, k] · src[n, c, small·s − p + k]`; `w` is (out, c·k³) row-major.
+pub fn down(src: &Source, w: &[f32], out_channels: usize, rel: &Relation, out_shape: &[usize]) -> Result<Tensor> {
+    let (_, channels, _) = src.dims();
+    let k = channels * rel.taps();
+    if w.len() != out_channels * k {
+        return Err(Error::shape("conv", format!("weight of {} values for {out_channels}×{k}", w.len())));
+    }
+    let mut out = Tensor::zeros(out_shape);
+    let plane = rel.small_plane();
+    let dst = Shared::new(out.data_mut());
+    rel.tiles().into_par_iter().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(panel, row), tile| {
+            gather_down(src, rel, tile, panel, row);
+            let (n, sd, h0, rows) = tile;
+            let cols = rows * rel.small[2];
+            let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
+            // SAFETY: the tile's columns of every output channel belong to this task alone.
+            unsafe {
+                gemm_rm(
+                    out_channels,
+                    cols,
+                    k,
+                    dst.ptr().add(offset),
+                    plane,
+                    1,
+                    w.as_ptr(),
+                    k,
+                    1,
+                    panel.as_ptr(),
+                    cols,
+                    1,
+                    false,
+                )
+            };
+        },
+    );
+    Ok(out)
+}
+
+/// Per axis and parity class `r`, the kernel taps `k ≡ r (mod s)`: the taps by which big-side
+/// positions with `(b + p) mod s = r` read the small side.
+fn class_taps(kernel: usize, stride: usize, r: usize) -> Vec<usize> {
+    (r..kernel).step_by(stride).collect()
+}
+
+/// Weights of one parity class of [`up`]: rows `o`, columns (c, td, th, tw) over the class's taps.
+struct ClassWeights {
+    taps: [Vec<usize>; 3],
+    w: Vec<f32>,
+}
+
+/// `out[n, o, big] = Σ_{c, k: big = small·s − p + k} w[c, o, k] · src[n, c, small]`; `w` is
+/// (c, out, k³) as PyTorch's `ConvTranspose` weight.
+pub fn up(src: &Tensor, w: &[f32], out_channels: usize, rel: &Relation, out_shape: &[usize]) -> Result<Tensor> {
+    let (_, channels, _) = gastereo_core::spatial3(src.shape()).expect("4D or 5D");
+    let kn = rel.taps();
+    if w.len() != channels * out_channels * kn {
+        return Err(Error::shape("conv_transpose", format!("weight of {} values", w.len())));
+    }
+    let [sd_, sh_, sw_] = rel.stride;
+    let mut classes = Vec::new();
+    for rd in 0..sd_ {
+        for rh in 0..sh_ {
+            for rw in 0..sw_ {
+                let taps = [
+                    class_taps(rel.kernel[0], sd_, rd),
+                    class_taps(rel.kernel[1], sh_, rh),
+                    class_taps(rel.kernel[2], sw_, rw),
+                ];
+                let mut cw = Vec::new();
+                for o in 0..out_channels {
+                    for c in 0..channels {
+                        for &kd in &taps[0] {
+                            for &kh in &taps[1] {
+                                for &kw in &taps[2] {
+                                    let k = (kd * rel.kernel[1] + kh) * rel.kernel[2] + kw;
+                                    cw.push(w[(c * out_channels + o) * kn + k]);
+                                }
+                            }
+                        }
+                    }
+                }
+                classes.push(ClassWeights { taps, w: cw });
+            }
+        }
+    }
+    let mut out = Tensor::zeros(out_shape);
+    let plane = rel.big_plane();
+    let dst = Shared::new(out.data_mut());
+    let rows: Vec<(usize, usize, usize)> = (0..rel.batch)
+        .flat_map(|n| (0..rel.big[0]).flat_map(move |d| (0..rel.big[1]).map(move |h| (n, d, h))))
+        .collect();
+    let [pd, ph, pw] = rel.padding.map(|p| p as isize);
+    let small = rel.small;
+    let src_row = |n: usize, c: usize, d: usize, h: usize| {
+        &src.data()[(((n * channels + c) * small[0] + d) * small[1] + h) * small[2]..][..small[2]]
+    };
+    rows.into_par_iter().for_each_init(Vec::new, |panel, (n, bd, bh)| {
+        let (rd, rh) = (((bd as isize + pd) % sd_ as isize) as usize, ((bh as isize + ph) % sh_ as isize) as usize);
+        for rw in 0..sw_ {
+            let class = &classes[(rd * sh_ + rh) * sw_ + rw];
+            // The big-side columns of this class: bw ≡ rw − p (mod s), from the first one ≥ 0.
+            let bw0 = (rw as isize - pw).rem_euclid(sw_ as isize) as usize;
+            if bw0 >= rel.big[2] {
+                continue;
+            }
+            let cols = (rel.big[2] - bw0).div_ceil(sw_);
+            let k = channels * class.taps.iter().map(Vec::len).product::<usize>();
+            if k == 0 {
+                continue;
+            }
+            panel.resize(k * cols, 0.0);
+            let mut row_index = 0;
+            for c in 0..channels {
+                for &kd in &class.taps[0] {
+                    let sd = (bd as isize + pd - kd as isize) / sd_ as isize;
+                    let d_in = bd as isize + pd >= kd as isize && (sd as usize) < small[0];
+                    for &kh in &class.taps[1] {
+                        let sh = (bh as isize + ph - kh as isize) / sh_ as isize;
+                        let inside = d_in && bh as isize + ph >= kh as isize && (sh as usize) < small[1];
+                        for &kw in &class.taps[2] {
+                            let dst_row = &mut panel[row_index * cols..][..cols];
+                            row_index += 1;
+                            if !inside {
+                                dst_row.fill(0.0);
+                                continue;
+                            }
+                            // small w of column j: (bw0 + j·s + p − kw) / s = j + (bw0 + p − kw) / s.
+                            let offset = (bw0 as isize + pw - kw as isize).div_euclid(sw_ as isize);
+                            gather_strided(dst_row, src_row(n, c, sd as usize, sh as usize), 1, offset);
+                        }
+                    }
+                }
+            }
+            let offset = n * out_channels * plane + (bd * rel.big[1] + bh) * rel.big[2] + bw0;
+            // SAFETY: row (n, bd, bh) of every output channel belongs to this task alone, and
+            // the classes write disjoint columns of it.
+            unsafe {
+                gemm_rm(
+                    out_channels,
+                    cols,
+                    k,
+                    dst.ptr().add(offset),
+                    plane,
+                    sw_,
+                    class.w.as_ptr(),
+                    k,
+                    1,
+                    panel.as_ptr(),
+                    cols,
+                    1,
+                    false,
+                )
+            };
+        }
+    });
+    Ok(out)
+}
+
+/// `dW[a, (c, k)] = Σ_{n, small} small_side[n, a, small] · src[n, c, small·s − p + k]`: the weight
+/// gradient of a convolution (small side = output gradient, source = input) and of a transposed
+/// one (small side = input, source = output gradient). (a, c·k³) row-major.
+pub fn weight_grad(small_side: &Tensor, src: &Source, rel: &Relation) -> Vec<f32> {
+    let (_, channels, _) = src.dims();
+    let (_, a, _) = gastereo_core::spatial3(small_side.shape()).expect("4D or 5D");
+    let k = channels * rel.taps();
+    let tiles = rel.tiles();
+    let plane = rel.small_plane();
+    let partials: Vec<Vec<f32>> = reduction_ranges(tiles.len())
+        .into_par_iter()
+        .map(|range| {
+            let mut acc = vec![0.0f32; a * k];
+            let (mut panel, mut row) = (Vec::new(), Vec::new());
+            for &tile in &tiles[range] {
+                gather_down(src, rel, tile, &mut panel, &mut row);
+                let (n, sd, h0, rows) = tile;
+                let cols = rows * rel.small[2];
+                let offset = n * a * plane + (sd * rel.small[1] + h0) * rel.small[2];
+                // SAFETY: `acc` is a × k; the small side's tile is `a` rows of `cols` values.
+                unsafe {
+                    gemm_rm(
+                        a,
+                        k,
+                        cols,
+                        acc.as_mut_ptr(),
+                        k,
+                        1,
+                        small_side.data().as_ptr().add(offset),
+                        plane,
+                        1,
+                        panel.as_ptr(),
+                        1,
+                        cols,
+                        true,
+                    )
+                };
+            }
+            acc
+        })
+        .collect();
+    let mut total = vec![0.0f32; a * k];
+    for p in partials {
+        for (t, v) in total.iter_mut().zip(p) {
+            *t += v;
+        }
+    }
+    total
+}

@@ -1,0 +1,131 @@
+//! Local guided aggregation (`lga_filtering_forward`, used as `LGA2`), as `gastereo-ref/src/lga.rs`
+//! (which states the semantics: out-of-range taps read the centre). One task per (sample, row)
+//! runs every disparity, so that the row's 75 filter planes stay in cache; the loops over a row
+//! vectorize. The input gradient gathers (one writer per element).
+
+use crate::parallel::Shared;
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{Result, Tensor, LGA_TAPS};
+use rayon::prelude::*;
+
+/// Tap `k` as (dd, dy, dx).
+fn tap_offset(k: usize) -> (isize, isize, isize) {
+    ((k / 25) as isize - 1, ((k / 5) % 5) as isize - 2, (k % 5) as isize - 2)
+}
+
+/// (N, D, H, W).
+type Dims = [usize; 4];
+
+/// The x range where `x + dx` stays inside a row of `w`.
+fn inside(w: usize, dx: isize) -> std::ops::Range<usize> {
+    (-dx).max(0) as usize..(w as isize - dx.max(0)).max(0) as usize
+}
+
+/// Row (d, y) of sample `n` of a (N, D, H, W) volume, if inside.
+fn row(t: &[f32], [_, dn, h, w]: Dims, n: usize, d: isize, y: isize) -> Option<&[f32]> {
+    ((0..dn as isize).contains(&d) && (0..h as isize).contains(&y))
+        .then(|| &t[((n * dn + d as usize) * h + y as usize) * w..][..w])
+}
+
+/// `out += f · V` along one row for tap (dd, dy, dx): V is the source row shifted by dx where the
+/// tap is inside, else the centre row.
+fn accumulate_tap(out: &mut [f32], f: &[f32], src: Option<&[f32]>, centre: &[f32], dx: isize) {
+    let w = out.len();
+    match src {
+        None => out.iter_mut().zip(f).zip(centre).for_each(|((o, &f), &c)| *o += f * c),
+        Some(s) => {
+            let r = inside(w, dx);
+            for x in 0..w {
+                let v = if r.contains(&x) { s[(x as isize + dx) as usize] } else { centre[x] };
+                out[x] += f[x] * v;
+            }
+        }
+    }
+}
+
+pub fn lga(x: &Tensor, filters: &Tensor) -> Result<Tensor> {
+    let dims = gastereo_core::shapes::lga(x.shape(), filters.shape())?;
+    let [n, dn, h, w] = dims;
+    let mut y = Tensor::zeros(x.shape());
+    let dst = Shared::new(y.data_mut());
+    let (xd, fd) = (x.data(), filters.data());
+    (0..n * h).into_par_iter().for_each(|t| {
+        let (b, yy) = (t / h, t % h);
+        let f = |k: usize| &fd[((b * LGA_TAPS + k) * h + yy) * w..][..w];
+        for d in 0..dn {
+            let centre = row(xd, dims, b, d as isize, yy as isize).expect("inside");
+            // SAFETY: row (b, d, yy) belongs to this task alone.
+            let out = unsafe { dst.slice(((b * dn + d) * h + yy) * w, w) };
+            for k in 0..LGA_TAPS {
+                let (dd, dy, dx) = tap_offset(k);
+                accumulate_tap(out, f(k), row(xd, dims, b, d as isize + dd, yy as isize + dy), centre, dx);
+            }
+        }
+    });
+    Ok(y)
+}
+
+/// Gradients of [`lga`] for its input and its filters.
+pub fn lga_backward(x: &Tensor, filters: &Tensor, gy: &Tensor) -> Result<(Tensor, Tensor)> {
+    let dims = gastereo_core::shapes::lga(x.shape(), filters.shape())?;
+    same_shape("lga_backward", "output gradient", gy.shape(), x.shape())?;
+    let [n, dn, h, w] = dims;
+    let (xd, fd, gd) = (x.data(), filters.data(), gy.data());
+    let mut gx = Tensor::zeros(x.shape());
+    let mut gf = Tensor::zeros(filters.shape());
+    let (gx_out, gf_out) = (Shared::new(gx.data_mut()), Shared::new(gf.data_mut()));
+    (0..n * h).into_par_iter().for_each(|t| {
+        let (b, yy) = (t / h, t % h);
+        let f = |k: usize, y: usize| &fd[((b * LGA_TAPS + k) * h + y) * w..][..w];
+        for d in 0..dn {
+            let g = row(gd, dims, b, d as isize, yy as isize).expect("inside");
+            // SAFETY: row (b, d, yy) of gx belongs to this task alone.
+            let out = unsafe { gx_out.slice(((b * dn + d) * h + yy) * w, w) };
+            for k in 0..LGA_TAPS {
+                let (dd, dy, dx) = tap_offset(k);
+                // Outputs o = p − offset whose tap k reads this row.
+                if let Some(go) = row(gd, dims, b, d as isize - dd, yy as isize - dy) {
+                    let fo = f(k, (yy as isize - dy) as usize);
+                    for x in inside(w, -dx) {
+                        let o = (x as isize - dx) as usize;
+                        out[x] += fo[o] * go[o];
+                    }
+                }
+                // Taps of this row's own outputs that leave the volume read the centre.
+                let fk = f(k, yy);
+                let src_inside = row(xd, dims, b, d as isize + dd, yy as isize + dy).is_some();
+                let r = if src_inside { inside(w, dx) } else { 0..0 };
+                for x in 0..w {
+                    if !r.contains(&x) {
+                        out[x] += fk[x] * g[x];
+                    }
+                }
+            }
+        }
+        for k in 0..LGA_TAPS {
+            let (dd, dy, dx) = tap_offset(k);
+            // SAFETY: row (b, k, yy) of gf belongs to this task alone.
+            let out = unsafe { gf_out.slice(((b * LGA_TAPS + k) * h + yy) * w, w) };
+            for d in 0..dn {
+                let g = row(gd, dims, b, d as isize, yy as isize).expect("inside");
+                let centre = row(xd, dims, b, d as isize, yy as isize).expect("inside");
+                accumulate_tap(out, g, row(xd, dims, b, d as isize + dd, yy as isize + dy), centre, dx);
+            }
+        }
+    });
+    Ok((gx, gf))
+}
+
+/// `LGA2`: the same filter applied twice.
+pub fn lga2(x: &Tensor, filters: &Tensor) -> Result<Tensor> {
+    lga(&lga(x, filters)?, filters)
+}
+
+/// Gradients of [`lga2`]; the filter gradient sums both applications.
+pub fn lga2_backward(x: &Tensor, filters: &Tensor, gy: &Tensor) -> Result<(Tensor, Tensor)> {
+    let once = lga(x, filters)?;
+    let (g_once, mut gf) = lga_backward(&once, filters, gy)?;
+    let (gx, gf_first) = lga_backward(x, filters, &g_once)?;
+    gf.add_assign(&gf_first);
+    Ok((gx, gf))
+}

@@ -1,0 +1,48 @@
+//! The fast native CPU backend: every gastereo op forward and backward in f32 on all cores.
+//!
+//! Module names match the CPU reference (`gastereo-ref`, the specification these ops are tested
+//! against), the GPU launchers and `shaders/`. Ops run on the current rayon pool; [`Cpu`] owns one
+//! with a chosen number of threads. Results do not depend on the number of threads: every output
+//! element is computed by one task in a fixed order, and reductions are split into a fixed number
+//! of parts added in order.
+
+pub mod batch_norm;
+pub mod conv;
+pub mod conv_transpose;
+pub mod cost_volume;
+pub mod disparity_regression;
+pub mod elementwise;
+pub mod im2col;
+pub mod l1_normalize;
+pub mod lga;
+mod parallel;
+pub mod resize;
+pub mod sga;
+pub mod smooth_l1;
+pub mod softmin;
+
+/// A pool of worker threads that the ops run on.
+pub struct Cpu {
+    pool: rayon::ThreadPool,
+}
+
+impl Cpu {
+    /// `threads` workers; 0 means one per core.
+    pub fn new(threads: usize) -> Cpu {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("gastereo-cpu-{i}"))
+            .build()
+            .expect("a thread pool");
+        Cpu { pool }
+    }
+
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    /// Runs `f` with this pool's threads serving the ops it calls.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        self.pool.install(f)
+    }
+}

@@ -1,0 +1,317 @@
+//! Semi-global guided aggregation with the official semantics, as `gastereo-ref/src/sga.rs` (which
+//! states the recurrence). One task per (sample, channel) slab runs the four directions in order.
+//! A scan walks its paths a whole line of pixels at a time, vectorized over that line: rows for
+//! the vertical directions; the horizontal ones run on the transposed slab, so they are vertical too.
+
+use gastereo_core::shapes::same_shape;
+use gastereo_core::{Result, Tensor, SGA_DIRECTIONS, SGA_WEIGHTS};
+use rayon::prelude::*;
+
+/// The winning direction (0..4) of every output element, kept for the backward.
+pub type SgaMask = Vec<u8>;
+
+/// (N, C, D, H, W).
+type Dims = [usize; 5];
+
+/// `src` (planes × rows × cols) transposed to planes × cols × rows.
+fn transpose(src: &[f32], planes: usize, rows: usize, cols: usize) -> Vec<f32> {
+    let mut out = vec![0.0; src.len()];
+    for p in 0..planes {
+        let (s, o) = (&src[p * rows * cols..][..rows * cols], &mut out[p * rows * cols..][..rows * cols]);
+        for r in 0..rows {
+            for c in 0..cols {
+                o[c * rows + r] = s[r * cols + c];
+            }
+        }
+    }
+    out
+}
+
+/// One direction of one slab, oriented so that its paths run down the rows of `lines × width`
+/// planes: `cost` is D planes, `w` the five weight planes.
+struct Oriented<'a> {
+    cost: &'a [f32],
+    w: [Vec<f32>; SGA_WEIGHTS],
+    d: usize,
+    lines: usize,
+    width: usize,
+    reverse: bool,
+}
+
+impl<'a> Oriented<'a> {
+    /// `cost_t` is the slab's cost transposed (D × W × H), for the horizontal directions.
+    fn new(dims: Dims, cost: &'a [f32], cost_t: &'a [f32], guidance: &Tensor, nc: usize, dir: usize) -> Self {
+        let [_, c, d, h, w] = dims;
+        let (n, ch) = (nc / c, nc % c);
+        let plane = |k: usize| {
+            let chan = n * SGA_DIRECTIONS * SGA_WEIGHTS * c + (dir * c + ch) * SGA_WEIGHTS + k;
+            &guidance.data()[chan * h * w..][..h * w]
+        };
+        let vertical = dir < 2;
+        let weights = std::array::from_fn(|k| if vertical { plane(k).to_vec() } else { transpose(plane(k), 1, h, w) });
+        let (lines, width) = if vertical { (h, w) } else { (w, h) };
+        let cost = if vertical { cost } else { cost_t };
+        Oriented { cost, w: weights, d, lines, width, reverse: dir % 2 == 1 }
+    }
+
+    /// The line index of step `s` of the paths.
+    fn line(&self, s: usize) -> usize {
+        if self.reverse {
+            self.lines - 1 - s
+        } else {
+            s
+        }
+    }
+
+    fn cost_row(&self, dd: usize, line: usize) -> &[f32] {
+        &self.cost[(dd * self.lines + line) * self.width..][..self.width]
+    }
+
+    fn w_row(&self, k: usize, line: usize) -> &[f32] {
+        &self.w[k][line * self.width..][..self.width]
+    }
+
+    /// Runs the recurrence and hands every line to `emit(line, A of that line (D × width), k*)`.
+    fn scan(&self, mut emit: impl FnMut(usize, &[f32], &[u32])) {
+        let (dn, m) = (self.d, self.width);
+        let (mut prev, mut cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
+        let (mut kprev, mut kcur) = (vec![0u32; m], vec![0u32; m]);
+        let mut amax = vec![0.0f32; m];
+        for s in 0..self.lines {
+            let line = self.line(s);
+            let w: [&[f32]; SGA_WEIGHTS] = std::array::from_fn(|k| self.w_row(k, line));
+            if s == 0 {
+                for dd in 0..dn {
+                    let (c, out) = (self.cost_row(dd, line), &mut cur[dd * m..][..m]);
+                    for x in 0..m {
+                        out[x] = c[x] * ((((w[0][x] + w[1][x]) + w[2][x]) + w[3][x]) + w[4][x]);
+                    }
+                }
+            } else {
+                for x in 0..m {
+                    amax[x] = prev[kprev[x] as usize * m + x];
+                }
+                for dd in 0..dn {
+                    let c = self.cost_row(dd, line);
+                    let same = &prev[dd * m..][..m];
+                    let lower = (dd >= 1).then(|| &prev[(dd - 1) * m..][..m]);
+                    let upper = (dd + 1 < dn).then(|| &prev[(dd + 1) * m..][..m]);
+                    let out = &mut cur[dd * m..][..m];
+                    for x in 0..m {
+                        let lo = lower.map_or(c[x], |r| r[x]);
+                        let up = upper.map_or(c[x], |r| r[x]);
+                        out[x] = w[0][x] * c[x] + w[1][x] * same[x] + w[2][x] * lo + w[3][x] * up + w[4][x] * amax[x];
+                    }
+                }
+            }
+            // k* = first index of the maximum (it moves on a strict <).
+            amax.copy_from_slice(&cur[..m]);
+            kcur.fill(0);
+            for dd in 1..dn {
+                let row = &cur[dd * m..][..m];
+                for x in 0..m {
+                    if amax[x] < row[x] {
+                        amax[x] = row[x];
+                        kcur[x] = dd as u32;
+                    }
+                }
+            }
+            emit(line, &cur, &kcur);
+            std::mem::swap(&mut prev, &mut cur);
+            std::mem::swap(&mut kprev, &mut kcur);
+        }
+    }
+}
+
+fn dims(cost: &Tensor, guidance: &Tensor) -> Result<Dims> {
+    gastereo_core::shapes::sga(cost.shape(), guidance.shape())
+}
+
+/// Forward of one slab into `out` (and `mask`), the directions in the official order.
+fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mut [f32], mut mask: Option<&mut [u8]>) {
+    let [_, _, dn, h, w] = dims;
+    let cost_t = transpose(cost, dn, h, w);
+    for dir in 0..SGA_DIRECTIONS {
+        let o = Oriented::new(dims, cost, &cost_t, guidance, nc, dir);
+        o.scan(|line, a, _| {
+            for dd in 0..dn {
+                let row = &a[dd * o.width..][..o.width];
+                for (j, &v) in row.iter().enumerate() {
+                    let i = if dir < 2 { (dd * h + line) * w + j } else { (dd * h + j) * w + line };
+                    if dir == 0 || out[i] < v {
+                        out[i] = v;
+                        if let Some(m) = mask.as_deref_mut() {
+                            m[i] = dir as u8;
+                        }
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// Forward: the aggregated cost and the winning direction of every element.
+pub fn sga(cost: &Tensor, guidance: &Tensor) -> Result<(Tensor, SgaMask)> {
+    let d = dims(cost, guidance)?;
+    let slab = d[2] * d[3] * d[4];
+    let mut out = Tensor::zeros(cost.shape());
+    let mut mask = vec![0u8; cost.numel()];
+    out.data_mut().par_chunks_mut(slab).zip(mask.par_chunks_mut(slab)).enumerate().for_each(|(nc, (o, m))| {
+        forward_slab(d, &cost.data()[nc * slab..][..slab], guidance, nc, o, Some(m));
+    });
+    Ok((out, mask))
+}
+
+/// [`sga`] without the mask, for inference.
+pub fn sga_inference(cost: &Tensor, guidance: &Tensor) -> Result<Tensor> {
+    let d = dims(cost, guidance)?;
+    let slab = d[2] * d[3] * d[4];
+    let mut out = Tensor::zeros(cost.shape());
+    out.data_mut().par_chunks_mut(slab).enumerate().for_each(|(nc, o)| {
+        forward_slab(d, &cost.data()[nc * slab..][..slab], guidance, nc, o, None);
+    });
+    Ok(out)
+}
+
+/// The gradients of one direction of one slab, in its orientation: (cost gradient, the five weight
+/// gradients).
+fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIGHTS]) {
+    let (dn, m, l) = (o.d, o.width, o.lines);
+    let mut a = vec![0.0f32; dn * l * m];
+    let mut kstar = vec![0u32; l * m];
+    o.scan(|line, row, k| {
+        for dd in 0..dn {
+            a[(dd * l + line) * m..][..m].copy_from_slice(&row[dd * m..][..m]);
+        }
+        kstar[line * m..][..m].copy_from_slice(k);
+    });
+    let at = |dd: usize, line: usize| (dd * l + line) * m;
+    let mut gc = vec![0.0f32; dn * l * m];
+    let mut gw: [Vec<f32>; SGA_WEIGHTS] = std::array::from_fn(|_| vec![0.0f32; l * m]);
+    let (mut t_succ, mut t_cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
+    let mut to_max = vec![0.0f32; m];
+    for s in (0..l).rev() {
+        let line = o.line(s);
+        // T = G + what the successor's recurrence draws from A of this line.
+        for dd in 0..dn {
+            t_cur[dd * m..][..m].copy_from_slice(&g[at(dd, line)..][..m]);
+        }
+        if s + 1 < l {
+            let succ = o.line(s + 1);
+            let ws: [&[f32]; SGA_WEIGHTS] = std::array::from_fn(|k| o.w_row(k, succ));
+            to_max.fill(0.0);
+            for dd in 0..dn {
+                to_max.iter_mut().zip(&t_succ[dd * m..][..m]).for_each(|(t, v)| *t += v);
+            }
+            to_max.iter_mut().zip(ws[4]).for_each(|(t, w)| *t *= w);
+            let k = &kstar[line * m..][..m];
+            for dd in 0..dn {
+                let ts = |e: usize| &t_succ[e * m..][..m];
+                let (same, above, below) = (ts(dd), (dd + 1 < dn).then(|| ts(dd + 1)), (dd >= 1).then(|| ts(dd - 1)));
+                let out = &mut t_cur[dd * m..][..m];
+                for x in 0..m {
+                    let mut v = ws[1][x] * same[x];
+                    if let Some(r) = above {
+                        v += ws[2][x] * r[x];
+                    }
+                    if let Some(r) = below {
+                        v += ws[3][x] * r[x];
+                    }
+                    if k[x] as usize == dd {
+                        v += to_max[x];
+                    }
+                    out[x] += v;
+                }
+            }
+        }
+        let w: [&[f32]; SGA_WEIGHTS] = std::array::from_fn(|k| o.w_row(k, line));
+        let mut sums: [Vec<f32>; SGA_WEIGHTS] = std::array::from_fn(|_| vec![0.0f32; m]);
+        if s == 0 {
+            for dd in 0..dn {
+                let (t, c) = (&t_cur[dd * m..][..m], o.cost_row(dd, line));
+                let gcr = &mut gc[at(dd, line)..][..m];
+                for x in 0..m {
+                    let sum_w = (((w[0][x] + w[1][x]) + w[2][x]) + w[3][x]) + w[4][x];
+                    gcr[x] += t[x] * sum_w;
+                    sums[0][x] += t[x] * c[x];
+                }
+            }
+            for k in 1..SGA_WEIGHTS {
+                sums[k] = sums[0].clone();
+            }
+        } else {
+            let q = o.line(s - 1);
+            let kq = &kstar[q * m..][..m];
+            for dd in 0..dn {
+                let (t, c) = (&t_cur[dd * m..][..m], o.cost_row(dd, line));
+                let aq = |e: usize| &a[at(e, q)..][..m];
+                let (same, lower, upper) = (aq(dd), (dd >= 1).then(|| aq(dd - 1)), (dd + 1 < dn).then(|| aq(dd + 1)));
+                let gcr = &mut gc[at(dd, line)..][..m];
+                for x in 0..m {
+                    let mut dc = w[0][x];
+                    if dd == 0 {
+                        dc += w[2][x];
+                    }
+                    if dd + 1 == dn {
+                        dc += w[3][x];
+                    }
+                    gcr[x] += t[x] * dc;
+                    sums[0][x] += t[x] * c[x];
+                    sums[1][x] += t[x] * same[x];
+                    sums[2][x] += t[x] * lower.map_or(c[x], |r| r[x]);
+                    sums[3][x] += t[x] * upper.map_or(c[x], |r| r[x]);
+                    sums[4][x] += t[x] * a[at(kq[x] as usize, q) + x];
+                }
+            }
+        }
+        for k in 0..SGA_WEIGHTS {
+            gw[k][line * m..][..m].copy_from_slice(&sums[k]);
+        }
+        std::mem::swap(&mut t_succ, &mut t_cur);
+    }
+    (gc, gw)
+}
+
+/// Exact gradients of [`sga`] for the cost and the (normalized) guidance; each output gradient goes
+/// to the direction that won that element.
+pub fn sga_backward(cost: &Tensor, guidance: &Tensor, mask: &SgaMask, gy: &Tensor) -> Result<(Tensor, Tensor)> {
+    let d = dims(cost, guidance)?;
+    same_shape("sga_backward", "output gradient", gy.shape(), cost.shape())?;
+    let [_, c, dn, h, w] = d;
+    let (slab, hw) = (dn * h * w, h * w);
+    let slabs: Vec<(Vec<f32>, Vec<Vec<f32>>)> = (0..d[0] * c)
+        .into_par_iter()
+        .map(|nc| {
+            let cs = &cost.data()[nc * slab..][..slab];
+            let cost_t = transpose(cs, dn, h, w);
+            let mut gc = vec![0.0f32; slab];
+            let mut gw = Vec::new();
+            for dir in 0..SGA_DIRECTIONS {
+                let o = Oriented::new(d, cs, &cost_t, guidance, nc, dir);
+                let g: Vec<f32> = (0..slab)
+                    .map(|i| if mask[nc * slab + i] as usize == dir { gy.data()[nc * slab + i] } else { 0.0 })
+                    .collect();
+                let g = if dir < 2 { g } else { transpose(&g, dn, h, w) };
+                let (gco, gwo) = backward_direction(&o, &g);
+                let gco = if dir < 2 { gco } else { transpose(&gco, dn, w, h) };
+                gc.iter_mut().zip(&gco).for_each(|(a, b)| *a += b);
+                for plane in gwo {
+                    gw.push(if dir < 2 { plane } else { transpose(&plane, 1, w, h) });
+                }
+            }
+            (gc, gw)
+        })
+        .collect();
+    let mut gcost = Tensor::zeros(cost.shape());
+    let mut gguid = Tensor::zeros(guidance.shape());
+    for (nc, (gc, gw)) in slabs.into_iter().enumerate() {
+        gcost.data_mut()[nc * slab..][..slab].copy_from_slice(&gc);
+        let (n, ch) = (nc / c, nc % c);
+        for (i, plane) in gw.iter().enumerate() {
+            let (dir, k) = (i / SGA_WEIGHTS, i % SGA_WEIGHTS);
+            let chan = n * SGA_DIRECTIONS * SGA_WEIGHTS * c + (dir * c + ch) * SGA_WEIGHTS + k;
+            gguid.data_mut()[chan * hw..][..hw].copy_from_slice(plane);
+        }
+    }
+    Ok((gcost, gguid))
+}
