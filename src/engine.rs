@@ -1,72 +1,80 @@
 //! From a stereo pair to a disparity map: preprocessing, the model's graph for the padded size, the
-//! executor on the chosen device, cropping.
+//! executor of the chosen backend, cropping.
 
 use gastereo_core::graph::Graph;
-use gastereo_core::{Error, Result, Tensor};
-use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
+use gastereo_core::{Error, Executor, Result, Tensor};
+use gastereo_cpu::CpuExecutor;
+use gastereo_gpu::{Gpu, GpuExecutor, GpuOptions};
 use gastereo_io::images::RgbImage;
 use gastereo_models::preprocess::prepare;
 use gastereo_models::weights::{bind, Checkpoint};
 use gastereo_models::{ganet, Arch};
+use gastereo_ref::executor::RefExecutor;
 use std::collections::HashMap;
 
 /// Where the model runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Device {
-    /// A GPU if one opens (lavapipe counts), else the CPU reference.
+    /// A real GPU if one opens, else the native CPU backend (also in place of an adapter that
+    /// emulates a GPU on the CPU, such as lavapipe).
     Auto,
+    /// wgpu, on whatever adapter opens (lavapipe counts).
     Gpu,
+    /// The native CPU backend, on all cores (or --threads).
     Cpu,
+    /// The CPU reference: plain single-threaded loops, for checking the others.
+    Ref,
 }
 
-enum Backend {
-    Gpu { gpu: Box<Gpu>, weights: HashMap<String, GpuTensor> },
-    Cpu { weights: HashMap<String, Tensor<f32>> },
+/// The executor for `device`; `threads` for the native CPU backend (0: one per core). Also says
+/// why, where `auto` passed over an adapter.
+pub fn executor(device: Device, threads: usize) -> Result<(Box<dyn Executor>, Option<String>)> {
+    Ok(match device {
+        Device::Gpu => (Box::new(GpuExecutor::new(Gpu::new(&GpuOptions::default())?)), None),
+        Device::Cpu => (Box::new(CpuExecutor::new(threads)), None),
+        Device::Ref => (Box::<RefExecutor>::default(), None),
+        Device::Auto => match Gpu::new(&GpuOptions::default()) {
+            Ok(gpu) if !gpu.emulated() => (Box::new(GpuExecutor::new(gpu)), None),
+            Ok(gpu) => {
+                let cpu = CpuExecutor::new(threads);
+                let why = format!(
+                    "{} emulates a GPU on the CPU: running on the {} instead (--device gpu to use it)",
+                    gpu.name(),
+                    cpu.name()
+                );
+                (Box::new(cpu), Some(why))
+            }
+            Err(_) => (Box::new(CpuExecutor::new(threads)), None),
+        },
+    })
 }
 
 /// A model with its weights on a device, ready for pairs of any size.
 pub struct Engine {
     arch: Arch,
     max_disp: usize,
-    backend: Backend,
+    executor: Box<dyn Executor>,
     graph: Option<((usize, usize), Graph)>,
 }
 
 impl Engine {
-    /// Binds `ckpt` strictly to `arch` and puts the weights on `device`.
-    pub fn new(ckpt: &Checkpoint, arch: Arch, max_disp: usize, device: Device) -> Result<Engine> {
+    /// Binds `ckpt` strictly to `arch` and puts the weights on `executor`'s device.
+    pub fn new(ckpt: &Checkpoint, arch: Arch, max_disp: usize, mut executor: Box<dyn Executor>) -> Result<Engine> {
         let m = arch.multiple();
         let probe = ganet::build(arch, max_disp, 1, m, m)?;
-        let weights = bind(ckpt, &probe, arch)?;
-        let gpu = match device {
-            Device::Cpu => None,
-            Device::Gpu => Some(Gpu::new(&GpuOptions::default())?),
-            Device::Auto => Gpu::new(&GpuOptions::default()).ok(),
-        };
-        let backend = match gpu {
-            Some(gpu) => {
-                let on_device = weights.iter().map(|(k, t)| Ok((k.clone(), gpu.upload(t)?))).collect::<Result<_>>()?;
-                Backend::Gpu { gpu: Box::new(gpu), weights: on_device }
-            }
-            None => Backend::Cpu { weights },
-        };
-        Ok(Engine { arch, max_disp, backend, graph: None })
+        let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
+        executor.load(&weights)?;
+        Ok(Engine { arch, max_disp, executor, graph: None })
     }
 
-    /// "llvmpipe (…)", "NVIDIA H100 …" or "CPU reference".
+    /// "llvmpipe (…)", "NVIDIA H100 …", "native CPU (2 threads)" or "CPU reference".
     pub fn device_name(&self) -> String {
-        match &self.backend {
-            Backend::Gpu { gpu, .. } => gpu.name().to_string(),
-            Backend::Cpu { .. } => "CPU reference".to_string(),
-        }
+        self.executor.name()
     }
 
-    /// Peak device memory so far, in bytes (GPU only).
+    /// Peak memory of the runs so far, in bytes, where the backend knows it.
     pub fn peak_bytes(&self) -> Option<u64> {
-        match &self.backend {
-            Backend::Gpu { gpu, .. } => Some(gpu.peak_bytes()),
-            Backend::Cpu { .. } => None,
-        }
+        self.executor.peak_bytes()
     }
 
     /// The disparity of `left` (H × W) against `right`, which must be the same size.
@@ -99,28 +107,8 @@ impl Engine {
             self.graph = Some((size, ganet::build(self.arch, self.max_disp, 1, size.0, size.1)?));
         }
         let graph = &self.graph.as_ref().unwrap().1;
-        let disp = match &mut self.backend {
-            Backend::Gpu { gpu, weights } => {
-                let (lt, rt) = (gpu.upload(&l.tensor)?, gpu.upload(&r.tensor)?);
-                weights.insert("left".into(), lt);
-                weights.insert("right".into(), rt);
-                let out = match progress {
-                    Some(p) => gastereo_gpu::executor::run_with_progress(gpu, graph, weights, p),
-                    None => gastereo_gpu::executor::run(gpu, graph, weights),
-                };
-                weights.remove("left");
-                weights.remove("right");
-                gpu.download(&out?[0])?
-            }
-            Backend::Cpu { weights } => {
-                weights.insert("left".into(), l.tensor.clone());
-                weights.insert("right".into(), r.tensor);
-                let out = gastereo_ref::executor::run_with_progress(graph, weights, progress.unwrap_or(&mut |_| {}));
-                weights.remove("left");
-                weights.remove("right");
-                out?.remove(0)
-            }
-        };
+        let inputs = HashMap::from([("left".to_string(), l.tensor.clone()), ("right".to_string(), r.tensor)]);
+        let disp = self.executor.run(graph, &inputs, progress)?.remove(0);
         Ok(l.crop(&disp))
     }
 }

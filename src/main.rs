@@ -1,7 +1,7 @@
 //! The `gastereo` command: disparity maps from stereo pairs, adapters, checkpoint conversion.
 
 use clap::{Parser, Subcommand};
-use gastereo::engine::{Device, Engine};
+use gastereo::engine::{executor, Device, Engine};
 use gastereo_core::{Error, Result};
 use gastereo_io::{colormap, disparity, images};
 use gastereo_models::weights::{load_pth, load_safetensors, save_safetensors, Checkpoint};
@@ -20,7 +20,7 @@ struct Cli {
 enum Command {
     /// Computes the disparity of LEFT against RIGHT, or of every pair in a list (--list).
     Infer(InferArgs),
-    /// Lists the GPU adapters wgpu finds.
+    /// Lists where models can run: the GPU adapters wgpu finds and the CPU backends.
     Devices,
     /// Converts a PyTorch checkpoint (.pth, zip or legacy format) to safetensors.
     Convert {
@@ -60,6 +60,9 @@ struct InferArgs {
     max_disp: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
+    /// Threads of the native CPU backend (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
     /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder); outputs go to
     /// --out-dir, named after the left image.
     #[arg(long, requires = "out_dir", conflicts_with_all = ["left", "right", "output"])]
@@ -97,7 +100,8 @@ fn open_weights(path: &Path) -> Result<Checkpoint> {
     }
 }
 
-fn engine(args: &InferArgs) -> Result<(Engine, usize)> {
+/// The engine, its maximum disparity, and why `auto` passed over an adapter (if it did).
+fn engine(args: &InferArgs) -> Result<(Engine, usize, Option<String>)> {
     let model = args.model.as_ref().ok_or_else(|| {
         Error::Invalid(
             "no default model is built in yet: pass --model WEIGHTS.safetensors \
@@ -108,7 +112,8 @@ fn engine(args: &InferArgs) -> Result<(Engine, usize)> {
     let ckpt = open_weights(model)?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
     let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
-    Ok((Engine::new(&ckpt, arch, max_disp, args.device)?, max_disp))
+    let (executor, note) = executor(args.device, args.threads)?;
+    Ok((Engine::new(&ckpt, arch, max_disp, executor)?, max_disp, note))
 }
 
 fn infer_one(
@@ -167,7 +172,7 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let (mut engine, max_disp) = engine(&args)?;
+    let (mut engine, max_disp, note) = engine(&args)?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -184,13 +189,14 @@ fn infer(args: InferArgs) -> Result<()> {
     infer_one(&mut engine, left, right, &args.output, args.color.as_deref(), max_disp, progress)?;
     bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
-    let peak = engine.peak_bytes().map(|b| format!(", peak device memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
+    let peak = engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
-        "{} written in {:.2} s on {}{}",
+        "{} written in {:.2} s on {}{}{}",
         written.join(", "),
         started.elapsed().as_secs_f64(),
         engine.device_name(),
-        peak.unwrap_or_default()
+        peak.unwrap_or_default(),
+        note.map(|n| format!(" ({n})")).unwrap_or_default()
     );
     Ok(())
 }
@@ -230,7 +236,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let (mut engine, max_disp) = engine(args)?;
+    let (mut engine, max_disp, _) = engine(args)?;
     let bar = indicatif::ProgressBar::new(mine.len() as u64).with_style(
         indicatif::ProgressStyle::with_template(
             "{bar:40} {pos}/{len} pairs, {elapsed} elapsed, about {eta} left  {msg}",
@@ -258,12 +264,38 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
 fn devices() -> Result<()> {
     let found = gastereo_gpu::adapters();
     if found.is_empty() {
-        return Err(Error::Gpu("no adapter found (without a GPU, install mesa-vulkan-drivers for lavapipe)".into()));
+        println!("no GPU adapter (on Linux without a GPU, mesa-vulkan-drivers adds lavapipe)");
     }
     for a in found {
-        println!("{}  ({:?}, {:?}, driver {} {})", a.name, a.device_type, a.backend, a.driver, a.driver_info);
+        println!(
+            "--device gpu   {}  ({:?}, {:?}, driver {} {})",
+            a.name, a.device_type, a.backend, a.driver, a.driver_info
+        );
     }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("--device cpu   native CPU backend, {threads} threads (--threads N for fewer)");
+    println!("--device ref   CPU reference, 1 thread (for checking the others; slow)");
     Ok(())
+}
+
+/// Mesa prints "error: XDG_RUNTIME_DIR is invalid or not set" for every Vulkan instance made
+/// without one (a server shell, a container): give the process a private one, removed at exit.
+fn private_runtime_dir() -> Option<PathBuf> {
+    let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_dir());
+    if !valid {
+        let dir = std::env::temp_dir().join(format!("gastereo-runtime-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            }
+            // Before any thread starts: nothing else reads the environment yet.
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+            return Some(dir);
+        }
+    }
+    None
 }
 
 fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize) -> Result<()> {
@@ -300,11 +332,15 @@ fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let runtime_dir = private_runtime_dir();
     let result = match cli.command {
         Command::Infer(args) => infer(args),
         Command::Devices => devices(),
         Command::Convert { checkpoint, output, arch, max_disp } => convert(&checkpoint, &output, arch, max_disp),
     };
+    if let Some(dir) = runtime_dir {
+        let _ = std::fs::remove_dir_all(dir);
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

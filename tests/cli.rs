@@ -9,7 +9,7 @@ use gastereo_models::{ganet, Arch};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const ALOE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/middlebury2006-aloe");
+const ALOE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/middlebury2006-aloe");
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gastereo-cli-{name}-{}", std::process::id()));
@@ -28,7 +28,7 @@ fn stderr(o: &Output) -> String {
 
 /// A `w × h` crop of an Aloe view at (x0, y0), as PNG.
 fn crop(view: &str, dir: &Path, w: u32, h: u32) -> PathBuf {
-    let img = image::open(Path::new(ALOE).join(view)).expect("the Aloe pair in ../shared").to_rgb8();
+    let img = image::open(Path::new(ALOE).join(view)).expect("the Aloe pair in assets/").to_rgb8();
     let out = dir.join(view.replace(".jpg", ".png"));
     image::imageops::crop_imm(&img, 600, 500, w, h).to_image().save(&out).unwrap();
     out

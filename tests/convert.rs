@@ -73,7 +73,7 @@ fn convert_cli_writes_safetensors_that_run_like_their_twin() {
         max_disp: Some(12),
     };
     gastereo_models::weights::save_safetensors(&twin, &ckpt).unwrap();
-    let left = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/middlebury2006-aloe/left.jpg");
+    let left = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/middlebury2006-aloe/left.jpg");
     let right = left.with_file_name("right.jpg");
     let mut outputs = Vec::new();
     for (i, file) in ["ganet11_zip.pth", "ganet11_legacy.pth"].iter().enumerate() {

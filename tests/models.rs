@@ -1,6 +1,7 @@
 //! Whole models: GA-Net-deep and GA-Net11 with deterministic weights on a seeded stereo pair, on
-//! the CPU reference and the GPU, against an independent PyTorch implementation of the official
-//! architecture (tests/fixtures/ganet_reference.py, float64) and against each other.
+//! the CPU reference, the native CPU backend and the GPU, against an independent PyTorch
+//! implementation of the official architecture (tests/fixtures/ganet_reference.py, float64) and
+//! against each other.
 
 use gastereo_core::Tensor;
 use gastereo_gpu::{Gpu, GpuOptions};
@@ -55,6 +56,11 @@ fn check(arch: Arch) {
     println!("GOLDEN {arch} CPU reference (f32): max |disparity error| {cpu_err:.2e} px");
     assert!(cpu_err <= 0.01, "{arch} on the CPU: {cpu_err} px from PyTorch");
 
+    let native = on_native_cpu(&graph, &feeds);
+    let native_err = max_abs_diff(&native, want);
+    println!("GOLDEN {arch} native CPU backend: max |disparity error| {native_err:.2e} px");
+    assert!(native_err <= 0.01, "{arch} on the native CPU backend: {native_err} px from PyTorch");
+
     let gpu = Gpu::new(&GpuOptions::default()).unwrap();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
     let out = gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap();
@@ -69,6 +75,17 @@ fn check(arch: Arch) {
 
     let again = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
     assert_eq!(again, disp, "{arch}: two runs on {} differ", gpu.name());
+}
+
+/// The disparity on the native CPU backend with 1, 2 and 3 threads, which must be bit-identical.
+fn on_native_cpu(graph: &gastereo_core::graph::Graph, feeds: &HashMap<String, Tensor<f32>>) -> Tensor<f32> {
+    let runs: Vec<Tensor<f32>> = [1, 2, 3]
+        .iter()
+        .map(|&t| gastereo_cpu::executor::run(&gastereo_cpu::Cpu::new(t), graph, feeds, &mut |_| {}).unwrap().remove(0))
+        .collect();
+    assert_eq!(runs[1], runs[0], "2 threads differ from 1");
+    assert_eq!(runs[2], runs[0], "3 threads differ from 1");
+    runs.into_iter().next().unwrap()
 }
 
 #[test]
@@ -92,11 +109,16 @@ fn ganet1_problem(seed: u64) -> (gastereo_core::graph::Graph, HashMap<String, Te
     (graph, feeds)
 }
 
-/// GA-Net-1 has no official implementation to compare with: the GPU against the CPU reference.
+/// GA-Net-1 has no official implementation to compare with: the GPU and the native CPU backend
+/// against the CPU reference.
 #[test]
 fn models_ganet1_gpu_matches_cpu() {
     let (graph, feeds) = ganet1_problem(3);
     let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
+    let native = on_native_cpu(&graph, &feeds);
+    let err = max_abs_diff(&native, &cpu.to_f64());
+    println!("CPUCHECK ganet-1 native CPU vs reference: max |disparity difference| {err:.2e} px");
+    assert!(err <= 0.01, "{err} px");
     let gpu = Gpu::new(&GpuOptions::default()).unwrap();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
     let disp = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
@@ -119,6 +141,12 @@ fn models_progress_rises_to_one_and_changes_nothing() {
     let cpu = gastereo_ref::executor::run_with_progress(&graph, &feeds, &mut |f| told.push(f)).unwrap();
     rising(&told, 10);
     assert_eq!(cpu, gastereo_ref::executor::run(&graph, &feeds).unwrap());
+
+    let mut told = Vec::new();
+    let native = gastereo_cpu::Cpu::new(2);
+    let out = gastereo_cpu::executor::run(&native, &graph, &feeds, &mut |f| told.push(f)).unwrap();
+    rising(&told, 10);
+    assert_eq!(out, gastereo_cpu::executor::run(&native, &graph, &feeds, &mut |_| {}).unwrap());
 
     let gpu = Gpu::new(&GpuOptions::default()).unwrap();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();

@@ -3,6 +3,7 @@
 //! Shapes are inferred when a node is added, so a graph that builds is a graph that runs.
 
 use crate::{shapes, BatchNormParams, ConvGeometry, ConvParams, Error, Result};
+use std::collections::HashMap;
 
 pub type Value = usize;
 
@@ -92,6 +93,40 @@ impl Graph {
         }
         for &o in &self.outputs {
             last[o] = usize::MAX;
+        }
+        last
+    }
+
+    /// Cost volumes and concatenations whose only reader is a convolution, as its input: every
+    /// executor reads them chunk by chunk (GPU) or row by row (CPU), so they never exist whole. At
+    /// 1/3 resolution both are 64-channel volumes, larger than one GPU buffer at Middlebury sizes.
+    /// Maps each such node to its convolution.
+    pub fn fused_into_conv(&self) -> HashMap<Value, Value> {
+        let mut readers: HashMap<Value, Vec<Value>> = HashMap::new();
+        for (j, n) in self.nodes.iter().enumerate() {
+            for &v in &n.inputs {
+                readers.entry(v).or_default().push(j);
+            }
+        }
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(i, n)| matches!(n.op, Op::CostVolume(_) | Op::Concat) && !self.outputs.contains(i))
+            .filter_map(|(i, _)| match readers.get(&i).map(Vec::as_slice) {
+                Some(&[j]) if matches!(self.nodes[j].op, Op::Conv(_)) && self.nodes[j].inputs[0] == i => Some((i, j)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// [`Graph::last_uses`] where the inputs of each fused value (see [`Graph::fused_into_conv`])
+    /// live until its convolution.
+    pub fn last_uses_fused(&self, fused: &HashMap<Value, Value>) -> Vec<usize> {
+        let mut last = self.last_uses();
+        for (&v, &conv) in fused {
+            for &i in &self.nodes[v].inputs {
+                last[i] = last[i].max(conv);
+            }
         }
         last
     }

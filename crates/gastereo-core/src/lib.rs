@@ -4,6 +4,7 @@
 //! NCDHW for cost volumes.
 
 mod error;
+pub mod executor;
 pub mod graph;
 mod params;
 mod random;
@@ -11,6 +12,7 @@ pub mod shapes;
 mod tensor;
 
 pub use error::{Error, Result};
+pub use executor::Executor;
 pub use params::*;
 pub use random::SeededRng;
 pub use tensor::{Real, Tensor};

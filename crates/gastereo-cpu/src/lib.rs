@@ -12,10 +12,13 @@ pub mod conv_transpose;
 pub mod cost_volume;
 pub mod disparity_regression;
 pub mod elementwise;
+pub mod executor;
 pub mod im2col;
 pub mod l1_normalize;
 pub mod lga;
 mod parallel;
+
+pub use executor::CpuExecutor;
 pub mod resize;
 pub mod sga;
 pub mod smooth_l1;

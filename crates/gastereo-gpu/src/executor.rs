@@ -8,7 +8,7 @@ use crate::runtime::{Gpu, GpuTensor};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin};
 use gastereo_core::graph::{Graph, Op};
-use gastereo_core::{Error, Result};
+use gastereo_core::{Error, Executor, Result, Tensor};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -16,7 +16,8 @@ use std::sync::Arc;
 enum Held<'a> {
     Own(GpuTensor),
     Fed(&'a GpuTensor),
-    /// A cost volume or concatenation left to the convolution that reads it (see [`deferred`]).
+    /// A cost volume or concatenation left to the convolution that reads it
+    /// ([`Graph::fused_into_conv`]).
     Deferred,
 }
 
@@ -28,29 +29,6 @@ impl Held<'_> {
             Held::Deferred => unreachable!("a deferred cost volume is only read by its convolution"),
         }
     }
-}
-
-/// Cost volumes and concatenations whose only reader is a convolution: the convolution reads them
-/// chunk by chunk (`cost_volume_conv`, `conv_of_concat`) and they never exist whole. At 1/3
-/// resolution both are 64-channel volumes, more than one buffer can hold at Middlebury sizes.
-/// Maps each such node to its convolution.
-fn deferred(graph: &Graph) -> HashMap<usize, usize> {
-    let mut readers: HashMap<usize, Vec<usize>> = HashMap::new();
-    for (j, n) in graph.nodes().iter().enumerate() {
-        for &v in &n.inputs {
-            readers.entry(v).or_default().push(j);
-        }
-    }
-    graph
-        .nodes()
-        .iter()
-        .enumerate()
-        .filter(|(i, n)| matches!(n.op, Op::CostVolume(_) | Op::Concat) && !graph.outputs().contains(i))
-        .filter_map(|(i, _)| match readers.get(&i).map(Vec::as_slice) {
-            Some(&[j]) if matches!(graph.node(j).op, Op::Conv(_)) && graph.node(j).inputs[0] == i => Some((i, j)),
-            _ => None,
-        })
-        .collect()
 }
 
 fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
@@ -131,14 +109,8 @@ fn record(
         }
         Ok(())
     };
-    let fused = deferred(graph);
-    let mut last_use = graph.last_uses();
-    // A deferred value's inputs must live until its convolution.
-    for (&cv, &conv) in &fused {
-        for &v in &graph.node(cv).inputs {
-            last_use[v] = last_use[v].max(conv);
-        }
-    }
+    let fused = graph.fused_into_conv();
+    let last_use = graph.last_uses_fused(&fused);
     let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
     for (i, node) in graph.nodes().iter().enumerate() {
         // A reshape takes over its input's buffer where this is the input's last use.
@@ -232,4 +204,56 @@ fn record(
             Held::Deferred => unreachable!("outputs are never deferred"),
         })
         .collect()
+}
+
+/// The GPU behind the [`Executor`] interface: weights uploaded once, inputs with every run.
+pub struct GpuExecutor {
+    gpu: Gpu,
+    weights: HashMap<String, GpuTensor>,
+}
+
+impl GpuExecutor {
+    pub fn new(gpu: Gpu) -> Self {
+        GpuExecutor { gpu, weights: HashMap::new() }
+    }
+
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+}
+
+impl Executor for GpuExecutor {
+    fn name(&self) -> String {
+        self.gpu.name().to_string()
+    }
+
+    fn load(&mut self, weights: &HashMap<String, Tensor>) -> Result<()> {
+        for (k, t) in weights {
+            self.weights.insert(k.clone(), self.gpu.upload(t)?);
+        }
+        Ok(())
+    }
+
+    fn run(
+        &mut self,
+        graph: &Graph,
+        inputs: &HashMap<String, Tensor>,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Vec<Tensor>> {
+        for (k, t) in inputs {
+            self.weights.insert(k.clone(), self.gpu.upload(t)?);
+        }
+        let out = match progress {
+            Some(p) => run_with_progress(&self.gpu, graph, &self.weights, p),
+            None => run(&self.gpu, graph, &self.weights),
+        };
+        for k in inputs.keys() {
+            self.weights.remove(k);
+        }
+        out?.iter().map(|t| self.gpu.download(t)).collect()
+    }
+
+    fn peak_bytes(&self) -> Option<u64> {
+        Some(self.gpu.peak_bytes())
+    }
 }

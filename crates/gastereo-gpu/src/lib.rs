@@ -14,6 +14,7 @@ pub mod lga;
 pub mod smooth_l1;
 pub mod softmin;
 
+pub use executor::GpuExecutor;
 pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor, KernelTimes};
 pub mod batch_norm;
 pub mod conv;

@@ -3,7 +3,7 @@
 use crate::{batch_norm, conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin};
 use gastereo_core::graph::{Graph, Op};
-use gastereo_core::{Error, Real, Result, Tensor};
+use gastereo_core::{Error, Executor, Real, Result, Tensor};
 use std::collections::HashMap;
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights by name; returns its outputs.
@@ -71,4 +71,39 @@ pub fn run_with_progress<T: Real>(
         }
     }
     Ok(graph.outputs().iter().map(|&o| values[o].clone().expect("outputs are kept")).collect())
+}
+
+/// The reference behind the [`Executor`] interface, in f32 (for debugging another backend).
+#[derive(Default)]
+pub struct RefExecutor {
+    weights: HashMap<String, Tensor<f32>>,
+}
+
+impl Executor for RefExecutor {
+    fn name(&self) -> String {
+        "CPU reference".into()
+    }
+
+    fn load(&mut self, weights: &HashMap<String, Tensor<f32>>) -> Result<()> {
+        self.weights.extend(weights.iter().map(|(k, t)| (k.clone(), t.clone())));
+        Ok(())
+    }
+
+    fn run(
+        &mut self,
+        graph: &Graph,
+        inputs: &HashMap<String, Tensor<f32>>,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Vec<Tensor<f32>>> {
+        self.weights.extend(inputs.iter().map(|(k, t)| (k.clone(), t.clone())));
+        let out = run_with_progress(graph, &self.weights, progress.unwrap_or(&mut |_| {}));
+        for k in inputs.keys() {
+            self.weights.remove(k);
+        }
+        out
+    }
+
+    fn peak_bytes(&self) -> Option<u64> {
+        None
+    }
 }

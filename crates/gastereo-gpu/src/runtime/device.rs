@@ -102,6 +102,11 @@ impl Gpu {
         &self.info.name
     }
 
+    /// Whether the adapter emulates a GPU on the CPU (lavapipe/llvmpipe, SwiftShader, WARP).
+    pub fn emulated(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+
     pub fn info(&self) -> &wgpu::AdapterInfo {
         &self.info
     }

@@ -1,0 +1,26 @@
+//! The one interface every backend offers: weights kept on the device, a graph run forward. The
+//! engine (and the trainer) hold one `Box<dyn Executor>`, whichever backend it is.
+
+use crate::graph::Graph;
+use crate::{Result, Tensor};
+use std::collections::HashMap;
+
+pub trait Executor {
+    /// Where it runs: "NVIDIA H100 …", "llvmpipe (…)", "native CPU (2 threads)", "CPU reference".
+    fn name(&self) -> String;
+
+    /// Keeps `weights` (by the graph's parameter names) for every later run.
+    fn load(&mut self, weights: &HashMap<String, Tensor>) -> Result<()>;
+
+    /// Runs `graph` on `inputs` and the loaded weights; `progress` is told the fraction of the
+    /// graph's FLOPs done (0…1) as the work completes.
+    fn run(
+        &mut self,
+        graph: &Graph,
+        inputs: &HashMap<String, Tensor>,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Vec<Tensor>>;
+
+    /// The most memory the runs have held at once so far, in bytes, where the backend knows it.
+    fn peak_bytes(&self) -> Option<u64>;
+}

@@ -1,0 +1,270 @@
+//! Runs a [`Graph`] on the native CPU backend. Every value is freed after its last use; cost volumes
+//! and concatenations read by one convolution are never built ([`Graph::fused_into_conv`]). Before
+//! it starts, a run knows the memory it will need from the graph's liveness and refuses, in one
+//! line, a run the machine cannot hold.
+
+use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
+use crate::im2col::Source;
+use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{resize, sga, softmin, Cpu};
+use gastereo_core::graph::{Graph, Op};
+use gastereo_core::{ConvGeometry, Error, Executor, Result, Tensor};
+use std::collections::HashMap;
+
+enum Held<'a> {
+    Own(Tensor),
+    Fed(&'a Tensor),
+    /// A cost volume or concatenation left to the convolution that reads it.
+    Fused,
+}
+
+impl Held<'_> {
+    fn get(&self) -> &Tensor {
+        match self {
+            Held::Own(t) => t,
+            Held::Fed(t) => t,
+            Held::Fused => unreachable!("a fused value is only read by its convolution"),
+        }
+    }
+}
+
+fn bytes(shape: &[usize]) -> u64 {
+    4 * shape.iter().product::<usize>() as u64
+}
+
+/// Working memory of node `i` beyond its output, over all threads (the per-task panels and buffers).
+fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
+    let n = graph.node(i);
+    let per_thread = match n.op {
+        Op::Conv(p) | Op::ConvTranspose(p) => {
+            let (x, w) = (graph.shape(n.inputs[0]), graph.shape(n.inputs[1]));
+            let geometry = match n.op {
+                Op::Conv(_) => ConvGeometry::conv(x, w, p),
+                _ => ConvGeometry::conv_transpose(x, w, p),
+            };
+            // A panel holds (input channels × taps) rows of at most max(256, a row) columns.
+            geometry.map_or(0, |g| {
+                let cols = 256.max(g.out_dims[2]).max(g.in_dims[2]) as u64;
+                4 * (g.in_channels * g.kernel.iter().product::<usize>()) as u64 * cols
+            })
+        }
+        Op::Sga => {
+            let s = graph.shape(i);
+            // The transposed slab, one direction's weights and two lines of A.
+            bytes(&s[2..]) + 5 * bytes(&s[3..])
+        }
+        _ => 0,
+    };
+    per_thread * threads as u64
+}
+
+/// The bytes a run of `graph` holds at its peak, weights and inputs excluded: the values alive at
+/// once (by liveness, fused values never built) plus the working memory of the op being run.
+pub fn planned_peak(graph: &Graph, threads: usize) -> u64 {
+    let fused = graph.fused_into_conv();
+    let last_use = graph.last_uses_fused(&fused);
+    let mut live = 0u64;
+    let mut peak = 0u64;
+    for (i, node) in graph.nodes().iter().enumerate() {
+        let own = !matches!(node.op, Op::Input(_) | Op::Param(_)) && !fused.contains_key(&i);
+        let out = if own { bytes(&node.shape) } else { 0 };
+        peak = peak.max(live + out + scratch_bytes(graph, i, threads));
+        live += out;
+        for &v in &node.inputs {
+            let v_own = !matches!(graph.node(v).op, Op::Input(_) | Op::Param(_)) && !fused.contains_key(&v);
+            if last_use[v] == i && v_own {
+                live -= bytes(&graph.node(v).shape);
+            }
+        }
+    }
+    peak
+}
+
+/// `MemAvailable` of `/proc/meminfo`, where there is one.
+pub fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kb| kb * 1024)
+}
+
+fn gib(b: u64) -> f64 {
+    b as f64 / (1u64 << 30) as f64
+}
+
+/// Evaluates `graph` with `feeds` holding its inputs and weights by name, on `cpu`'s threads;
+/// `progress` is told the fraction of the graph's FLOPs done after every op that has any.
+pub fn run(
+    cpu: &Cpu,
+    graph: &Graph,
+    feeds: &HashMap<String, Tensor>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<Tensor>> {
+    let need = planned_peak(graph, cpu.threads());
+    if let Some(have) = available_memory() {
+        if need > have {
+            let shape = graph.nodes().iter().find(|n| matches!(n.op, Op::Input(_))).map(|n| n.shape.clone());
+            return Err(Error::Invalid(format!(
+                "this run needs {:.1} GiB on the native CPU backend (input {:?}) and the machine has {:.1} GiB \
+                 available: use a smaller image or a GPU",
+                gib(need),
+                shape.unwrap_or_default(),
+                gib(have)
+            )));
+        }
+    }
+    let total = graph.flops().max(1.0);
+    let mut done = 0.0;
+    let fused = graph.fused_into_conv();
+    let last_use = graph.last_uses_fused(&fused);
+    let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
+    for (i, node) in graph.nodes().iter().enumerate() {
+        let out = if fused.contains_key(&i) {
+            Held::Fused
+        } else if let Op::Reshape(shape) = &node.op {
+            let src = node.inputs[0];
+            // A reshape takes over its input's buffer where this is the input's last use.
+            match values[src].take() {
+                Some(Held::Own(t)) if last_use[src] == i => Held::Own(t.reshape(shape)),
+                held => {
+                    let t = held.as_ref().expect("inputs are computed before use").get().clone().reshape(shape);
+                    values[src] = held;
+                    Held::Own(t)
+                }
+            }
+        } else {
+            let get = |v: usize| values[v].as_ref().expect("inputs are computed before use");
+            match &node.op {
+                Op::Input(name) | Op::Param(name) => {
+                    let t =
+                        feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
+                    if t.shape() != node.shape {
+                        return Err(Error::shape(
+                            "graph",
+                            format!("{name} is {:?}, expected {:?}", t.shape(), node.shape),
+                        ));
+                    }
+                    Held::Fed(t)
+                }
+                _ => {
+                    let args: Vec<&Held> = node.inputs.iter().map(|&v| get(v)).collect();
+                    let from = |v: usize| graph.node(v).inputs.iter().map(|&u| get(u).get()).collect::<Vec<_>>();
+                    Held::Own(cpu.install(|| eval(graph, i, &args, &from))?)
+                }
+            }
+        };
+        // The inputs at their last use go, and so do those of a fused value read here.
+        let mut freed = Vec::new();
+        for &v in &node.inputs {
+            freed.push(v);
+            if fused.contains_key(&v) {
+                freed.extend(&graph.node(v).inputs);
+            }
+        }
+        for v in freed {
+            if last_use[v] == i {
+                values[v] = None;
+            }
+        }
+        values[i] = Some(out);
+        let flops = graph.node_flops(i);
+        if flops > 0.0 {
+            done += flops;
+            progress(done / total);
+        }
+    }
+    graph
+        .outputs()
+        .iter()
+        .map(|&o| match values[o].take().expect("outputs are kept") {
+            Held::Own(t) => Ok(t),
+            Held::Fed(t) => Ok(t.clone()),
+            Held::Fused => unreachable!("outputs are never fused"),
+        })
+        .collect()
+}
+
+/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`.
+fn eval<'a>(
+    graph: &Graph,
+    i: usize,
+    args: &[&Held],
+    from: &(dyn Fn(usize) -> Vec<&'a Tensor> + Sync),
+) -> Result<Tensor> {
+    let node = graph.node(i);
+    let a = |k: usize| args[k].get();
+    Ok(match &node.op {
+        Op::Conv(p) => match args[0] {
+            Held::Fused => {
+                let v = node.inputs[0];
+                let parts = from(v);
+                let src = match graph.node(v).op {
+                    Op::CostVolume(planes) => Source::CostVolume { left: parts[0], right: parts[1], planes },
+                    _ => Source::Concat(parts),
+                };
+                conv::conv_of(&src, a(1), *p)?
+            }
+            _ => conv::conv(a(0), a(1), *p)?,
+        },
+        Op::ConvTranspose(p) => conv_transpose::conv_transpose(a(0), a(1), *p)?,
+        Op::BatchNorm(p) => {
+            let bn = BatchNormTensors { weight: a(1), bias: a(2), running_mean: a(3), running_var: a(4) };
+            batch_norm_inference(a(0), &bn, *p)?
+        }
+        Op::Relu => elementwise::relu(a(0)),
+        Op::Add => elementwise::add(a(0), a(1))?,
+        Op::Concat => elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?,
+        Op::Resize(size) => resize::resize(a(0), size)?,
+        Op::CostVolume(planes) => cost_volume::cost_volume(a(0), a(1), *planes)?,
+        Op::L1Normalize(axis) => l1_normalize::l1_normalize(a(0), *axis)?,
+        Op::Sga => sga::sga_inference(a(0), a(1))?,
+        Op::Lga => lga::lga(a(0), a(1))?,
+        Op::Softmin => softmin::softmin(a(0))?,
+        Op::DisparityRegression => disparity_regression::disparity_regression(a(0))?,
+        Op::Input(_) | Op::Param(_) | Op::Reshape(_) => unreachable!("handled by the caller"),
+    })
+}
+
+/// The native CPU backend behind the [`Executor`] interface.
+pub struct CpuExecutor {
+    cpu: Cpu,
+    weights: HashMap<String, Tensor>,
+    peak: u64,
+}
+
+impl CpuExecutor {
+    /// On `threads` threads (0: one per core).
+    pub fn new(threads: usize) -> Self {
+        CpuExecutor { cpu: Cpu::new(threads), weights: HashMap::new(), peak: 0 }
+    }
+}
+
+impl Executor for CpuExecutor {
+    fn name(&self) -> String {
+        format!("native CPU ({} threads)", self.cpu.threads())
+    }
+
+    fn load(&mut self, weights: &HashMap<String, Tensor>) -> Result<()> {
+        self.weights.extend(weights.iter().map(|(k, t)| (k.clone(), t.clone())));
+        Ok(())
+    }
+
+    fn run(
+        &mut self,
+        graph: &Graph,
+        inputs: &HashMap<String, Tensor>,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Vec<Tensor>> {
+        self.weights.extend(inputs.iter().map(|(k, t)| (k.clone(), t.clone())));
+        let out = run(&self.cpu, graph, &self.weights, progress.unwrap_or(&mut |_| {}));
+        for k in inputs.keys() {
+            self.weights.remove(k);
+        }
+        self.peak = self.peak.max(planned_peak(graph, self.cpu.threads()));
+        out
+    }
+
+    /// The planned peak of the largest run so far (values and working memory, weights excluded).
+    fn peak_bytes(&self) -> Option<u64> {
+        Some(self.peak)
+    }
+}
