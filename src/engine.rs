@@ -38,9 +38,8 @@ pub fn executor(device: Device, threads: usize) -> Result<(Box<dyn Executor>, Op
             Ok(gpu) => {
                 let cpu = CpuExecutor::new(threads);
                 let why = format!(
-                    "{} emulates a GPU on the CPU: running on the {} instead (--device gpu to use it)",
-                    gpu.name(),
-                    cpu.name()
+                    "{} emulates a GPU on the CPU, so auto chose this backend; --device gpu runs on it",
+                    gpu.name()
                 );
                 (Box::new(cpu), Some(why))
             }

@@ -12,3 +12,14 @@ pub use gastereo_gpu as gpu;
 pub use gastereo_io as io;
 pub use gastereo_models as models;
 pub use gastereo_ref as reference;
+
+/// jemalloc with transparent huge pages: every large tensor of the native CPU backend is fresh
+/// memory, and first touching it in 4 KiB pages cost more than the ops themselves (on a 2-core
+/// VM, 12 µs a page: a trilinear up-sampling to 193 × 304 × 1008 took 1 s, 0.07 s with huge pages).
+#[global_allocator]
+static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
+/// jemalloc reads its options from this symbol (a C string) when it starts.
+#[used]
+#[export_name = "_rjem_malloc_conf"]
+static MALLOC_CONF: &[u8] = b"thp:always\0";

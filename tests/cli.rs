@@ -95,16 +95,59 @@ fn cli_infer_writes_every_format_with_the_same_values() {
 fn cli_infer_is_bit_identical_across_runs_and_close_across_devices() {
     let dir = scratch("repeat");
     let (left, right, model) = (crop("left.jpg", &dir, 50, 40), crop("right.jpg", &dir, 50, 40), weights(&dir));
-    let run = |device: &str, name: &str| {
+    let run = |device: &[&str], name: &str| {
         let out = dir.join(name);
-        let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model), "--device", device]);
-        assert!(o.status.success(), "{device}: {}", stderr(&o));
+        let mut args = vec!["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model), "--device"];
+        args.extend_from_slice(device);
+        let o = gastereo(&args);
+        assert!(o.status.success(), "{device:?}: {}", stderr(&o));
         std::fs::read(&out).unwrap()
     };
-    assert_eq!(run("gpu", "a.npy"), run("gpu", "b.npy"), "two GPU runs differ");
-    assert_eq!(run("cpu", "c.npy"), run("cpu", "d.npy"), "two CPU runs differ");
-    let (g, c) = (disparity::read(&dir.join("a.npy")).unwrap(), disparity::read(&dir.join("c.npy")).unwrap());
-    assert!(max_diff(&g, &c) <= 0.01, "GPU and CPU differ by {} px", max_diff(&g, &c));
+    assert_eq!(run(&["gpu"], "a.npy"), run(&["gpu"], "b.npy"), "two GPU runs differ");
+    let native = run(&["cpu", "--threads", "1"], "c.npy");
+    assert_eq!(native, run(&["cpu", "--threads", "3"], "d.npy"), "the CPU backend with 1 and 3 threads differs");
+    assert_eq!(native, run(&["cpu"], "e.npy"), "the CPU backend with 1 thread and all cores differs");
+    run(&["ref"], "f.npy");
+    let read = |name: &str| disparity::read(&dir.join(name)).unwrap();
+    let (g, c, r) = (read("a.npy"), read("c.npy"), read("f.npy"));
+    assert!(max_diff(&g, &r) <= 0.01, "GPU and reference differ by {} px", max_diff(&g, &r));
+    assert!(max_diff(&c, &r) <= 0.01, "CPU backend and reference differ by {} px", max_diff(&c, &r));
+}
+
+/// With lavapipe as the only adapter, `auto` runs on the native CPU backend and says so; without
+/// XDG_RUNTIME_DIR (a server shell) Mesa's complaint does not get through.
+#[test]
+fn cli_auto_prefers_the_cpu_backend_to_an_emulated_gpu() {
+    let dir = scratch("auto");
+    let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
+    let out = dir.join("d.exr");
+    let o = Command::new(env!("CARGO_BIN_EXE_gastereo"))
+        .args(["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model)])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("on native CPU") && err.contains("emulates a GPU"), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_gastereo")).arg("devices").env_remove("XDG_RUNTIME_DIR").output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(o.status.success() && err.is_empty(), "devices printed {err:?}");
+    assert!(out.contains("llvmpipe") && out.contains("--device cpu   native CPU backend, "), "{out}");
+}
+
+/// A run that cannot fit in memory is refused before it starts, in one line.
+#[test]
+fn cli_refuses_a_cpu_run_larger_than_the_machine() {
+    let dir = scratch("huge");
+    let model = weights(&dir);
+    let big = dir.join("big.png");
+    image::RgbImage::new(4000, 3000).save(&big).unwrap();
+    let started = std::time::Instant::now();
+    let out = dir.join("d.exr");
+    let args = ["infer", s(&big), s(&big), "-o", s(&out), "--model", s(&model), "--max-disp", "192", "--device", "cpu"];
+    fails_with(&args, "GiB available");
+    assert!(started.elapsed().as_secs() < 30, "took {:?} to refuse", started.elapsed());
 }
 
 #[test]

@@ -38,6 +38,30 @@ pub enum Op {
     Reshape(Vec<usize>),
 }
 
+impl Op {
+    /// The op family's name, as its modules are named ("conv", "sga", …).
+    pub fn family(&self) -> &'static str {
+        match self {
+            Op::Input(_) => "input",
+            Op::Param(_) => "param",
+            Op::Conv(_) => "conv",
+            Op::ConvTranspose(_) => "conv_transpose",
+            Op::BatchNorm(_) => "batch_norm",
+            Op::Relu => "relu",
+            Op::Add => "add",
+            Op::Concat => "concat",
+            Op::Resize(_) => "resize",
+            Op::CostVolume(_) => "cost_volume",
+            Op::L1Normalize(_) => "l1_normalize",
+            Op::Sga => "sga",
+            Op::Lga => "lga",
+            Op::Softmin => "softmin",
+            Op::DisparityRegression => "disparity_regression",
+            Op::Reshape(_) => "reshape",
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Node {
     pub op: Op,

@@ -99,6 +99,17 @@ pub fn run(
     feeds: &HashMap<String, Tensor>,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Vec<Tensor>> {
+    run_timed(cpu, graph, feeds, progress, &mut HashMap::new())
+}
+
+/// [`run`], adding the seconds spent in every op family to `times` (for benchmarks).
+pub fn run_timed(
+    cpu: &Cpu,
+    graph: &Graph,
+    feeds: &HashMap<String, Tensor>,
+    progress: &mut dyn FnMut(f64),
+    times: &mut HashMap<&'static str, f64>,
+) -> Result<Vec<Tensor>> {
     let need = planned_peak(graph, cpu.threads());
     if let Some(have) = available_memory() {
         if need > have {
@@ -148,7 +159,10 @@ pub fn run(
                 _ => {
                     let args: Vec<&Held> = node.inputs.iter().map(|&v| get(v)).collect();
                     let from = |v: usize| graph.node(v).inputs.iter().map(|&u| get(u).get()).collect::<Vec<_>>();
-                    Held::Own(cpu.install(|| eval(graph, i, &args, &from))?)
+                    let started = std::time::Instant::now();
+                    let out = cpu.install(|| eval(graph, i, &args, &from))?;
+                    *times.entry(node.op.family()).or_default() += started.elapsed().as_secs_f64();
+                    Held::Own(out)
                 }
             }
         };

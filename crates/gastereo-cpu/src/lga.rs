@@ -16,9 +16,20 @@ fn tap_offset(k: usize) -> (isize, isize, isize) {
 /// (N, D, H, W).
 type Dims = [usize; 4];
 
-/// The x range where `x + dx` stays inside a row of `w`.
+/// The x range where `x + dx` stays inside a row of `w` (empty where the row is narrower than |dx|).
 fn inside(w: usize, dx: isize) -> std::ops::Range<usize> {
-    (-dx).max(0) as usize..(w as isize - dx.max(0)).max(0) as usize
+    let start = ((-dx).max(0) as usize).min(w);
+    start..((w as isize - dx.max(0)).max(0) as usize).max(start)
+}
+
+/// The parts of a row of `w` outside `r`.
+fn outside(w: usize, r: &std::ops::Range<usize>) -> impl Iterator<Item = usize> {
+    (0..r.start).chain(r.end..w)
+}
+
+/// `out[x] += a[x] · b[x]`, vectorized.
+fn fma_rows(out: &mut [f32], a: &[f32], b: &[f32]) {
+    out.iter_mut().zip(a).zip(b).for_each(|((o, &a), &b)| *o += a * b);
 }
 
 /// Row (d, y) of sample `n` of a (N, D, H, W) volume, if inside.
@@ -32,12 +43,15 @@ fn row(t: &[f32], [_, dn, h, w]: Dims, n: usize, d: isize, y: isize) -> Option<&
 fn accumulate_tap(out: &mut [f32], f: &[f32], src: Option<&[f32]>, centre: &[f32], dx: isize) {
     let w = out.len();
     match src {
-        None => out.iter_mut().zip(f).zip(centre).for_each(|((o, &f), &c)| *o += f * c),
+        None => fma_rows(out, f, centre),
         Some(s) => {
             let r = inside(w, dx);
-            for x in 0..w {
-                let v = if r.contains(&x) { s[(x as isize + dx) as usize] } else { centre[x] };
-                out[x] += f[x] * v;
+            for x in outside(w, &r) {
+                out[x] += f[x] * centre[x];
+            }
+            if !r.is_empty() {
+                let shifted = &s[(r.start as isize + dx) as usize..][..r.len()];
+                fma_rows(&mut out[r.clone()], &f[r], shifted);
             }
         }
     }
@@ -86,19 +100,21 @@ pub fn lga_backward(x: &Tensor, filters: &Tensor, gy: &Tensor) -> Result<(Tensor
                 // Outputs o = p − offset whose tap k reads this row.
                 if let Some(go) = row(gd, dims, b, d as isize - dd, yy as isize - dy) {
                     let fo = f(k, (yy as isize - dy) as usize);
-                    for x in inside(w, -dx) {
-                        let o = (x as isize - dx) as usize;
-                        out[x] += fo[o] * go[o];
+                    let r = inside(w, -dx);
+                    if !r.is_empty() {
+                        let o = (r.start as isize - dx) as usize..(r.end as isize - dx) as usize;
+                        fma_rows(&mut out[r], &fo[o.clone()], &go[o]);
                     }
                 }
                 // Taps of this row's own outputs that leave the volume read the centre.
                 let fk = f(k, yy);
-                let src_inside = row(xd, dims, b, d as isize + dd, yy as isize + dy).is_some();
-                let r = if src_inside { inside(w, dx) } else { 0..0 };
-                for x in 0..w {
-                    if !r.contains(&x) {
+                if row(xd, dims, b, d as isize + dd, yy as isize + dy).is_some() {
+                    let r = inside(w, dx);
+                    for x in outside(w, &r) {
                         out[x] += fk[x] * g[x];
                     }
+                } else {
+                    fma_rows(out, fk, g);
                 }
             }
         }

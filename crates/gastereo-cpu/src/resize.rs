@@ -1,6 +1,8 @@
 //! Bilinear / trilinear resizing as `F.interpolate(…, align_corners=False, size=…)`, as
-//! `gastereo-ref/src/resize.rs`: the forward gathers 8 taps per output, the backward gathers, per
-//! input position, the outputs whose taps reach it (no scatter, one writer per element).
+//! `gastereo-ref/src/resize.rs`. The weights are a product over axes, so both directions run one
+//! axis at a time (W, then H, then D; the backward in reverse): each pass is a row gather or a
+//! weighted sum of whole rows or planes, which vectorizes. One task per output plane or row, one
+//! writer per element.
 
 use gastereo_core::{shapes, Result, Tensor};
 use rayon::prelude::*;
@@ -18,65 +20,95 @@ fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f32)> {
         .collect()
 }
 
-/// Per input position, the (output position, weight) pairs whose taps read it.
-fn inverse_taps(input: usize, output: usize) -> Vec<Vec<(usize, f32)>> {
+/// The linear map of one axis from `input` to `output` positions as, per output position, its
+/// (source, weight) pairs: the forward taps, or (`transposed`) for the backward, per input
+/// position the outputs that read it.
+fn axis_map(input: usize, output: usize, transposed: bool) -> Vec<Vec<(usize, f32)>> {
+    let taps = axis_taps(input, output);
+    if !transposed {
+        return taps.into_iter().map(|(i0, i1, l)| vec![(i0, 1.0 - l), (i1, l)]).collect();
+    }
     let mut inv = vec![Vec::new(); input];
-    for (o, (i0, i1, l)) in axis_taps(input, output).into_iter().enumerate() {
+    for (o, (i0, i1, l)) in taps.into_iter().enumerate() {
         inv[i0].push((o, 1.0 - l));
         inv[i1].push((o, l));
     }
     inv
 }
 
-pub fn resize(x: &Tensor, size: &[usize]) -> Result<Tensor> {
-    let (_, input, out) = shapes::resize(x.shape(), size)?;
-    let taps: Vec<_> = (0..3).map(|a| axis_taps(input[a], out[a])).collect();
-    let mut shape = x.shape()[..2].to_vec();
-    shape.extend_from_slice(size);
-    let mut y = Tensor::zeros(&shape);
-    let (si, plane_in, plane_out) = (input.iter().product::<usize>(), input[1] * input[2], out[1] * out[2]);
-    y.data_mut().par_chunks_mut(plane_out).enumerate().for_each(|(t, dst)| {
-        let (nc, od) = (t / out[0], t % out[0]);
-        let src = &x.data()[nc * si..][..si];
-        let (d0, d1, ld) = taps[0][od];
-        for (oh, &(h0, h1, lh)) in taps[1].iter().enumerate() {
-            let rows = [
-                (d0, h0, (1.0 - ld) * (1.0 - lh)),
-                (d0, h1, (1.0 - ld) * lh),
-                (d1, h0, ld * (1.0 - lh)),
-                (d1, h1, ld * lh),
-            ];
-            let row_out = &mut dst[oh * out[2]..][..out[2]];
-            for (d, h, f) in rows {
-                let row = &src[d * plane_in + h * input[2]..][..input[2]];
-                for (v, &(w0, w1, lw)) in row_out.iter_mut().zip(&taps[2]) {
-                    *v += f * ((1.0 - lw) * row[w0] + lw * row[w1]);
-                }
+/// Applies `map` (positions of the new axis → (old position, weight)) along axis `axis` (0 D,
+/// 1 H, 2 W) of `slabs` slabs of `dims`; returns the new data and dims.
+fn along(
+    src: &[f32],
+    slabs: usize,
+    dims: [usize; 3],
+    axis: usize,
+    map: &[Vec<(usize, f32)>],
+) -> (Vec<f32>, [usize; 3]) {
+    let mut out_dims = dims;
+    out_dims[axis] = map.len();
+    let [d, h, w] = dims;
+    let [od, oh, ow] = out_dims;
+    let mut out = vec![0.0f32; slabs * od * oh * ow];
+    match axis {
+        // W: gather along every row.
+        2 => out.par_chunks_mut(ow).enumerate().for_each(|(r, row)| {
+            let s = &src[r * w..][..w];
+            for (v, taps) in row.iter_mut().zip(map) {
+                *v = taps.iter().map(|&(i, f)| f * s[i]).sum();
             }
-        }
-    });
-    Ok(y)
+        }),
+        // H: weighted sums of rows, one output row per task.
+        1 => out.par_chunks_mut(ow).enumerate().for_each(|(r, row)| {
+            let (plane, y) = (r / oh, r % oh);
+            for &(i, f) in &map[y] {
+                let s = &src[(plane * h + i) * w..][..w];
+                row.iter_mut().zip(s).for_each(|(v, &x)| *v += f * x);
+            }
+        }),
+        // D: weighted sums of planes, one output plane per task.
+        _ => out.par_chunks_mut(oh * ow).enumerate().for_each(|(p, plane)| {
+            let (slab, z) = (p / od, p % od);
+            for &(i, f) in &map[z] {
+                let s = &src[(slab * d + i) * h * w..][..h * w];
+                plane.iter_mut().zip(s).for_each(|(v, &x)| *v += f * x);
+            }
+        }),
+    }
+    (out, out_dims)
 }
 
-/// Gradient of [`resize`] for its input.
-pub fn resize_backward(x_shape: &[usize], gy: &Tensor) -> Result<Tensor> {
-    let (_, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
-    let inv: Vec<_> = (0..3).map(|a| inverse_taps(input[a], out[a])).collect();
-    let (so, plane_in, plane_out) = (out.iter().product::<usize>(), input[1] * input[2], out[1] * out[2]);
-    let mut gx = Tensor::zeros(x_shape);
-    gx.data_mut().par_chunks_mut(plane_in).enumerate().for_each(|(t, dst)| {
-        let (nc, id) = (t / input[0], t % input[0]);
-        let src = &gy.data()[nc * so..][..so];
-        for (ih, row_in) in dst.chunks_mut(input[2]).enumerate() {
-            for &(od, fd) in &inv[0][id] {
-                for &(oh, fh) in &inv[1][ih] {
-                    let row = &src[od * plane_out + oh * out[2]..][..out[2]];
-                    for (v, taps) in row_in.iter_mut().zip(&inv[2]) {
-                        *v += fd * fh * taps.iter().map(|&(ow, fw)| fw * row[ow]).sum::<f32>();
-                    }
-                }
-            }
+/// Runs [`along`] for the axes in `order` whose length changes; `map(axis)` gives the new length
+/// and the map. An axis of unchanged length is the identity (λ = 0) and is skipped.
+fn passes(
+    src: &[f32],
+    slabs: usize,
+    dims: [usize; 3],
+    order: [usize; 3],
+    map: impl Fn(usize) -> (usize, Vec<Vec<(usize, f32)>>),
+) -> Vec<f32> {
+    let (mut data, mut dims): (Option<Vec<f32>>, [usize; 3]) = (None, dims);
+    for axis in order {
+        let (len, m) = map(axis);
+        if len != dims[axis] {
+            let (next, d) = along(data.as_deref().unwrap_or(src), slabs, dims, axis, &m);
+            (data, dims) = (Some(next), d);
         }
-    });
-    Ok(gx)
+    }
+    data.unwrap_or_else(|| src.to_vec())
+}
+
+pub fn resize(x: &Tensor, size: &[usize]) -> Result<Tensor> {
+    let (slabs, input, out) = shapes::resize(x.shape(), size)?;
+    let data = passes(x.data(), slabs, input, [2, 1, 0], |a| (out[a], axis_map(input[a], out[a], false)));
+    let mut shape = x.shape()[..2].to_vec();
+    shape.extend_from_slice(size);
+    Ok(Tensor::from_vec(&shape, data))
+}
+
+/// Gradient of [`resize`] for its input: the transposed passes in reverse order.
+pub fn resize_backward(x_shape: &[usize], gy: &Tensor) -> Result<Tensor> {
+    let (slabs, input, out) = shapes::resize(x_shape, &gy.shape()[2..])?;
+    let data = passes(gy.data(), slabs, out, [0, 1, 2], |a| (input[a], axis_map(input[a], out[a], true)));
+    Ok(Tensor::from_vec(x_shape, data))
 }
