@@ -126,12 +126,7 @@ impl Graph {
     /// 1/3 resolution both are 64-channel volumes, larger than one GPU buffer at Middlebury sizes.
     /// Maps each such node to its convolution.
     pub fn fused_into_conv(&self) -> HashMap<Value, Value> {
-        let mut readers: HashMap<Value, Vec<Value>> = HashMap::new();
-        for (j, n) in self.nodes.iter().enumerate() {
-            for &v in &n.inputs {
-                readers.entry(v).or_default().push(j);
-            }
-        }
+        let readers = self.readers();
         self.nodes
             .iter()
             .enumerate()
@@ -141,6 +136,40 @@ impl Graph {
                 _ => None,
             })
             .collect()
+    }
+
+    /// Inference batch norms (each with the ReLU after it, if any) that only post-process the
+    /// output of a (transposed) convolution: an executor may apply them to the convolution's
+    /// output as it writes it, so that neither intermediate exists. Maps the convolution to the
+    /// batch norm and the ReLU.
+    pub fn conv_epilogues(&self) -> HashMap<Value, (Value, Option<Value>)> {
+        let readers = self.readers();
+        let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
+            Some(&[j]) if !self.outputs.contains(&v) && self.nodes[j].inputs[0] == v => Some(j),
+            _ => None,
+        };
+        let mut out = HashMap::new();
+        for (c, n) in self.nodes.iter().enumerate() {
+            if !matches!(n.op, Op::Conv(_) | Op::ConvTranspose(_)) {
+                continue;
+            }
+            if let Some(bn) = only(c).filter(|&b| matches!(self.nodes[b].op, Op::BatchNorm(_))) {
+                let relu = only(bn).filter(|&r| matches!(self.nodes[r].op, Op::Relu));
+                out.insert(c, (bn, relu));
+            }
+        }
+        out
+    }
+
+    /// The nodes that read each value, in order.
+    fn readers(&self) -> HashMap<Value, Vec<Value>> {
+        let mut readers: HashMap<Value, Vec<Value>> = HashMap::new();
+        for (j, n) in self.nodes.iter().enumerate() {
+            for &v in &n.inputs {
+                readers.entry(v).or_default().push(j);
+            }
+        }
+        readers
     }
 
     /// [`Graph::last_uses`] where the inputs of each fused value (see [`Graph::fused_into_conv`])

@@ -30,7 +30,7 @@ fn dims(x: &Tensor, bn: &BatchNormTensors) -> Result<Dims> {
 }
 
 /// The official inference σ: `sqrt((var + mean²) − mean² + eps)`, in f32 like the reference.
-fn inference_std(mean: f32, var: f32, eps: f64) -> f32 {
+pub(crate) fn inference_std(mean: f32, var: f32, eps: f64) -> f32 {
     let exs = var + mean * mean;
     (exs - mean * mean + eps as f32).sqrt()
 }

@@ -2,15 +2,20 @@
 //! forward and the input gradient as gathers into GEMMs, the weight gradient as a GEMM reduction
 //! (see [`crate::im2col`]).
 
-use crate::im2col::{self, Relation, Source};
+use crate::im2col::{self, Epilogue, Relation, Source};
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{ConvGeometry, ConvParams, Result, Tensor};
 
 /// The convolution of a source that may be a fused cost volume or concatenation.
 pub fn conv_of(src: &Source, w: &Tensor, p: ConvParams) -> Result<Tensor> {
+    conv_with(src, w, p, None)
+}
+
+/// [`conv_of`], with an epilogue applied to each tile as it is written.
+pub fn conv_with(src: &Source, w: &Tensor, p: ConvParams, epilogue: Option<&Epilogue>) -> Result<Tensor> {
     let shape = src.shape();
     let g = ConvGeometry::conv(&shape, w.shape(), p)?;
-    im2col::down(src, w.data(), g.out_channels, &Relation::of_conv(&g), &g.out_shape(shape.len()))
+    im2col::down(src, w.data(), g.out_channels, &Relation::of_conv(&g), &g.out_shape(shape.len()), epilogue)
 }
 
 pub fn conv(x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Tensor> {
@@ -24,7 +29,7 @@ pub fn conv_backward(x: &Tensor, w: &Tensor, gy: &Tensor, p: ConvParams) -> Resu
     let rel = Relation::of_conv(&g);
     // The input gradient is the transposed convolution of the output gradient by the same weight,
     // whose (Co, Ci, k) layout is a transposed convolution's (in, out, k).
-    let gx = im2col::up(gy, w.data(), g.in_channels, &rel, x.shape())?;
+    let gx = im2col::up(gy, w.data(), g.in_channels, &rel, x.shape(), None)?;
     let gw = im2col::weight_grad(gy, &Source::Dense(x), &rel);
     Ok((gx, Tensor::from_vec(w.shape(), gw)))
 }

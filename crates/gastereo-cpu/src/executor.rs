@@ -4,7 +4,7 @@
 //! line, a run the machine cannot hold.
 
 use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
-use crate::im2col::Source;
+use crate::im2col::{Epilogue, Source};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin, Cpu};
 use gastereo_core::graph::{Graph, Op};
@@ -14,8 +14,45 @@ use std::collections::HashMap;
 enum Held<'a> {
     Own(Tensor),
     Fed(&'a Tensor),
-    /// A cost volume or concatenation left to the convolution that reads it.
+    /// Never built: a cost volume or concatenation the convolution reading it gathers in place,
+    /// or a convolution (and batch norm) whose epilogue yields a later node's value.
     Fused,
+}
+
+/// What a run builds, decided from the graph: the values read in place by a convolution, and the
+/// convolutions that apply a batch norm (and ReLU) as they write.
+struct Plan {
+    fused: HashMap<usize, usize>,
+    last_use: Vec<usize>,
+    /// Convolution → (batch norm, ReLU) applied as its epilogue.
+    epilogues: HashMap<usize, (usize, Option<usize>)>,
+    /// The node whose value each epilogue chain yields, for each member of the chain before it.
+    yields: HashMap<usize, usize>,
+}
+
+impl Plan {
+    fn new(graph: &Graph) -> Plan {
+        let fused = graph.fused_into_conv();
+        let last_use = graph.last_uses_fused(&fused);
+        let epilogues = graph.conv_epilogues();
+        let mut yields = HashMap::new();
+        for (&c, &(bn, relu)) in &epilogues {
+            let last = relu.unwrap_or(bn);
+            yields.insert(c, last);
+            if relu.is_some() {
+                yields.insert(bn, last);
+            }
+        }
+        Plan { fused, last_use, epilogues, yields }
+    }
+
+    /// Whether node `v` holds a buffer of its own while it lives (a yielded value lives in the
+    /// buffer its convolution made).
+    fn holds(&self, graph: &Graph, v: usize) -> bool {
+        !matches!(graph.node(v).op, Op::Input(_) | Op::Param(_))
+            && !self.fused.contains_key(&v)
+            && !self.yields.contains_key(&v)
+    }
 }
 
 impl Held<'_> {
@@ -61,18 +98,18 @@ fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
 /// The bytes a run of `graph` holds at its peak, weights and inputs excluded: the values alive at
 /// once (by liveness, fused values never built) plus the working memory of the op being run.
 pub fn planned_peak(graph: &Graph, threads: usize) -> u64 {
-    let fused = graph.fused_into_conv();
-    let last_use = graph.last_uses_fused(&fused);
+    let plan = Plan::new(graph);
+    let yielded: Vec<usize> = plan.yields.values().copied().collect();
     let mut live = 0u64;
     let mut peak = 0u64;
     for (i, node) in graph.nodes().iter().enumerate() {
-        let own = !matches!(node.op, Op::Input(_) | Op::Param(_)) && !fused.contains_key(&i);
-        let out = if own { bytes(&node.shape) } else { 0 };
+        // A convolution with an epilogue makes the buffer of the value it yields.
+        let makes = (plan.holds(graph, i) && !yielded.contains(&i)) || plan.epilogues.contains_key(&i);
+        let out = if makes { bytes(&node.shape) } else { 0 };
         peak = peak.max(live + out + scratch_bytes(graph, i, threads));
         live += out;
         for &v in &node.inputs {
-            let v_own = !matches!(graph.node(v).op, Op::Input(_) | Op::Param(_)) && !fused.contains_key(&v);
-            if last_use[v] == i && v_own {
+            if plan.last_use[v] == i && plan.holds(graph, v) {
                 live -= bytes(&graph.node(v).shape);
             }
         }
@@ -125,11 +162,15 @@ pub fn run_timed(
     }
     let total = graph.flops().max(1.0);
     let mut done = 0.0;
-    let fused = graph.fused_into_conv();
-    let last_use = graph.last_uses_fused(&fused);
+    let plan = Plan::new(graph);
+    let (fused, last_use) = (&plan.fused, &plan.last_use);
     let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
+    // Values made ahead of their node by an epilogue.
+    let mut ready: HashMap<usize, Tensor> = HashMap::new();
     for (i, node) in graph.nodes().iter().enumerate() {
-        let out = if fused.contains_key(&i) {
+        let out = if let Some(t) = ready.remove(&i) {
+            Held::Own(t)
+        } else if fused.contains_key(&i) || (plan.yields.contains_key(&i) && !plan.epilogues.contains_key(&i)) {
             Held::Fused
         } else if let Op::Reshape(shape) = &node.op {
             let src = node.inputs[0];
@@ -159,10 +200,18 @@ pub fn run_timed(
                 _ => {
                     let args: Vec<&Held> = node.inputs.iter().map(|&v| get(v)).collect();
                     let from = |v: usize| graph.node(v).inputs.iter().map(|&u| get(u).get()).collect::<Vec<_>>();
+                    let epilogue =
+                        plan.epilogues.get(&i).map(|&(bn, relu)| epilogue(graph, feeds, bn, relu)).transpose()?;
                     let started = std::time::Instant::now();
-                    let out = cpu.install(|| eval(graph, i, &args, &from))?;
+                    let out = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref()))?;
                     *times.entry(node.op.family()).or_default() += started.elapsed().as_secs_f64();
-                    Held::Own(out)
+                    match plan.yields.get(&i) {
+                        Some(&last) => {
+                            ready.insert(last, out);
+                            Held::Fused
+                        }
+                        None => Held::Own(out),
+                    }
                 }
             }
         };
@@ -197,12 +246,30 @@ pub fn run_timed(
         .collect()
 }
 
-/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`.
+/// The batch norm `bn` (inference, with the ReLU if any) as a per-channel `x·scale + shift`.
+fn epilogue(graph: &Graph, feeds: &HashMap<String, Tensor>, bn: usize, relu: Option<usize>) -> Result<Epilogue> {
+    let node = graph.node(bn);
+    let Op::BatchNorm(p) = node.op else { unreachable!("epilogues are batch norms") };
+    let param = |k: usize| match &graph.node(node.inputs[k]).op {
+        Op::Param(name) | Op::Input(name) => {
+            feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))
+        }
+        _ => Err(Error::shape("graph", "a batch norm's statistics must be weights")),
+    };
+    let (g, b, m, v) = (param(1)?.data(), param(2)?.data(), param(3)?.data(), param(4)?.data());
+    let scale: Vec<f32> = (0..g.len()).map(|c| g[c] / crate::batch_norm::inference_std(m[c], v[c], p.eps)).collect();
+    let shift = (0..g.len()).map(|c| b[c] - m[c] * scale[c]).collect();
+    Ok(Epilogue { scale, shift, relu: relu.is_some() })
+}
+
+/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`; a convolution applies
+/// `epilogue` as it writes.
 fn eval<'a>(
     graph: &Graph,
     i: usize,
     args: &[&Held],
     from: &(dyn Fn(usize) -> Vec<&'a Tensor> + Sync),
+    epilogue: Option<&Epilogue>,
 ) -> Result<Tensor> {
     let node = graph.node(i);
     let a = |k: usize| args[k].get();
@@ -215,11 +282,11 @@ fn eval<'a>(
                     Op::CostVolume(planes) => Source::CostVolume { left: parts[0], right: parts[1], planes },
                     _ => Source::Concat(parts),
                 };
-                conv::conv_of(&src, a(1), *p)?
+                conv::conv_with(&src, a(1), *p, epilogue)?
             }
-            _ => conv::conv(a(0), a(1), *p)?,
+            _ => conv::conv_with(&Source::Dense(a(0)), a(1), *p, epilogue)?,
         },
-        Op::ConvTranspose(p) => conv_transpose::conv_transpose(a(0), a(1), *p)?,
+        Op::ConvTranspose(p) => conv_transpose::conv_transpose_with(a(0), a(1), *p, epilogue)?,
         Op::BatchNorm(p) => {
             let bn = BatchNormTensors { weight: a(1), bias: a(2), running_mean: a(3), running_var: a(4) };
             batch_norm_inference(a(0), &bn, *p)?

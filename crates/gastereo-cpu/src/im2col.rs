@@ -98,6 +98,26 @@ impl Source<'_> {
     }
 }
 
+/// What a convolution applies to its output as each tile is written, while it is in cache: a
+/// per-channel affine map (an inference batch norm) and optionally a ReLU.
+pub struct Epilogue {
+    pub scale: Vec<f32>,
+    pub shift: Vec<f32>,
+    pub relu: bool,
+}
+
+impl Epilogue {
+    /// Applies the map of channel `o` to `values`.
+    fn apply(&self, o: usize, values: &mut [f32]) {
+        let (a, b) = (self.scale[o], self.shift[o]);
+        if self.relu {
+            values.iter_mut().for_each(|v| *v = (*v * a + b).max(0.0));
+        } else {
+            values.iter_mut().for_each(|v| *v = *v * a + b);
+        }
+    }
+}
+
 /// The index relation of a (transposed) convolution in big/small terms.
 #[derive(Clone, Copy, Debug)]
 pub struct Relation {
@@ -253,7 +273,15 @@ fn gather_down(
 }
 
 /// `out[n, o, small] = Σ_{c,k} w[o, c, k] · src[n, c, small·s − p + k]`; `w` is (out, c·k³) row-major.
-pub fn down(src: &Source, w: &[f32], out_channels: usize, rel: &Relation, out_shape: &[usize]) -> Result<Tensor> {
+/// `epilogue` post-processes each tile as it is written.
+pub fn down(
+    src: &Source,
+    w: &[f32],
+    out_channels: usize,
+    rel: &Relation,
+    out_shape: &[usize],
+    epilogue: Option<&Epilogue>,
+) -> Result<Tensor> {
     let (_, channels, _) = src.dims();
     let k = channels * rel.taps();
     if w.len() != out_channels * k {
@@ -287,6 +315,12 @@ pub fn down(src: &Source, w: &[f32], out_channels: usize, rel: &Relation, out_sh
                     false,
                 )
             };
+            if let Some(e) = epilogue {
+                for o in 0..out_channels {
+                    // SAFETY: as above.
+                    e.apply(o, unsafe { dst.slice(offset + o * plane, cols) });
+                }
+            }
         },
     );
     Ok(out)
@@ -306,7 +340,15 @@ struct ClassWeights {
 
 /// `out[n, o, big] = Σ_{c, k: big = small·s − p + k} w[c, o, k] · src[n, c, small]`; `w` is
 /// (c, out, k³) as PyTorch's `ConvTranspose` weight.
-pub fn up(src: &Tensor, w: &[f32], out_channels: usize, rel: &Relation, out_shape: &[usize]) -> Result<Tensor> {
+/// `epilogue` post-processes each output row once all its classes are written.
+pub fn up(
+    src: &Tensor,
+    w: &[f32],
+    out_channels: usize,
+    rel: &Relation,
+    out_shape: &[usize],
+    epilogue: Option<&Epilogue>,
+) -> Result<Tensor> {
     let (_, channels, _) = gastereo_core::spatial3(src.shape()).expect("4D or 5D");
     let kn = rel.taps();
     if w.len() != channels * out_channels * kn {
@@ -407,6 +449,13 @@ pub fn up(src: &Tensor, w: &[f32], out_channels: usize, rel: &Relation, out_shap
                     false,
                 )
             };
+        }
+        if let Some(e) = epilogue {
+            let row = n * out_channels * plane + (bd * rel.big[1] + bh) * rel.big[2];
+            for o in 0..out_channels {
+                // SAFETY: row (n, bd, bh) of every output channel belongs to this task alone.
+                e.apply(o, unsafe { dst.slice(row + o * plane, rel.big[2]) });
+            }
         }
     });
     Ok(out)
