@@ -98,6 +98,27 @@ impl Source<'_> {
     }
 }
 
+impl Source<'_> {
+    /// `dst[j]` = row (n, c, d, h) at W index `j + offset`, 0 outside the row: the gather of
+    /// [`down_row_shifted`], straight from the features for a cost volume.
+    fn gather_row(&self, n: usize, c: usize, d: usize, h: usize, dst: &mut [f32], offset: isize) {
+        match self {
+            Source::CostVolume { left, right, .. } => {
+                let [_, fc, fh, fw] = *left.shape() else { unreachable!("checked by the graph") };
+                let (t, ch) = if c < fc { (left, c) } else { (right, c - fc) };
+                let src = &t.data()[((n * fc + ch) * fh + h) * fw..][..fw];
+                // Plane d holds left[x] and right[x − d] where x ≥ d, zeros before.
+                match (d < fw, c < fc) {
+                    (false, _) => dst.fill(0.0),
+                    (true, true) => gather_strided(dst, &src[d..], 1, offset - d as isize),
+                    (true, false) => gather_strided(dst, &src[..fw - d], 1, offset - d as isize),
+                }
+            }
+            _ => gather_strided(dst, self.row(n, c, d, h, &mut Vec::new()), 1, offset),
+        }
+    }
+}
+
 /// What a convolution applies to its output as each tile is written, while it is in cache: a
 /// per-channel affine map (an inference batch norm) and optionally a ReLU.
 pub struct Epilogue {
@@ -272,6 +293,65 @@ fn gather_down(
     }
 }
 
+/// One output row of [`down`] where the stride along W is 1: the panel holds each (c, kd, kh) big
+/// row once, `small w + kw − p` over `SW + KW − 1` columns, and the GEMM of tap `kw` reads it
+/// shifted by `kw` columns, with the weights of that tap (every KW-th column of `w`). A third
+/// of the gathering of the general path for 3-wide kernels.
+///
+/// # Safety
+/// `dst` points at the row's first element of output channel 0; channels are `plane` apart.
+#[allow(clippy::too_many_arguments)]
+unsafe fn down_row_shifted(
+    src: &Source,
+    w: &[f32],
+    out_channels: usize,
+    rel: &Relation,
+    (n, sd, sh): (usize, usize, usize),
+    dst: *mut f32,
+    plane: usize,
+    panel: &mut Vec<f32>,
+) {
+    let (_, channels, _) = src.dims();
+    let [kd_n, kh_n, kw_n] = rel.kernel;
+    let sw = rel.small[2];
+    let len = sw + kw_n - 1;
+    let rows = channels * kd_n * kh_n;
+    panel.resize(rows * len, 0.0);
+    let bd0 = (sd * rel.stride[0]) as isize - rel.padding[0] as isize;
+    let bh0 = (sh * rel.stride[1]) as isize - rel.padding[1] as isize;
+    for c in 0..channels {
+        for kd in 0..kd_n {
+            for kh in 0..kh_n {
+                let (bd, bh) = (bd0 + kd as isize, bh0 + kh as isize);
+                let dst_row = &mut panel[((c * kd_n + kd) * kh_n + kh) * len..][..len];
+                if (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh) {
+                    src.gather_row(n, c, bd as usize, bh as usize, dst_row, -(rel.padding[2] as isize));
+                } else {
+                    dst_row.fill(0.0);
+                }
+            }
+        }
+    }
+    let k = channels * rel.taps();
+    for kw in 0..kw_n {
+        gemm_rm(
+            out_channels,
+            sw,
+            rows,
+            dst,
+            plane,
+            1,
+            w.as_ptr().add(kw),
+            k,
+            kw_n,
+            panel.as_ptr().add(kw),
+            len,
+            1,
+            kw > 0,
+        );
+    }
+}
+
 /// `out[n, o, small] = Σ_{c,k} w[o, c, k] · src[n, c, small·s − p + k]`; `w` is (out, c·k³) row-major.
 /// `epilogue` post-processes each tile as it is written.
 pub fn down(
@@ -293,28 +373,38 @@ pub fn down(
     rel.tiles().into_par_iter().for_each_init(
         || (Vec::new(), Vec::new()),
         |(panel, row), tile| {
-            gather_down(src, rel, tile, panel, row);
             let (n, sd, h0, rows) = tile;
             let cols = rows * rel.small[2];
             let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
-            // SAFETY: the tile's columns of every output channel belong to this task alone.
-            unsafe {
-                gemm_rm(
-                    out_channels,
-                    cols,
-                    k,
-                    dst.ptr().add(offset),
-                    plane,
-                    1,
-                    w.as_ptr(),
-                    k,
-                    1,
-                    panel.as_ptr(),
-                    cols,
-                    1,
-                    false,
-                )
-            };
+            if rel.stride[2] == 1 {
+                for r in 0..rows {
+                    let at = offset + r * rel.small[2];
+                    // SAFETY: the row's columns of every output channel belong to this task alone.
+                    unsafe {
+                        down_row_shifted(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, panel)
+                    };
+                }
+            } else {
+                gather_down(src, rel, tile, panel, row);
+                // SAFETY: the tile's columns of every output channel belong to this task alone.
+                unsafe {
+                    gemm_rm(
+                        out_channels,
+                        cols,
+                        k,
+                        dst.ptr().add(offset),
+                        plane,
+                        1,
+                        w.as_ptr(),
+                        k,
+                        1,
+                        panel.as_ptr(),
+                        cols,
+                        1,
+                        false,
+                    )
+                };
+            }
             if let Some(e) = epilogue {
                 for o in 0..out_channels {
                     // SAFETY: as above.

@@ -51,3 +51,50 @@ pub(crate) fn for_blocks(outer: usize, inner: usize, f: impl Fn(usize, std::ops:
         f(o, b * BLOCK..((b + 1) * BLOCK).min(inner));
     });
 }
+
+/// `e^x` for `x ≤ 0` (the arguments softmin makes), within 1 ulp of `f32::exp`, in plain
+/// arithmetic that vectorizes (the standard library's `exp` is a call per element): `x = n·ln 2 + r`
+/// with `|r| ≤ ln 2 / 2`, a degree-7 polynomial for `e^r`, `2^n` built in the exponent bits.
+/// Below −87 (where `e^x` is no longer a normal float) it gives 0.
+#[inline(always)]
+pub(crate) fn exp_nonpositive(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 split so that n·LN2_HI is exact for |n| < 2^9.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let xc = x.max(-87.0);
+    let n = (xc * LOG2E).round();
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    if x < -87.0 {
+        0.0
+    } else {
+        p * scale
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Against the standard library on a dense grid of [−90, 0].
+    #[test]
+    fn exp_nonpositive_is_within_1_ulp() {
+        let (mut worst, mut worst_ulp) = (0.0f32, 0);
+        for i in 0..=900_000 {
+            let x = -(i as f32) * 1e-4;
+            let (got, want) = (super::exp_nonpositive(x), x.exp());
+            if x >= -87.0 {
+                let ulp = (want.to_bits() as i64 - got.to_bits() as i64).abs();
+                assert!(ulp <= 1, "exp({x}) = {got}, std says {want} ({ulp} ulp)");
+                worst_ulp = worst_ulp.max(ulp);
+                worst = worst.max(((got - want) / want).abs());
+            } else {
+                assert!(got == 0.0 && want < 1.7e-38, "exp({x}) = {got}");
+            }
+        }
+        println!("exp_nonpositive: max relative error {worst:.2e}, {worst_ulp} ulp");
+    }
+}

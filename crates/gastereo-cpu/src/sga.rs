@@ -16,15 +16,26 @@ type Dims = [usize; 5];
 /// `src` (planes × rows × cols) transposed to planes × cols × rows.
 fn transpose(src: &[f32], planes: usize, rows: usize, cols: usize) -> Vec<f32> {
     let mut out = vec![0.0; src.len()];
+    for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
+    out
+}
+
+/// Calls `f(index, transposed index)` for every element of `planes` planes of `rows × cols`, in
+/// 16 × 16 blocks so that both sides stay in cache.
+fn for_transposed(planes: usize, rows: usize, cols: usize, mut f: impl FnMut(usize, usize)) {
+    const B: usize = 16;
     for p in 0..planes {
-        let (s, o) = (&src[p * rows * cols..][..rows * cols], &mut out[p * rows * cols..][..rows * cols]);
-        for r in 0..rows {
-            for c in 0..cols {
-                o[c * rows + r] = s[r * cols + c];
+        let base = p * rows * cols;
+        for r0 in (0..rows).step_by(B) {
+            for c0 in (0..cols).step_by(B) {
+                for r in r0..(r0 + B).min(rows) {
+                    for c in c0..(c0 + B).min(cols) {
+                        f(base + r * cols + c, base + c * rows + r);
+                    }
+                }
             }
         }
     }
-    out
 }
 
 /// One direction of one slab, oriented so that its paths run down the rows of `lines × width`
@@ -75,7 +86,7 @@ impl<'a> Oriented<'a> {
     fn scan(&self, mut emit: impl FnMut(usize, &[f32], &[u32])) {
         let (dn, m) = (self.d, self.width);
         let (mut prev, mut cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
-        let (mut kprev, mut kcur) = (vec![0u32; m], vec![0u32; m]);
+        let mut kcur = vec![0u32; m];
         let mut amax = vec![0.0f32; m];
         for s in 0..self.lines {
             let line = self.line(s);
@@ -88,19 +99,20 @@ impl<'a> Oriented<'a> {
                     }
                 }
             } else {
-                for x in 0..m {
-                    amax[x] = prev[kprev[x] as usize * m + x];
-                }
+                // `amax` holds the maximum of the previous line, A(q, k*(q)).
                 for dd in 0..dn {
                     let c = self.cost_row(dd, line);
                     let same = &prev[dd * m..][..m];
-                    let lower = (dd >= 1).then(|| &prev[(dd - 1) * m..][..m]);
-                    let upper = (dd + 1 < dn).then(|| &prev[(dd + 1) * m..][..m]);
+                    // At the disparity edges the raw cost stands in for A(q, d ∓ 1).
+                    let lower = if dd >= 1 { &prev[(dd - 1) * m..][..m] } else { c };
+                    let upper = if dd + 1 < dn { &prev[(dd + 1) * m..][..m] } else { c };
                     let out = &mut cur[dd * m..][..m];
                     for x in 0..m {
-                        let lo = lower.map_or(c[x], |r| r[x]);
-                        let up = upper.map_or(c[x], |r| r[x]);
-                        out[x] = w[0][x] * c[x] + w[1][x] * same[x] + w[2][x] * lo + w[3][x] * up + w[4][x] * amax[x];
+                        out[x] = w[0][x] * c[x]
+                            + w[1][x] * same[x]
+                            + w[2][x] * lower[x]
+                            + w[3][x] * upper[x]
+                            + w[4][x] * amax[x];
                     }
                 }
             }
@@ -118,7 +130,6 @@ impl<'a> Oriented<'a> {
             }
             emit(line, &cur, &kcur);
             std::mem::swap(&mut prev, &mut cur);
-            std::mem::swap(&mut kprev, &mut kcur);
         }
     }
 }
@@ -127,26 +138,64 @@ fn dims(cost: &Tensor, guidance: &Tensor) -> Result<Dims> {
     gastereo_core::shapes::sga(cost.shape(), guidance.shape())
 }
 
-/// Forward of one slab into `out` (and `mask`), the directions in the official order.
+/// Merges line `a` of direction `dir` into `out` (and `mask`): the first direction sets, a later
+/// one wins only where strictly greater.
+fn merge(out: &mut [f32], mask: Option<&mut [u8]>, a: &[f32], dir: u8, first: bool) {
+    match (first, mask) {
+        (true, m) => {
+            out.copy_from_slice(a);
+            if let Some(m) = m {
+                m.fill(dir);
+            }
+        }
+        (false, Some(m)) => {
+            for ((o, m), &v) in out.iter_mut().zip(m.iter_mut()).zip(a) {
+                if *o < v {
+                    *o = v;
+                    *m = dir;
+                }
+            }
+        }
+        (false, None) => out.iter_mut().zip(a).for_each(|(o, &v)| *o = if *o < v { v } else { *o }),
+    }
+}
+
+/// Forward of one slab into `out` (and `mask`). The vertical directions merge into `out` line by
+/// line; the horizontal ones into a transposed buffer, merged at the end: "a later direction wins
+/// only where strictly greater" gives the same result grouped as (down, up), (right, left).
 fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mut [f32], mut mask: Option<&mut [u8]>) {
     let [_, _, dn, h, w] = dims;
     let cost_t = transpose(cost, dn, h, w);
+    let mut out_t = vec![0.0f32; out.len()];
+    let mut mask_t = mask.as_ref().map(|m| vec![0u8; m.len()]);
     for dir in 0..SGA_DIRECTIONS {
         let o = Oriented::new(dims, cost, &cost_t, guidance, nc, dir);
+        let (dst, mut dst_mask) =
+            if dir < 2 { (&mut *out, mask.as_deref_mut()) } else { (&mut out_t[..], mask_t.as_deref_mut()) };
         o.scan(|line, a, _| {
             for dd in 0..dn {
-                let row = &a[dd * o.width..][..o.width];
-                for (j, &v) in row.iter().enumerate() {
-                    let i = if dir < 2 { (dd * h + line) * w + j } else { (dd * h + j) * w + line };
-                    if dir == 0 || out[i] < v {
-                        out[i] = v;
-                        if let Some(m) = mask.as_deref_mut() {
-                            m[i] = dir as u8;
-                        }
-                    }
-                }
+                let at = (dd * o.lines + line) * o.width;
+                let m = dst_mask.as_deref_mut().map(|m| &mut m[at..at + o.width]);
+                merge(&mut dst[at..at + o.width], m, &a[dd * o.width..][..o.width], dir as u8, dir % 2 == 0);
             }
         });
+    }
+    // out_t is (D, W, H): element (d, x, y) is out's (d, y, x).
+    match mask {
+        Some(m) => {
+            let mt = mask_t.expect("made with the mask");
+            for_transposed(dn, w, h, |t, i| {
+                if out[i] < out_t[t] {
+                    out[i] = out_t[t];
+                    m[i] = mt[t];
+                }
+            })
+        }
+        None => for_transposed(dn, w, h, |t, i| {
+            if out[i] < out_t[t] {
+                out[i] = out_t[t];
+            }
+        }),
     }
 }
 
@@ -190,6 +239,7 @@ fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIG
     let mut gw: [Vec<f32>; SGA_WEIGHTS] = std::array::from_fn(|_| vec![0.0f32; l * m]);
     let (mut t_succ, mut t_cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
     let mut to_max = vec![0.0f32; m];
+    let (zeros, mut amax) = (vec![0.0f32; m], vec![0.0f32; m]);
     for s in (0..l).rev() {
         let line = o.line(s);
         // T = G + what the successor's recurrence draws from A of this line.
@@ -207,16 +257,15 @@ fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIG
             let k = &kstar[line * m..][..m];
             for dd in 0..dn {
                 let ts = |e: usize| &t_succ[e * m..][..m];
-                let (same, above, below) = (ts(dd), (dd + 1 < dn).then(|| ts(dd + 1)), (dd >= 1).then(|| ts(dd - 1)));
+                // Past the disparity edges nothing is drawn.
+                let same = ts(dd);
+                let above = if dd + 1 < dn { ts(dd + 1) } else { &zeros };
+                let below = if dd >= 1 { ts(dd - 1) } else { &zeros };
                 let out = &mut t_cur[dd * m..][..m];
                 for x in 0..m {
                     let mut v = ws[1][x] * same[x];
-                    if let Some(r) = above {
-                        v += ws[2][x] * r[x];
-                    }
-                    if let Some(r) = below {
-                        v += ws[3][x] * r[x];
-                    }
+                    v += ws[2][x] * above[x];
+                    v += ws[3][x] * below[x];
                     if k[x] as usize == dd {
                         v += to_max[x];
                     }
@@ -241,26 +290,33 @@ fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIG
             }
         } else {
             let q = o.line(s - 1);
-            let kq = &kstar[q * m..][..m];
+            // A(q, k*(q)) is the maximum of line q.
+            amax.copy_from_slice(&a[at(0, q)..][..m]);
+            for dd in 1..dn {
+                amax.iter_mut().zip(&a[at(dd, q)..][..m]).for_each(|(x, &v)| *x = x.max(v));
+            }
             for dd in 0..dn {
                 let (t, c) = (&t_cur[dd * m..][..m], o.cost_row(dd, line));
                 let aq = |e: usize| &a[at(e, q)..][..m];
-                let (same, lower, upper) = (aq(dd), (dd >= 1).then(|| aq(dd - 1)), (dd + 1 < dn).then(|| aq(dd + 1)));
+                // At the disparity edges the raw cost stands in for A(q, d ∓ 1).
+                let (same, lower, upper) =
+                    (aq(dd), if dd >= 1 { aq(dd - 1) } else { c }, if dd + 1 < dn { aq(dd + 1) } else { c });
+                let (edge2, edge3) = (dd == 0, dd + 1 == dn);
                 let gcr = &mut gc[at(dd, line)..][..m];
                 for x in 0..m {
                     let mut dc = w[0][x];
-                    if dd == 0 {
+                    if edge2 {
                         dc += w[2][x];
                     }
-                    if dd + 1 == dn {
+                    if edge3 {
                         dc += w[3][x];
                     }
                     gcr[x] += t[x] * dc;
                     sums[0][x] += t[x] * c[x];
                     sums[1][x] += t[x] * same[x];
-                    sums[2][x] += t[x] * lower.map_or(c[x], |r| r[x]);
-                    sums[3][x] += t[x] * upper.map_or(c[x], |r| r[x]);
-                    sums[4][x] += t[x] * a[at(kq[x] as usize, q) + x];
+                    sums[2][x] += t[x] * lower[x];
+                    sums[3][x] += t[x] * upper[x];
+                    sums[4][x] += t[x] * amax[x];
                 }
             }
         }

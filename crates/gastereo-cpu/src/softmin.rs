@@ -1,6 +1,6 @@
 //! `nn.Softmin(dim=1)` over the disparities of (N, D, H, W), as `gastereo-ref/src/softmin.rs`.
 
-use crate::parallel::{for_blocks, Shared};
+use crate::parallel::{exp_nonpositive, for_blocks, Shared};
 use gastereo_core::shapes::{around_axis, same_shape};
 use gastereo_core::{Result, Tensor};
 
@@ -20,9 +20,9 @@ pub fn softmin(x: &Tensor) -> Result<Tensor> {
         for a in 0..len {
             // SAFETY: this block's positions along the axis belong to this task alone.
             let out = unsafe { dst.slice((o * len + a) * inner + r.start, n) };
-            for i in 0..n {
-                out[i] = (lowest[i] - row(a)[i]).exp();
-                total[i] += out[i];
+            for (((e, t), &l), &v) in out.iter_mut().zip(total.iter_mut()).zip(&lowest).zip(row(a)) {
+                *e = exp_nonpositive(l - v);
+                *t += *e;
             }
         }
         for a in 0..len {
