@@ -205,16 +205,6 @@ pub fn run_timed(
                     let started = std::time::Instant::now();
                     let out = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref()))?;
                     *times.entry(node.op.family()).or_default() += started.elapsed().as_secs_f64();
-                    if std::env::var_os("PROF").is_some() {
-                        let ins: Vec<_> = node.inputs.iter().map(|&v| graph.shape(v).to_vec()).collect();
-                        eprintln!(
-                            "PROF {:8.4} {} {:?} -> {:?}",
-                            started.elapsed().as_secs_f64(),
-                            node.op.family(),
-                            ins,
-                            node.shape
-                        );
-                    }
                     match plan.yields.get(&i) {
                         Some(&last) => {
                             ready.insert(last, out);
