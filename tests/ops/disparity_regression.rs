@@ -72,3 +72,25 @@ fn disparity_regression_cpu_matches_ref() {
         );
     }
 }
+
+/// The regression of a softmin (and of a trilinear up-sampling first) computed in one pass on the
+/// native CPU backend, against the reference's ops one after another; 1e-4 abs + 1e-5 rel.
+#[test]
+fn disparity_regression_cpu_soft_argmin_matches_ref() {
+    use crate::common::{assert_close_cpu, on_cpu, uniform32};
+    use gastereo_ref::{disparity_regression::disparity_regression, resize::resize, softmin::softmin};
+    for shape in [vec![2, 13, 37, 41], vec![1, 1, 3, 5]] {
+        let x = uniform32(76, &shape, -3.0, 3.0);
+        let want = disparity_regression(&softmin(&x).unwrap()).unwrap();
+        let got = on_cpu("soft_argmin", || gastereo_cpu::disparity_regression::soft_argmin(&x, None).unwrap());
+        assert_close_cpu(&format!("soft_argmin {shape:?}"), &got, &want, 1e-4, 1e-5);
+    }
+    let (x, size) = (uniform32(77, &[1, 1, 5, 7, 9], -3.0, 3.0), [13, 21, 27]);
+    let up = resize(&x, &size).unwrap().reshape(&[1, 13, 21, 27]);
+    let want = disparity_regression(&softmin(&up).unwrap()).unwrap();
+    let got = on_cpu("soft_argmin of an up-sampling", || {
+        let (planes, map) = gastereo_cpu::resize::resize_but_depth(&x, &size).unwrap();
+        gastereo_cpu::disparity_regression::soft_argmin(&planes.reshape(&[1, 5, 21, 27]), Some(&map)).unwrap()
+    });
+    assert_close_cpu("soft_argmin of [1,1,5,7,9] up-sampled to [13,21,27]", &got, &want, 1e-4, 1e-5);
+}

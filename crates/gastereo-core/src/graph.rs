@@ -7,6 +7,21 @@ use std::collections::HashMap;
 
 pub type Value = usize;
 
+/// The tensor fed for input or weight `name`, checked against the shape the graph expects;
+/// `shape_of` reads the shape of a backend's tensor.
+pub fn fed<'a, T>(
+    feeds: &'a HashMap<String, T>,
+    name: &str,
+    want: &[usize],
+    shape_of: impl Fn(&T) -> &[usize],
+) -> Result<&'a T> {
+    let t = feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
+    if shape_of(t) != want {
+        return Err(Error::shape("graph", format!("{name} is {:?}, expected {want:?}", shape_of(t))));
+    }
+    Ok(t)
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub enum Op {
     /// An input given at run time (the left or right image).
@@ -161,6 +176,36 @@ impl Graph {
         out
     }
 
+    /// Disparity regressions of a softmin that only they read, and of a one-channel trilinear
+    /// up-sampling (reshaped to (N, D, H, W)) that only the softmin reads, if there is one: an
+    /// executor may compute the disparity directly, never building the probabilities (or the
+    /// full-resolution volume). Maps the chain's first node to its nodes, the regression last.
+    pub fn soft_argmins(&self) -> HashMap<Value, Vec<Value>> {
+        let readers = self.readers();
+        let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
+            Some(&[j]) if !self.outputs.contains(&v) => Some(j),
+            _ => None,
+        };
+        let mut out = HashMap::new();
+        for (r, n) in self.nodes.iter().enumerate() {
+            let s = n.inputs.first().copied();
+            let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression)) else { continue };
+            if !matches!(self.nodes[s].op, Op::Softmin) || only(s) != Some(r) {
+                continue;
+            }
+            let q = self.nodes[s].inputs[0];
+            let upsampled = (matches!(self.nodes[q].op, Op::Reshape(_)) && only(q) == Some(s))
+                .then(|| self.nodes[q].inputs[0])
+                .filter(|&z| matches!(self.nodes[z].op, Op::Resize(_)) && only(z) == Some(q))
+                .filter(|&z| matches!(*self.shape(self.nodes[z].inputs[0]), [_, 1, _, _, _]));
+            match upsampled {
+                Some(z) => out.insert(z, vec![z, q, s, r]),
+                None => out.insert(s, vec![s, r]),
+            };
+        }
+        out
+    }
+
     /// The nodes that read each value, in order.
     fn readers(&self) -> HashMap<Value, Vec<Value>> {
         let mut readers: HashMap<Value, Vec<Value>> = HashMap::new();
@@ -258,16 +303,7 @@ impl Graph {
     }
 
     pub fn concat(&mut self, parts: &[Value]) -> Result<Value> {
-        let first = self.shape(parts[0]).to_vec();
-        let mut shape = first.clone();
-        shape[1] = 0;
-        for &p in parts {
-            let s = self.shape(p);
-            if s.len() != first.len() || s[0] != first[0] || s[2..] != first[2..] {
-                return Err(Error::shape("concat", format!("{s:?} vs {first:?} outside dim 1")));
-            }
-            shape[1] += s[1];
-        }
+        let shape = shapes::concat(&parts.iter().map(|&p| self.shape(p)).collect::<Vec<_>>())?;
         Ok(self.push(Op::Concat, parts, shape))
     }
 

@@ -78,3 +78,17 @@ pub fn batch_norm(x: &[usize], per_channel: &[(&str, &[usize])]) -> Result<(usiz
     }
     Ok((x[0], x[1], x[2..].iter().product()))
 }
+
+/// Concatenation along channels: parts of one rank that agree outside dim 1; gives the shape.
+pub fn concat(parts: &[&[usize]]) -> Result<Vec<usize>> {
+    let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;
+    let mut shape = first.to_vec();
+    shape[1] = 0;
+    for p in parts {
+        if p.len() != first.len() || p[0] != first[0] || p[2..] != first[2..] {
+            return Err(Error::shape("concat", format!("{p:?} vs {first:?} outside dim 1")));
+        }
+        shape[1] += p[1];
+    }
+    Ok(shape)
+}

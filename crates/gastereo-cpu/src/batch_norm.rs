@@ -79,11 +79,14 @@ fn normalize(x: &Tensor, d: Dims, bn: &BatchNormTensors, mean: &[f32], std: &[f3
     map_slabs(x, x, d, |ch, x, _| g[ch] * (x - mean[ch]) / std[ch] + b[ch])
 }
 
+/// σ per channel from the running statistics.
+fn inference_stds(bn: &BatchNormTensors, p: BatchNormParams) -> Vec<f32> {
+    bn.running_mean.data().iter().zip(bn.running_var.data()).map(|(&m, &v)| inference_std(m, v, p.eps)).collect()
+}
+
 pub fn batch_norm_inference(x: &Tensor, bn: &BatchNormTensors, p: BatchNormParams) -> Result<Tensor> {
     let d = dims(x, bn)?;
-    let mean = bn.running_mean.data();
-    let std: Vec<f32> = mean.iter().zip(bn.running_var.data()).map(|(&m, &v)| inference_std(m, v, p.eps)).collect();
-    Ok(normalize(x, d, bn, mean, &std))
+    Ok(normalize(x, d, bn, bn.running_mean.data(), &inference_stds(bn, p)))
 }
 
 /// Gradients of [`batch_norm_inference`] for the input, γ and β.
@@ -95,8 +98,7 @@ pub fn batch_norm_inference_backward(
 ) -> Result<(Tensor, Tensor, Tensor)> {
     let d = dims(x, bn)?;
     same_shape("batch_norm_inference_backward", "output gradient", gy.shape(), x.shape())?;
-    let mean = bn.running_mean.data();
-    let std: Vec<f32> = mean.iter().zip(bn.running_var.data()).map(|(&m, &v)| inference_std(m, v, p.eps)).collect();
+    let (mean, std) = (bn.running_mean.data(), inference_stds(bn, p));
     let gamma = bn.weight.data();
     let gx = map_slabs(x, gy, d, |ch, _, g| g * (gamma[ch] / std[ch]));
     let sums = channel_sums(x, gy, d, |ch, x, g| [(g * (x - mean[ch]) / std[ch]) as f64, g as f64]);

@@ -1,6 +1,6 @@
 //! `DisparityRegression`: `disp = Σ_d d · p_d`, as `gastereo-ref/src/disparity_regression.rs`.
 
-use crate::parallel::{for_blocks, Shared};
+use crate::parallel::{exp_nonpositive, for_blocks, Shared};
 use gastereo_core::shapes::{self, same_shape};
 use gastereo_core::{Result, Tensor};
 
@@ -33,4 +33,53 @@ pub fn disparity_regression_backward(p_shape: &[usize], gy: &Tensor) -> Result<T
         }
     });
     Ok(gp)
+}
+
+/// `disparity_regression(softmin(x))` of x (N, D, H, W) without the probabilities:
+/// `Σ_d d·e^(m − x_d) / Σ_d e^(m − x_d)`, `m` the minimum. With `planes`, x is virtual: plane
+/// `d` is `Σ f · x[i]` over `planes[d]`'s (i, f), e.g. an up-sampling along D that is never built.
+pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<Tensor> {
+    let [n, d_in, h, w] = shapes::disparity_regression(x.shape())?;
+    let identity: Vec<Vec<(usize, f32)>>;
+    let planes = match planes {
+        Some(p) => p,
+        None => {
+            identity = (0..d_in).map(|d| vec![(d, 1.0)]).collect();
+            &identity
+        }
+    };
+    let mut disp = Tensor::zeros(&[n, h, w]);
+    let dst = Shared::new(disp.data_mut());
+    let xd = x.data();
+    for_blocks(n, h * w, |b, r| {
+        let len = r.len();
+        let mut v = vec![0.0f32; len];
+        let plane = |d: usize, v: &mut [f32]| {
+            v.fill(0.0);
+            for &(i, f) in &planes[d] {
+                let src = &xd[(b * d_in + i) * h * w + r.start..][..len];
+                v.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
+            }
+        };
+        let mut lowest = vec![f32::INFINITY; len];
+        for d in 0..planes.len() {
+            plane(d, &mut v);
+            lowest.iter_mut().zip(&v).for_each(|(l, &x)| *l = l.min(x));
+        }
+        let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
+        for d in 0..planes.len() {
+            plane(d, &mut v);
+            for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(&v) {
+                let e = exp_nonpositive(l - x);
+                *t += e;
+                *s += d as f32 * e;
+            }
+        }
+        // SAFETY: this block of pixels belongs to this task alone.
+        let out = unsafe { dst.slice(b * h * w + r.start, len) };
+        for ((o, &s), &t) in out.iter_mut().zip(&weighted).zip(&total) {
+            *o = s / t;
+        }
+    });
+    Ok(disp)
 }

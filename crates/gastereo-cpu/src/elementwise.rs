@@ -37,16 +37,8 @@ pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 
 /// `torch.cat(parts, dim=1)`.
 pub fn concat(parts: &[&Tensor]) -> Result<Tensor> {
-    let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;
-    let (n, rest) = (first.dim(0), &first.shape()[2..]);
-    for p in parts {
-        if p.shape().len() != first.shape().len() || p.dim(0) != n || &p.shape()[2..] != rest {
-            return Err(Error::shape("concat", format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape())));
-        }
-    }
-    let inner: usize = rest.iter().product();
-    let mut shape = first.shape().to_vec();
-    shape[1] = parts.iter().map(|p| p.dim(1)).sum();
+    let shape = gastereo_core::shapes::concat(&parts.iter().map(|p| p.shape()).collect::<Vec<_>>())?;
+    let inner: usize = shape[2..].iter().product();
     let mut y = Tensor::zeros(&shape);
     let per_sample = shape[1] * inner;
     y.data_mut().par_chunks_mut(per_sample.max(1)).enumerate().for_each(|(b, dst)| {

@@ -7,7 +7,7 @@ use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::im2col::{Epilogue, Source};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin, Cpu};
-use gastereo_core::graph::{Graph, Op};
+use gastereo_core::graph::{fed, Graph, Op};
 use gastereo_core::{ConvGeometry, Error, Executor, Result, Tensor};
 use std::collections::HashMap;
 
@@ -26,7 +26,11 @@ struct Plan {
     last_use: Vec<usize>,
     /// Convolution → (batch norm, ReLU) applied as its epilogue.
     epilogues: HashMap<usize, (usize, Option<usize>)>,
-    /// The node whose value each epilogue chain yields, for each member of the chain before it.
+    /// First node → the chain (a softmin and the regression of it, maybe after an up-sampling)
+    /// computed as one soft argmin.
+    argmins: HashMap<usize, Vec<usize>>,
+    /// The node whose value each chain (epilogue or soft argmin) yields, for each member of the
+    /// chain before it.
     yields: HashMap<usize, usize>,
 }
 
@@ -43,7 +47,12 @@ impl Plan {
                 yields.insert(bn, last);
             }
         }
-        Plan { fused, last_use, epilogues, yields }
+        let argmins = graph.soft_argmins();
+        for chain in argmins.values() {
+            let (last, members) = chain.split_last().expect("chains are not empty");
+            yields.extend(members.iter().map(|&m| (m, *last)));
+        }
+        Plan { fused, last_use, epilogues, argmins, yields }
     }
 
     /// Whether node `v` holds a buffer of its own while it lives (a yielded value lives in the
@@ -87,12 +96,24 @@ fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
         }
         Op::Sga => {
             let s = graph.shape(i);
-            // The transposed slab, one direction's weights and two lines of A.
-            bytes(&s[2..]) + 5 * bytes(&s[3..])
+            // The transposed slab and its transposed output, one direction's weights.
+            2 * bytes(&s[2..]) + 5 * bytes(&s[3..])
         }
         _ => 0,
     };
-    per_thread * threads as u64
+    let shared = match &n.op {
+        // The passes along W and H, alive at once (the D pass makes the output).
+        Op::Resize(size) => {
+            let x = graph.shape(n.inputs[0]);
+            let (nc, w_out) = (x[0] * x[1], *size.last().expect("a size"));
+            match *x {
+                [_, _, d, h, _] => 4 * (nc * d * w_out * (h + size[1])) as u64,
+                _ => 4 * (nc * x[2] * w_out) as u64,
+            }
+        }
+        _ => 0,
+    };
+    per_thread * threads as u64 + shared
 }
 
 /// The bytes a run of `graph` holds at its peak, weights and inputs excluded: the values alive at
@@ -103,9 +124,13 @@ pub fn planned_peak(graph: &Graph, threads: usize) -> u64 {
     let mut live = 0u64;
     let mut peak = 0u64;
     for (i, node) in graph.nodes().iter().enumerate() {
-        // A convolution with an epilogue makes the buffer of the value it yields.
-        let makes = (plan.holds(graph, i) && !yielded.contains(&i)) || plan.epilogues.contains_key(&i);
-        let out = if makes { bytes(&node.shape) } else { 0 };
+        // The first node of a chain makes the buffer of the value the chain yields.
+        let out = match (plan.epilogues.contains_key(&i), plan.argmins.get(&i)) {
+            (true, _) => bytes(&node.shape),
+            (_, Some(chain)) => bytes(graph.shape(*chain.last().expect("chains are not empty"))),
+            _ if plan.holds(graph, i) && !yielded.contains(&i) => bytes(&node.shape),
+            _ => 0,
+        };
         peak = peak.max(live + out + scratch_bytes(graph, i, threads));
         live += out;
         for &v in &node.inputs {
@@ -170,6 +195,13 @@ pub fn run_timed(
     for (i, node) in graph.nodes().iter().enumerate() {
         let out = if let Some(t) = ready.remove(&i) {
             Held::Own(t)
+        } else if let Some(chain) = plan.argmins.get(&i) {
+            let x = values[node.inputs[0]].as_ref().expect("inputs are computed before use").get();
+            let started = std::time::Instant::now();
+            let disp = cpu.install(|| soft_argmin_chain(graph, chain, x))?;
+            *times.entry("soft_argmin").or_default() += started.elapsed().as_secs_f64();
+            ready.insert(*chain.last().expect("chains are not empty"), disp);
+            Held::Fused
         } else if fused.contains_key(&i) || (plan.yields.contains_key(&i) && !plan.epilogues.contains_key(&i)) {
             Held::Fused
         } else if let Op::Reshape(shape) = &node.op {
@@ -186,17 +218,7 @@ pub fn run_timed(
         } else {
             let get = |v: usize| values[v].as_ref().expect("inputs are computed before use");
             match &node.op {
-                Op::Input(name) | Op::Param(name) => {
-                    let t =
-                        feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
-                    if t.shape() != node.shape {
-                        return Err(Error::shape(
-                            "graph",
-                            format!("{name} is {:?}, expected {:?}", t.shape(), node.shape),
-                        ));
-                    }
-                    Held::Fed(t)
-                }
+                Op::Input(name) | Op::Param(name) => Held::Fed(fed(feeds, name, &node.shape, Tensor::shape)?),
                 _ => {
                     let args: Vec<&Held> = node.inputs.iter().map(|&v| get(v)).collect();
                     let from = |v: usize| graph.node(v).inputs.iter().map(|&u| get(u).get()).collect::<Vec<_>>();
@@ -246,15 +268,29 @@ pub fn run_timed(
         .collect()
 }
 
+/// The disparity of a soft-argmin chain ([`Graph::soft_argmins`]) from `x`, the input of its first
+/// node: an up-sampling is done in H and W, and its D axis read plane by plane.
+fn soft_argmin_chain(graph: &Graph, chain: &[usize], x: &Tensor) -> Result<Tensor> {
+    match &graph.node(chain[0]).op {
+        Op::Resize(size) => {
+            let (planes, map) = resize::resize_but_depth(x, size)?;
+            let [n, _, d, h, w] = *planes.shape() else { unreachable!("one-channel 5D up-sampling") };
+            disparity_regression::soft_argmin(&planes.reshape(&[n, d, h, w]), Some(&map))
+        }
+        _ => disparity_regression::soft_argmin(x, None),
+    }
+}
+
 /// The batch norm `bn` (inference, with the ReLU if any) as a per-channel `x·scale + shift`.
 fn epilogue(graph: &Graph, feeds: &HashMap<String, Tensor>, bn: usize, relu: Option<usize>) -> Result<Epilogue> {
     let node = graph.node(bn);
     let Op::BatchNorm(p) = node.op else { unreachable!("epilogues are batch norms") };
-    let param = |k: usize| match &graph.node(node.inputs[k]).op {
-        Op::Param(name) | Op::Input(name) => {
-            feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))
+    let param = |k: usize| {
+        let v = graph.node(node.inputs[k]);
+        match &v.op {
+            Op::Param(name) | Op::Input(name) => fed(feeds, name, &v.shape, Tensor::shape),
+            _ => Err(Error::shape("graph", "a batch norm's statistics must be weights")),
         }
-        _ => Err(Error::shape("graph", "a batch norm's statistics must be weights")),
     };
     let (g, b, m, v) = (param(1)?.data(), param(2)?.data(), param(3)?.data(), param(4)?.data());
     let scale: Vec<f32> = (0..g.len()).map(|c| g[c] / crate::batch_norm::inference_std(m[c], v[c], p.eps)).collect();

@@ -84,7 +84,7 @@ fn passes(
     src: &[f32],
     slabs: usize,
     dims: [usize; 3],
-    order: [usize; 3],
+    order: impl IntoIterator<Item = usize>,
     map: impl Fn(usize) -> (usize, Vec<Vec<(usize, f32)>>),
 ) -> Vec<f32> {
     let (mut data, mut dims): (Option<Vec<f32>>, [usize; 3]) = (None, dims);
@@ -96,6 +96,18 @@ fn passes(
         }
     }
     data.unwrap_or_else(|| src.to_vec())
+}
+
+/// The trilinear resize of `x` (N, C, D, H, W) to `size` but for the D axis: the volume resized
+/// in H and W only, and the map that gives each output plane from its planes (pairs of (plane,
+/// weight)), for an op that reads the planes it needs without the volume being built.
+pub fn resize_but_depth(x: &Tensor, size: &[usize]) -> Result<(Tensor, Vec<Vec<(usize, f32)>>)> {
+    let (slabs, input, out) = shapes::resize(x.shape(), size)?;
+    let flat = [input[0], out[1], out[2]];
+    let data = passes(x.data(), slabs, input, [2, 1], |a| (flat[a], axis_map(input[a], out[a], false)));
+    let mut shape = x.shape()[..3].to_vec();
+    shape.extend_from_slice(&size[1..]);
+    Ok((Tensor::from_vec(&shape, data), axis_map(input[0], out[0], false)))
 }
 
 pub fn resize(x: &Tensor, size: &[usize]) -> Result<Tensor> {

@@ -7,8 +7,8 @@ use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::runtime::{Gpu, GpuTensor};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin};
-use gastereo_core::graph::{Graph, Op};
-use gastereo_core::{Error, Executor, Result, Tensor};
+use gastereo_core::graph::{fed, Graph, Op};
+use gastereo_core::{Executor, Result, Tensor};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -153,17 +153,7 @@ fn record(
         let out = {
             let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use").get();
             match &node.op {
-                Op::Input(name) | Op::Param(name) => {
-                    let t =
-                        feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
-                    if t.shape() != node.shape {
-                        return Err(Error::shape(
-                            "graph",
-                            format!("{name} is {:?}, expected {:?}", t.shape(), node.shape),
-                        ));
-                    }
-                    Held::Fed(t)
-                }
+                Op::Input(name) | Op::Param(name) => Held::Fed(fed(feeds, name, &node.shape, GpuTensor::shape)?),
                 Op::Conv(p) => Held::Own(conv::conv(gpu, arg(0), arg(1), *p)?),
                 Op::ConvTranspose(p) => Held::Own(conv_transpose::conv_transpose(gpu, arg(0), arg(1), *p)?),
                 Op::BatchNorm(p) => {

@@ -23,18 +23,9 @@ pub fn add<T: Real>(a: &Tensor<T>, b: &Tensor<T>) -> Result<Tensor<T>> {
 
 /// `torch.cat(parts, dim=1)`.
 pub fn concat<T: Real>(parts: &[&Tensor<T>]) -> Result<Tensor<T>> {
-    let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;
-    let (n, rest) = (first.dim(0), &first.shape()[2..]);
-    for p in parts {
-        if p.shape().len() != first.shape().len() || p.dim(0) != n || &p.shape()[2..] != rest {
-            return Err(Error::shape("concat", format!("{:?} vs {:?} outside dim 1", p.shape(), first.shape())));
-        }
-    }
-    let inner: usize = rest.iter().product();
-    let channels: usize = parts.iter().map(|p| p.dim(1)).sum();
-    let mut shape = first.shape().to_vec();
-    shape[1] = channels;
-    let mut data = Vec::with_capacity(n * channels * inner);
+    let shape = gastereo_core::shapes::concat(&parts.iter().map(|p| p.shape()).collect::<Vec<_>>())?;
+    let (n, inner): (usize, usize) = (shape[0], shape[2..].iter().product());
+    let mut data = Vec::with_capacity(shape.iter().product());
     for b in 0..n {
         for p in parts {
             let len = p.dim(1) * inner;

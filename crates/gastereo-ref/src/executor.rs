@@ -2,8 +2,8 @@
 
 use crate::{batch_norm, conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, softmin};
-use gastereo_core::graph::{Graph, Op};
-use gastereo_core::{Error, Executor, Real, Result, Tensor};
+use gastereo_core::graph::{fed, Graph, Op};
+use gastereo_core::{Executor, Real, Result, Tensor};
 use std::collections::HashMap;
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights by name; returns its outputs.
@@ -25,13 +25,7 @@ pub fn run_with_progress<T: Real>(
     for (i, node) in graph.nodes().iter().enumerate() {
         let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use");
         let out = match &node.op {
-            Op::Input(name) | Op::Param(name) => {
-                let t = feeds.get(name).ok_or_else(|| Error::shape("graph", format!("nothing given for {name}")))?;
-                if t.shape() != node.shape {
-                    return Err(Error::shape("graph", format!("{name} is {:?}, expected {:?}", t.shape(), node.shape)));
-                }
-                t.clone()
-            }
+            Op::Input(name) | Op::Param(name) => fed(feeds, name, &node.shape, Tensor::shape)?.clone(),
             Op::Conv(p) => conv::conv(arg(0), arg(1), *p)?,
             Op::ConvTranspose(p) => conv_transpose::conv_transpose(arg(0), arg(1), *p)?,
             Op::BatchNorm(p) => {
