@@ -44,8 +44,6 @@ const CASES_3D: &[ConvCase] = &[
     ("conv3d D=2 W=1", &[1, 2, 2, 5, 1], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 47),
     // 11 output channels: one full block of 8 and a partial one; 19 columns: two of 8 and 3.
     ("conv3d 11 ch W=19", &[1, 3, 2, 3, 19], &[11, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 48),
-    // More columns than one CPU tile (256), with several tiles per plane and a partial last one.
-    ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
 ];
 
 #[test]
@@ -66,6 +64,13 @@ fn conv_cpu_2d_matches_ref() {
 #[test]
 fn conv_cpu_3d_matches_ref() {
     CONV.cpu_check(CASES_3D);
+    // Planes larger than the tiny-binding GPU's slab limit, so CPU only: more columns than one
+    // CPU tile (256) with a partial last tile; 150 input channels of 100-wide rows, gathered in two
+    // chunks of the 512 KiB panel.
+    CONV.cpu_check(&[
+        ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
+        ("conv3d 150 ch panel chunks", &[1, 150, 2, 3, 100], &[4, 150, 3, 3, 3], ConvParams::conv3d(1, 1), 39),
+    ]);
 }
 
 /// `Conv2x`'s concatenation read in place by the convolution after it (chunks stay within a part).

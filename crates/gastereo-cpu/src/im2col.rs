@@ -293,6 +293,9 @@ fn gather_down(
     }
 }
 
+/// The size a panel of [`down_row_shifted`] is kept under.
+const PANEL_BYTES: usize = 512 << 10;
+
 /// One output row of [`down`] where the stride along W is 1: the panel holds each (c, kd, kh) big
 /// row once, `small w + kw − p` over `SW + KW − 1` columns, and the GEMM of tap `kw` reads it
 /// shifted by `kw` columns, with the weights of that tap (every KW-th column of `w`). A third
@@ -315,40 +318,47 @@ unsafe fn down_row_shifted(
     let [kd_n, kh_n, kw_n] = rel.kernel;
     let sw = rel.small[2];
     let len = sw + kw_n - 1;
-    let rows = channels * kd_n * kh_n;
-    panel.resize(rows * len, 0.0);
+    let per_channel = kd_n * kh_n;
+    // Input channels in chunks whose panel stays near a quarter of L2 (64-channel volumes would
+    // need 1 MB), accumulated into the row.
+    let chunk = (PANEL_BYTES / (4 * per_channel * len)).clamp(1, channels);
     let bd0 = (sd * rel.stride[0]) as isize - rel.padding[0] as isize;
     let bh0 = (sh * rel.stride[1]) as isize - rel.padding[1] as isize;
-    for c in 0..channels {
-        for kd in 0..kd_n {
-            for kh in 0..kh_n {
-                let (bd, bh) = (bd0 + kd as isize, bh0 + kh as isize);
-                let dst_row = &mut panel[((c * kd_n + kd) * kh_n + kh) * len..][..len];
-                if (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh) {
-                    src.gather_row(n, c, bd as usize, bh as usize, dst_row, -(rel.padding[2] as isize));
-                } else {
-                    dst_row.fill(0.0);
+    let k = channels * rel.taps();
+    for c0 in (0..channels).step_by(chunk) {
+        let cs = chunk.min(channels - c0);
+        let rows = cs * per_channel;
+        panel.resize(rows * len, 0.0);
+        for c in 0..cs {
+            for kd in 0..kd_n {
+                for kh in 0..kh_n {
+                    let (bd, bh) = (bd0 + kd as isize, bh0 + kh as isize);
+                    let dst_row = &mut panel[((c * kd_n + kd) * kh_n + kh) * len..][..len];
+                    if (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh) {
+                        src.gather_row(n, c0 + c, bd as usize, bh as usize, dst_row, -(rel.padding[2] as isize));
+                    } else {
+                        dst_row.fill(0.0);
+                    }
                 }
             }
         }
-    }
-    let k = channels * rel.taps();
-    for kw in 0..kw_n {
-        gemm_rm(
-            out_channels,
-            sw,
-            rows,
-            dst,
-            plane,
-            1,
-            w.as_ptr().add(kw),
-            k,
-            kw_n,
-            panel.as_ptr().add(kw),
-            len,
-            1,
-            kw > 0,
-        );
+        for kw in 0..kw_n {
+            gemm_rm(
+                out_channels,
+                sw,
+                rows,
+                dst,
+                plane,
+                1,
+                w.as_ptr().add(c0 * rel.taps() + kw),
+                k,
+                kw_n,
+                panel.as_ptr().add(kw),
+                len,
+                1,
+                c0 > 0 || kw > 0,
+            );
+        }
     }
 }
 

@@ -23,7 +23,7 @@ fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f32)> {
 /// The linear map of one axis from `input` to `output` positions as, per output position, its
 /// (source, weight) pairs: the forward taps, or (`transposed`) for the backward, per input
 /// position the outputs that read it.
-fn axis_map(input: usize, output: usize, transposed: bool) -> Vec<Vec<(usize, f32)>> {
+fn axis_map(input: usize, output: usize, transposed: bool) -> AxisMap {
     let taps = axis_taps(input, output);
     if !transposed {
         return taps.into_iter().map(|(i0, i1, l)| vec![(i0, 1.0 - l), (i1, l)]).collect();
@@ -85,7 +85,7 @@ fn passes(
     slabs: usize,
     dims: [usize; 3],
     order: impl IntoIterator<Item = usize>,
-    map: impl Fn(usize) -> (usize, Vec<Vec<(usize, f32)>>),
+    map: impl Fn(usize) -> (usize, AxisMap),
 ) -> Vec<f32> {
     let (mut data, mut dims): (Option<Vec<f32>>, [usize; 3]) = (None, dims);
     for axis in order {
@@ -98,10 +98,13 @@ fn passes(
     data.unwrap_or_else(|| src.to_vec())
 }
 
+/// Per position of a resized axis, its (source position, weight) pairs.
+pub type AxisMap = Vec<Vec<(usize, f32)>>;
+
 /// The trilinear resize of `x` (N, C, D, H, W) to `size` but for the D axis: the volume resized
 /// in H and W only, and the map that gives each output plane from its planes (pairs of (plane,
 /// weight)), for an op that reads the planes it needs without the volume being built.
-pub fn resize_but_depth(x: &Tensor, size: &[usize]) -> Result<(Tensor, Vec<Vec<(usize, f32)>>)> {
+pub fn resize_but_depth(x: &Tensor, size: &[usize]) -> Result<(Tensor, AxisMap)> {
     let (slabs, input, out) = shapes::resize(x.shape(), size)?;
     let flat = [input[0], out[1], out[2]];
     let data = passes(x.data(), slabs, input, [2, 1], |a| (flat[a], axis_map(input[a], out[a], false)));
