@@ -99,22 +99,23 @@ impl Source<'_> {
 }
 
 impl Source<'_> {
-    /// `dst[j]` = row (n, c, d, h) at W index `j + offset`, 0 outside the row: the gather of
-    /// [`down_row_shifted`], straight from the features for a cost volume.
-    fn gather_row(&self, n: usize, c: usize, d: usize, h: usize, dst: &mut [f32], offset: isize) {
+    /// `dst[j]` = row (n, c, d, h) at W index `j·stride + offset`, 0 outside the row: the gather
+    /// of [`down_row`], straight from the features for a cost volume.
+    fn gather_row(&self, (n, c, d, h): (usize, usize, usize, usize), dst: &mut [f32], stride: usize, offset: isize) {
         match self {
             Source::CostVolume { left, right, .. } => {
                 let [_, fc, fh, fw] = *left.shape() else { unreachable!("checked by the graph") };
                 let (t, ch) = if c < fc { (left, c) } else { (right, c - fc) };
                 let src = &t.data()[((n * fc + ch) * fh + h) * fw..][..fw];
                 // Plane d holds left[x] and right[x − d] where x ≥ d, zeros before.
+                let shifted = offset - d as isize;
                 match (d < fw, c < fc) {
                     (false, _) => dst.fill(0.0),
-                    (true, true) => gather_strided(dst, &src[d..], 1, offset - d as isize),
-                    (true, false) => gather_strided(dst, &src[..fw - d], 1, offset - d as isize),
+                    (true, true) => gather_strided(dst, &src[d..], stride, shifted),
+                    (true, false) => gather_strided(dst, &src[..fw - d], stride, shifted),
                 }
             }
-            _ => gather_strided(dst, self.row(n, c, d, h, &mut Vec::new()), 1, offset),
+            _ => gather_strided(dst, self.row(n, c, d, h, &mut Vec::new()), stride, offset),
         }
     }
 }
@@ -293,18 +294,19 @@ fn gather_down(
     }
 }
 
-/// The size a panel of [`down_row_shifted`] is kept under.
+/// The size a panel of [`down_row`] is kept under.
 const PANEL_BYTES: usize = 512 << 10;
 
-/// One output row of [`down`] where the stride along W is 1: the panel holds each (c, kd, kh) big
-/// row once, `small w + kw − p` over `SW + KW − 1` columns, and the GEMM of tap `kw` reads it
-/// shifted by `kw` columns, with the weights of that tap (every KW-th column of `w`). A third
-/// of the gathering of the general path for 3-wide kernels.
+/// One output row of [`down`]. Along W, tap `kw` reads big position `s·x + kw − p`, which is
+/// phase `kw mod s` of the row shifted by `kw div s`: the panel holds every (c, kd, kh) big row
+/// once per phase, and the GEMM of tap `kw` reads its phase's rows shifted, with the weights of
+/// that tap (every KW-th column of `w`). For 3-wide stride-1 kernels that is a third of a full
+/// im2col's gathering.
 ///
 /// # Safety
 /// `dst` points at the row's first element of output channel 0; channels are `plane` apart.
 #[allow(clippy::too_many_arguments)]
-unsafe fn down_row_shifted(
+unsafe fn down_row(
     src: &Source,
     w: &[f32],
     out_channels: usize,
@@ -316,9 +318,11 @@ unsafe fn down_row_shifted(
 ) {
     let (_, channels, _) = src.dims();
     let [kd_n, kh_n, kw_n] = rel.kernel;
+    let s = rel.stride[2];
+    let phases = s.min(kw_n);
     let sw = rel.small[2];
-    let len = sw + kw_n - 1;
-    let per_channel = kd_n * kh_n;
+    let len = sw + (kw_n - 1) / s;
+    let per_channel = kd_n * kh_n * phases;
     // Input channels in chunks whose panel stays near a quarter of L2 (64-channel volumes would
     // need 1 MB), accumulated into the row.
     let chunk = (PANEL_BYTES / (4 * per_channel * len)).clamp(1, channels);
@@ -327,34 +331,30 @@ unsafe fn down_row_shifted(
     let k = channels * rel.taps();
     for c0 in (0..channels).step_by(chunk) {
         let cs = chunk.min(channels - c0);
-        let rows = cs * per_channel;
-        panel.resize(rows * len, 0.0);
-        for c in 0..cs {
-            for kd in 0..kd_n {
-                for kh in 0..kh_n {
-                    let (bd, bh) = (bd0 + kd as isize, bh0 + kh as isize);
-                    let dst_row = &mut panel[((c * kd_n + kd) * kh_n + kh) * len..][..len];
-                    if (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh) {
-                        src.gather_row(n, c0 + c, bd as usize, bh as usize, dst_row, -(rel.padding[2] as isize));
-                    } else {
-                        dst_row.fill(0.0);
-                    }
-                }
+        panel.resize(cs * per_channel * len, 0.0);
+        for (r, dst_row) in panel.chunks_exact_mut(len).enumerate() {
+            let (c, kd, kh, phase) = (r / per_channel, (r / (kh_n * phases)) % kd_n, (r / phases) % kh_n, r % phases);
+            let (bd, bh) = (bd0 + kd as isize, bh0 + kh as isize);
+            if (0..rel.big[0] as isize).contains(&bd) && (0..rel.big[1] as isize).contains(&bh) {
+                let offset = phase as isize - rel.padding[2] as isize;
+                src.gather_row((n, c0 + c, bd as usize, bh as usize), dst_row, s, offset);
+            } else {
+                dst_row.fill(0.0);
             }
         }
         for kw in 0..kw_n {
             gemm_rm(
                 out_channels,
                 sw,
-                rows,
+                cs * kd_n * kh_n,
                 dst,
                 plane,
                 1,
                 w.as_ptr().add(c0 * rel.taps() + kw),
                 k,
                 kw_n,
-                panel.as_ptr().add(kw),
-                len,
+                panel.as_ptr().add((kw % s) * len + kw / s),
+                phases * len,
                 1,
                 c0 > 0 || kw > 0,
             );
@@ -380,49 +380,22 @@ pub fn down(
     let mut out = Tensor::zeros(out_shape);
     let plane = rel.small_plane();
     let dst = Shared::new(out.data_mut());
-    rel.tiles().into_par_iter().for_each_init(
-        || (Vec::new(), Vec::new()),
-        |(panel, row), tile| {
-            let (n, sd, h0, rows) = tile;
-            let cols = rows * rel.small[2];
-            let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
-            if rel.stride[2] == 1 {
-                for r in 0..rows {
-                    let at = offset + r * rel.small[2];
-                    // SAFETY: the row's columns of every output channel belong to this task alone.
-                    unsafe {
-                        down_row_shifted(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, panel)
-                    };
-                }
-            } else {
-                gather_down(src, rel, tile, panel, row);
-                // SAFETY: the tile's columns of every output channel belong to this task alone.
-                unsafe {
-                    gemm_rm(
-                        out_channels,
-                        cols,
-                        k,
-                        dst.ptr().add(offset),
-                        plane,
-                        1,
-                        w.as_ptr(),
-                        k,
-                        1,
-                        panel.as_ptr(),
-                        cols,
-                        1,
-                        false,
-                    )
-                };
+    rel.tiles().into_par_iter().for_each_init(Vec::new, |panel, tile| {
+        let (n, sd, h0, rows) = tile;
+        let cols = rows * rel.small[2];
+        let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
+        for r in 0..rows {
+            let at = offset + r * rel.small[2];
+            // SAFETY: the row's columns of every output channel belong to this task alone.
+            unsafe { down_row(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, panel) };
+        }
+        if let Some(e) = epilogue {
+            for o in 0..out_channels {
+                // SAFETY: as above.
+                e.apply(o, unsafe { dst.slice(offset + o * plane, cols) });
             }
-            if let Some(e) = epilogue {
-                for o in 0..out_channels {
-                    // SAFETY: as above.
-                    e.apply(o, unsafe { dst.slice(offset + o * plane, cols) });
-                }
-            }
-        },
-    );
+        }
+    });
     Ok(out)
 }
 

@@ -20,6 +20,12 @@ fn transpose(src: &[f32], planes: usize, rows: usize, cols: usize) -> Vec<f32> {
     out
 }
 
+fn transpose_u8(src: &[u8], planes: usize, rows: usize, cols: usize) -> Vec<u8> {
+    let mut out = vec![0; src.len()];
+    for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
+    out
+}
+
 /// Calls `f(index, transposed index)` for every element of `planes` planes of `rows × cols`, in
 /// 16 × 16 blocks so that both sides stay in cache.
 fn for_transposed(planes: usize, rows: usize, cols: usize, mut f: impl FnMut(usize, usize)) {
@@ -82,50 +88,57 @@ impl<'a> Oriented<'a> {
         &self.w[k][line * self.width..][..self.width]
     }
 
-    /// Runs the recurrence and hands every line to `emit(line, A of that line (D × width), k*)`.
-    fn scan(&self, mut emit: impl FnMut(usize, &[f32], &[u32])) {
+    /// Runs the recurrence and hands every line to `emit(line, A of that line (D × width), k*)`;
+    /// k* (for the backward) only `with_argmax`, else zeros.
+    fn scan(&self, with_argmax: bool, mut emit: impl FnMut(usize, &[f32], &[u32])) {
         let (dn, m) = (self.d, self.width);
         let (mut prev, mut cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
         let mut kcur = vec![0u32; m];
         let mut amax = vec![0.0f32; m];
         for s in 0..self.lines {
             let line = self.line(s);
-            let w: [&[f32]; SGA_WEIGHTS] = std::array::from_fn(|k| self.w_row(k, line));
+            // Slices of known length m, so that the loops below carry no bounds checks and vectorize.
+            let [w0, w1, w2, w3, w4]: [&[f32]; SGA_WEIGHTS] = std::array::from_fn(|k| &self.w_row(k, line)[..m]);
             if s == 0 {
                 for dd in 0..dn {
-                    let (c, out) = (self.cost_row(dd, line), &mut cur[dd * m..][..m]);
+                    let (c, out) = (&self.cost_row(dd, line)[..m], &mut cur[dd * m..][..m]);
                     for x in 0..m {
-                        out[x] = c[x] * ((((w[0][x] + w[1][x]) + w[2][x]) + w[3][x]) + w[4][x]);
+                        out[x] = c[x] * ((((w0[x] + w1[x]) + w2[x]) + w3[x]) + w4[x]);
                     }
                 }
             } else {
                 // `amax` holds the maximum of the previous line, A(q, k*(q)).
+                let amax = &amax[..m];
                 for dd in 0..dn {
-                    let c = self.cost_row(dd, line);
+                    let c = &self.cost_row(dd, line)[..m];
                     let same = &prev[dd * m..][..m];
                     // At the disparity edges the raw cost stands in for A(q, d ∓ 1).
                     let lower = if dd >= 1 { &prev[(dd - 1) * m..][..m] } else { c };
                     let upper = if dd + 1 < dn { &prev[(dd + 1) * m..][..m] } else { c };
                     let out = &mut cur[dd * m..][..m];
                     for x in 0..m {
-                        out[x] = w[0][x] * c[x]
-                            + w[1][x] * same[x]
-                            + w[2][x] * lower[x]
-                            + w[3][x] * upper[x]
-                            + w[4][x] * amax[x];
+                        out[x] = w0[x] * c[x] + w1[x] * same[x] + w2[x] * lower[x] + w3[x] * upper[x] + w4[x] * amax[x];
                     }
                 }
             }
-            // k* = first index of the maximum (it moves on a strict <).
-            amax.copy_from_slice(&cur[..m]);
-            kcur.fill(0);
-            for dd in 1..dn {
-                let row = &cur[dd * m..][..m];
-                for x in 0..m {
-                    if amax[x] < row[x] {
-                        amax[x] = row[x];
-                        kcur[x] = dd as u32;
+            let best = &mut amax[..m];
+            best.copy_from_slice(&cur[..m]);
+            if with_argmax {
+                // k* = first index of the maximum (it moves on a strict <).
+                let k = &mut kcur[..m];
+                k.fill(0);
+                for dd in 1..dn {
+                    let row = &cur[dd * m..][..m];
+                    for x in 0..m {
+                        if best[x] < row[x] {
+                            best[x] = row[x];
+                            k[x] = dd as u32;
+                        }
                     }
+                }
+            } else {
+                for dd in 1..dn {
+                    best.iter_mut().zip(&cur[dd * m..][..m]).for_each(|(b, &v)| *b = if *b < v { v } else { *b });
                 }
             }
             emit(line, &cur, &kcur);
@@ -172,7 +185,7 @@ fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mu
         let o = Oriented::new(dims, cost, &cost_t, guidance, nc, dir);
         let (dst, mut dst_mask) =
             if dir < 2 { (&mut *out, mask.as_deref_mut()) } else { (&mut out_t[..], mask_t.as_deref_mut()) };
-        o.scan(|line, a, _| {
+        o.scan(false, |line, a, _| {
             for dd in 0..dn {
                 let at = (dd * o.lines + line) * o.width;
                 let m = dst_mask.as_deref_mut().map(|m| &mut m[at..at + o.width]);
@@ -181,21 +194,20 @@ fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mu
         });
     }
     // out_t is (D, W, H): element (d, x, y) is out's (d, y, x).
-    match mask {
-        Some(m) => {
-            let mt = mask_t.expect("made with the mask");
-            for_transposed(dn, w, h, |t, i| {
-                if out[i] < out_t[t] {
-                    out[i] = out_t[t];
-                    m[i] = mt[t];
-                }
-            })
+    let back = transpose(&out_t, dn, w, h);
+    match (mask, mask_t) {
+        (Some(m), Some(mt)) => merge_pairs(out, m, &back, &transpose_u8(&mt, dn, w, h)),
+        _ => out.iter_mut().zip(&back).for_each(|(o, &v)| *o = if *o < v { v } else { *o }),
+    }
+}
+
+/// `out = later` where `later` is strictly greater, with its winning directions.
+fn merge_pairs(out: &mut [f32], mask: &mut [u8], later: &[f32], later_mask: &[u8]) {
+    for (((o, m), &v), &lm) in out.iter_mut().zip(mask.iter_mut()).zip(later).zip(later_mask) {
+        if *o < v {
+            *o = v;
+            *m = lm;
         }
-        None => for_transposed(dn, w, h, |t, i| {
-            if out[i] < out_t[t] {
-                out[i] = out_t[t];
-            }
-        }),
     }
 }
 
@@ -228,7 +240,7 @@ fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIG
     let (dn, m, l) = (o.d, o.width, o.lines);
     let mut a = vec![0.0f32; dn * l * m];
     let mut kstar = vec![0u32; l * m];
-    o.scan(|line, row, k| {
+    o.scan(true, |line, row, k| {
         for dd in 0..dn {
             a[(dd * l + line) * m..][..m].copy_from_slice(&row[dd * m..][..m]);
         }
