@@ -70,32 +70,32 @@ fn numel(shape: &[usize]) -> f64 {
 }
 
 struct Table<'a> {
-    ceiling: f64,
     pool: &'a Cpu,
     /// Only the ops whose name contains this.
     only: Option<String>,
+    /// (name, FLOPs, seconds) of every op timed.
+    rows: Vec<(String, f64, f64)>,
 }
 
 impl Table<'_> {
-    /// Times `f` (median of `reps`) on the pool's threads and prints a row.
-    fn row<R: Send>(&self, name: &str, flops: f64, reps: usize, f: impl Fn() -> R + Sync + Send) {
+    /// Times `f` (median of `reps`) on the pool's threads.
+    fn row<R: Send>(&mut self, name: &str, flops: f64, reps: usize, f: impl Fn() -> R + Sync + Send) {
         if self.only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
             return;
         }
         let seconds = self.pool.install(|| time(reps, f));
-        let rate = flops / seconds / 1e9;
-        println!("{name:<58} {:>9.1} ms {rate:>8.1} GFLOP/s {:>6.1} %", seconds * 1e3, 100.0 * rate / self.ceiling);
+        self.rows.push((name.to_string(), flops, seconds));
     }
 }
 
-fn ops(pool: &Cpu, ceiling: f64, only: Option<String>) {
-    let t = Table { ceiling, pool, only };
+/// Times every op (those whose name contains `only`, if given): (name, FLOPs, seconds).
+fn ops(pool: &Cpu, only: Option<String>) -> Vec<(String, f64, f64)> {
+    let mut t = Table { pool, only, rows: Vec::new() };
     let mut rng = SeededRng::new(5);
     let mut r = |shape: &[usize]| rng.uniform(shape, -1.0, 1.0);
     let (d, h, w) = (65, 128, 416);
     let vol = [1, 32, d, h, w];
     let x = r(&vol);
-    println!("{:<58} {:>12} {:>16} {:>8}", "op (GA-Net-deep, KITTI 384×1248)", "time", "rate", "ceiling");
 
     let p1 = ConvParams::conv3d(1, 1);
     let w32 = r(&[32, 32, 3, 3, 3]);
@@ -168,6 +168,7 @@ fn ops(pool: &Cpu, ceiling: f64, only: Option<String>) {
         cpu::batch_norm::batch_norm_train_backward(&x, &bn, &gy, p).unwrap()
     });
     t.row("relu [1,32,65,128,416]", numel(&vol), 3, || cpu::elementwise::relu(&x));
+    t.rows
 }
 
 /// Peak resident memory of this process so far (VmHWM), in bytes.
@@ -214,7 +215,9 @@ fn main() {
         return;
     }
     let pool = Cpu::new(threads);
-    let ceiling = pool.install(|| gemm_ceiling(pool.threads()));
+    // The machine's speed drifts (a VM sharing its host): the ceiling is measured before and
+    // after the ops, and the higher figure is the one they are held to.
+    let before = pool.install(|| gemm_ceiling(pool.threads()));
     let cpu_name = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -223,10 +226,18 @@ fn main() {
                 .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
         })
         .unwrap_or_default();
-    println!("{cpu_name}, {} threads; ceiling: gemm 1024³ at {ceiling:.1} GFLOP/s", pool.threads());
+    println!("{cpu_name}, {} threads; ceiling: gemm 1024³ at {before:.1} GFLOP/s", pool.threads());
     let all = args.is_empty();
     if all || args[0] == "ops" {
-        ops(&pool, ceiling, args.get(1).cloned());
+        let rows = ops(&pool, args.get(1).cloned());
+        let after = pool.install(|| gemm_ceiling(pool.threads()));
+        let ceiling = before.max(after);
+        println!("{:<58} {:>12} {:>16} {:>8}", "op (GA-Net-deep, KITTI 384×1248)", "time", "rate", "ceiling");
+        for (name, flops, seconds) in rows {
+            let rate = flops / seconds / 1e9;
+            println!("{name:<58} {:>9.1} ms {rate:>8.1} GFLOP/s {:>6.1} %", seconds * 1e3, 100.0 * rate / ceiling);
+        }
+        println!("ceiling: gemm 1024³ at {before:.1} GFLOP/s before the ops, {after:.1} after; shares of {ceiling:.1}");
     }
     if all || args[0] == "models" {
         let me = std::env::current_exe().expect("this benchmark's path");

@@ -71,7 +71,8 @@ fn lga_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
     use gastereo_cpu::lga as c;
     use gastereo_ref::lga as r;
-    for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1], [1, 3, 6, 23]] {
+    // 75 columns: two register blocks of 32 and the ends on the general path.
+    for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1], [1, 3, 6, 23], [1, 3, 5, 75]] {
         let [n, _, h, w] = shape;
         let x = uniform32(80, &shape, -1.0, 1.0);
         let f = uniform32(81, &[n, 75, h, w], -0.1, 0.1);

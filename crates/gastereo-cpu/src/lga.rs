@@ -38,6 +38,25 @@ fn row(t: &[f32], [_, dn, h, w]: Dims, n: usize, d: isize, y: isize) -> Option<&
         .then(|| &t[((n * dn + d as usize) * h + y as usize) * w..][..w])
 }
 
+/// [`accumulate_tap`] on the columns `range` of the row only.
+fn accumulate_tap_range(
+    out: &mut [f32],
+    f: &[f32],
+    src: Option<&[f32]>,
+    centre: &[f32],
+    dx: isize,
+    range: std::ops::Range<usize>,
+) {
+    let w = out.len() as isize;
+    for x in range {
+        let v = match src {
+            Some(s) if (0..w).contains(&(x as isize + dx)) => s[(x as isize + dx) as usize],
+            _ => centre[x],
+        };
+        out[x] += f[x] * v;
+    }
+}
+
 /// `out += f · V` along one row for tap (dd, dy, dx): V is the source row shifted by dx where the
 /// tap is inside, else the centre row.
 fn accumulate_tap(out: &mut [f32], f: &[f32], src: Option<&[f32]>, centre: &[f32], dx: isize) {
@@ -57,6 +76,9 @@ fn accumulate_tap(out: &mut [f32], f: &[f32], src: Option<&[f32]>, centre: &[f32
     }
 }
 
+/// Output positions accumulated in registers at once by [`lga`].
+const LANES: usize = 32;
+
 pub fn lga(x: &Tensor, filters: &Tensor) -> Result<Tensor> {
     let dims = gastereo_core::shapes::lga(x.shape(), filters.shape())?;
     let [n, dn, h, w] = dims;
@@ -65,14 +87,41 @@ pub fn lga(x: &Tensor, filters: &Tensor) -> Result<Tensor> {
     let (xd, fd) = (x.data(), filters.data());
     (0..n * h).into_par_iter().for_each(|t| {
         let (b, yy) = (t / h, t % h);
-        let f = |k: usize| &fd[((b * LGA_TAPS + k) * h + yy) * w..][..w];
+        let f: Vec<&[f32]> = (0..LGA_TAPS).map(|k| &fd[((b * LGA_TAPS + k) * h + yy) * w..][..w]).collect();
         for d in 0..dn {
             let centre = row(xd, dims, b, d as isize, yy as isize).expect("inside");
+            // Each tap's source row (the centre row where the tap leaves the volume in D or H).
+            let taps: Vec<(Option<&[f32]>, isize)> = (0..LGA_TAPS)
+                .map(|k| {
+                    let (dd, dy, dx) = tap_offset(k);
+                    (row(xd, dims, b, d as isize + dd, yy as isize + dy), dx)
+                })
+                .collect();
             // SAFETY: row (b, d, yy) belongs to this task alone.
             let out = unsafe { dst.slice(((b * dn + d) * h + yy) * w, w) };
-            for k in 0..LGA_TAPS {
-                let (dd, dy, dx) = tap_offset(k);
-                accumulate_tap(out, f(k), row(xd, dims, b, d as isize + dd, yy as isize + dy), centre, dx);
+            // Away from the row's ends every tap is inside along W: LANES outputs stay in
+            // registers over the 75 taps. The ends take the general path.
+            let (lo, hi) = (2, w.saturating_sub(2));
+            let mut x0 = lo;
+            while x0 + LANES <= hi {
+                let mut acc = [0.0f32; LANES];
+                for (k, &(src, dx)) in taps.iter().enumerate() {
+                    let fk = &f[k][x0..x0 + LANES];
+                    let s = match src {
+                        Some(s) => &s[(x0 as isize + dx) as usize..][..LANES],
+                        None => &centre[x0..x0 + LANES],
+                    };
+                    for j in 0..LANES {
+                        acc[j] += fk[j] * s[j];
+                    }
+                }
+                out[x0..x0 + LANES].copy_from_slice(&acc);
+                x0 += LANES;
+            }
+            for range in [0..lo.min(w), x0.max(lo.min(w))..w] {
+                for (k, &(src, dx)) in taps.iter().enumerate() {
+                    accumulate_tap_range(out, f[k], src, centre, dx, range.clone());
+                }
             }
         }
     });
