@@ -65,10 +65,12 @@ fn conv_cpu_2d_matches_ref() {
 fn conv_cpu_3d_matches_ref() {
     CONV.cpu_check(CASES_3D);
     // Planes larger than the tiny-binding GPU's slab limit, so CPU only: more columns than one
-    // CPU tile (256) with a partial last tile; 150 input channels of 100-wide rows, gathered in two
+    // CPU tile (256) with a partial last tile; a row of whole SIMD vectors; 150 input channels of 100-wide rows, gathered in two
     // chunks of the 512 KiB panel.
     CONV.cpu_check(&[
         ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
+        // A row of 32: whole SIMD vectors, written in place rather than through a padded tile.
+        ("conv3d W=32", &[1, 3, 2, 3, 32], &[5, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 38),
         ("conv3d 150 ch panel chunks", &[1, 150, 2, 3, 100], &[4, 150, 3, 3, 3], ConvParams::conv3d(1, 1), 39),
     ]);
 }

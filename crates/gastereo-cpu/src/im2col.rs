@@ -314,14 +314,23 @@ unsafe fn down_row(
     (n, sd, sh): (usize, usize, usize),
     dst: *mut f32,
     plane: usize,
-    panel: &mut Vec<f32>,
+    (panel, tile): (&mut Vec<f32>, &mut Vec<f32>),
 ) {
     let (_, channels, _) = src.dims();
     let [kd_n, kh_n, kw_n] = rel.kernel;
     let s = rel.stride[2];
     let phases = s.min(kw_n);
     let sw = rel.small[2];
-    let len = sw + (kw_n - 1) / s;
+    // gemm copies (packs) a panel whose row is not a whole number of SIMD vectors: such rows are
+    // computed 16-aligned into `tile` and copied out.
+    let cols = sw.next_multiple_of(16);
+    let (out, out_rs) = if cols == sw {
+        (dst, plane)
+    } else {
+        tile.resize(out_channels * cols, 0.0);
+        (tile.as_mut_ptr(), cols)
+    };
+    let len = cols + (kw_n - 1) / s;
     let per_channel = kd_n * kh_n * phases;
     // Input channels in chunks whose panel stays near a quarter of L2 (64-channel volumes would
     // need 1 MB), accumulated into the row.
@@ -345,10 +354,10 @@ unsafe fn down_row(
         for kw in 0..kw_n {
             gemm_rm(
                 out_channels,
-                sw,
+                cols,
                 cs * kd_n * kh_n,
-                dst,
-                plane,
+                out,
+                out_rs,
                 1,
                 w.as_ptr().add(c0 * rel.taps() + kw),
                 k,
@@ -358,6 +367,11 @@ unsafe fn down_row(
                 1,
                 c0 > 0 || kw > 0,
             );
+        }
+    }
+    if cols != sw {
+        for o in 0..out_channels {
+            std::ptr::copy_nonoverlapping(tile.as_ptr().add(o * cols), dst.add(o * plane), sw);
         }
     }
 }
@@ -380,22 +394,27 @@ pub fn down(
     let mut out = Tensor::zeros(out_shape);
     let plane = rel.small_plane();
     let dst = Shared::new(out.data_mut());
-    rel.tiles().into_par_iter().for_each_init(Vec::new, |panel, tile| {
-        let (n, sd, h0, rows) = tile;
-        let cols = rows * rel.small[2];
-        let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
-        for r in 0..rows {
-            let at = offset + r * rel.small[2];
-            // SAFETY: the row's columns of every output channel belong to this task alone.
-            unsafe { down_row(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, panel) };
-        }
-        if let Some(e) = epilogue {
-            for o in 0..out_channels {
-                // SAFETY: as above.
-                e.apply(o, unsafe { dst.slice(offset + o * plane, cols) });
+    rel.tiles().into_par_iter().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(panel, scratch), tile| {
+            let (n, sd, h0, rows) = tile;
+            let cols = rows * rel.small[2];
+            let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
+            for r in 0..rows {
+                let at = offset + r * rel.small[2];
+                // SAFETY: the row's columns of every output channel belong to this task alone.
+                unsafe {
+                    down_row(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, (panel, scratch))
+                };
             }
-        }
-    });
+            if let Some(e) = epilogue {
+                for o in 0..out_channels {
+                    // SAFETY: as above.
+                    e.apply(o, unsafe { dst.slice(offset + o * plane, cols) });
+                }
+            }
+        },
+    );
     Ok(out)
 }
 
