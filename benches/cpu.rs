@@ -137,7 +137,7 @@ fn ops(pool: &Cpu, only: Option<String>) -> Vec<(String, f64, f64)> {
 
     let raw = r(&[1, 4 * 32, 5, h, w]);
     let guidance = cpu::l1_normalize::l1_normalize(&raw, 2).unwrap().reshape(&[1, 640, h, w]);
-    t.row("sga [1,32,65,128,416]", 40.0 * numel(&vol), 3, || cpu::sga::sga_inference(&x, &guidance).unwrap());
+    t.row("sga [1,32,65,128,416]", 40.0 * numel(&vol), 3, || cpu::sga::sga_inference(&x, &guidance, None).unwrap());
     let (_, mask) = pool.install(|| cpu::sga::sga(&x, &guidance).unwrap());
     t.row("sga backward", 80.0 * numel(&vol), 2, || cpu::sga::sga_backward(&x, &guidance, &mask, &gy).unwrap());
 

@@ -129,7 +129,21 @@ fn sga_cpu_matches_ref() {
         let (cout, cmask) = on_cpu(&name, || c::sga(&cost, &guid).unwrap());
         assert_close_cpu(&format!("{name} forward"), &cout, &out, 1e-5, 1e-5);
         assert_eq!(cmask, mask, "{name}: winning directions");
-        assert_eq!(on_cpu(&name, || c::sga_inference(&cost, &guid).unwrap()), cout, "{name}: inference");
+        assert_eq!(on_cpu(&name, || c::sga_inference(&cost, &guid, None).unwrap()), cout, "{name}: inference");
+        // With a batch norm and ReLU applied as each slab is done: the same as after it.
+        let (scale, shift): (Vec<f32>, Vec<f32>) = (0..ch).map(|k| (0.5 + k as f32, 0.25 - k as f32 * 0.5)).unzip();
+        let e = gastereo_cpu::im2col::Epilogue { scale: scale.clone(), shift: shift.clone(), relu: true };
+        let plane = shape[2] * h * w;
+        let after = Tensor::from_vec(
+            &shape,
+            cout.data()
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| (v * scale[(i / plane) % ch] + shift[(i / plane) % ch]).max(0.0))
+                .collect(),
+        );
+        let fused = on_cpu(&name, || c::sga_inference(&cost, &guid, Some(&e)).unwrap());
+        assert_close_cpu(&format!("{name} with its batch norm and ReLU"), &fused, &after, 0.0, 0.0);
         let (cgc, cgg) = on_cpu(&name, || c::sga_backward(&cost, &guid, &mask, &gy).unwrap());
         assert_close_cpu(&format!("{name} cost grad"), &cgc, &gc, 1e-4, 1e-4);
         assert_close_cpu(&format!("{name} guidance grad"), &cgg, &gg, 1e-4, 1e-4);

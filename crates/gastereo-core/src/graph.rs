@@ -154,10 +154,10 @@ impl Graph {
     }
 
     /// Inference batch norms (each with the ReLU after it, if any) that only post-process the
-    /// output of a (transposed) convolution: an executor may apply them to the convolution's
-    /// output as it writes it, so that neither intermediate exists. Maps the convolution to the
-    /// batch norm and the ReLU.
-    pub fn conv_epilogues(&self) -> HashMap<Value, (Value, Option<Value>)> {
+    /// output of a (transposed) convolution or an SGA: an executor may apply them to that output
+    /// as it writes it, so that neither intermediate exists. Maps the producer to the batch norm
+    /// and the ReLU.
+    pub fn epilogues(&self) -> HashMap<Value, (Value, Option<Value>)> {
         let readers = self.readers();
         let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
             Some(&[j]) if !self.outputs.contains(&v) && self.nodes[j].inputs[0] == v => Some(j),
@@ -165,7 +165,7 @@ impl Graph {
         };
         let mut out = HashMap::new();
         for (c, n) in self.nodes.iter().enumerate() {
-            if !matches!(n.op, Op::Conv(_) | Op::ConvTranspose(_)) {
+            if !matches!(n.op, Op::Conv(_) | Op::ConvTranspose(_) | Op::Sga) {
                 continue;
             }
             if let Some(bn) = only(c).filter(|&b| matches!(self.nodes[b].op, Op::BatchNorm(_))) {
@@ -174,6 +174,21 @@ impl Graph {
             }
         }
         out
+    }
+
+    /// Additions whose only reader is a ReLU: an executor may compute `max(a + b, 0)` at once.
+    /// Maps the addition to the ReLU.
+    pub fn add_relus(&self) -> HashMap<Value, Value> {
+        let readers = self.readers();
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(a, n)| matches!(n.op, Op::Add) && !self.outputs.contains(a))
+            .filter_map(|(a, _)| match readers.get(&a).map(Vec::as_slice) {
+                Some(&[r]) if matches!(self.nodes[r].op, Op::Relu) => Some((a, r)),
+                _ => None,
+            })
+            .collect()
     }
 
     /// Disparity regressions of a softmin that only they read, and of a one-channel trilinear

@@ -53,23 +53,19 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<T
     let xd = x.data();
     for_blocks(n, h * w, |b, r| {
         let len = r.len();
-        let mut v = vec![0.0f32; len];
-        let plane = |d: usize, v: &mut [f32]| {
-            v.fill(0.0);
+        // The block's planes, built once (D × 1024 values: in L2), and their minimum.
+        let mut v = vec![0.0f32; planes.len() * len];
+        let mut lowest = vec![f32::INFINITY; len];
+        for (d, row) in v.chunks_exact_mut(len).enumerate() {
             for &(i, f) in &planes[d] {
                 let src = &xd[(b * d_in + i) * h * w + r.start..][..len];
-                v.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
+                row.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
             }
-        };
-        let mut lowest = vec![f32::INFINITY; len];
-        for d in 0..planes.len() {
-            plane(d, &mut v);
-            lowest.iter_mut().zip(&v).for_each(|(l, &x)| *l = l.min(x));
+            lowest.iter_mut().zip(&*row).for_each(|(l, &x)| *l = l.min(x));
         }
         let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
-        for d in 0..planes.len() {
-            plane(d, &mut v);
-            for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(&v) {
+        for (d, row) in v.chunks_exact(len).enumerate() {
+            for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(row) {
                 let e = exp_nonpositive(l - x);
                 *t += e;
                 *s += d as f32 * e;

@@ -35,6 +35,26 @@ pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     Ok(zip_map(a, b, |a, b| a + b))
 }
 
+/// `a += b` (then the ReLU, with `relu`) in place: for an addition at its operand's last use.
+pub fn add_in_place(a: &mut Tensor, b: &Tensor, relu: bool) -> Result<()> {
+    same_shape("add", "operands", a.shape(), b.shape())?;
+    let (ad, bd) = (a.data_mut(), b.data());
+    ad.par_chunks_mut(CHUNK).zip(bd.par_chunks(CHUNK)).for_each(|(a, b)| {
+        if relu {
+            a.iter_mut().zip(b).for_each(|(a, &b)| *a = (*a + b).max(0.0));
+        } else {
+            a.iter_mut().zip(b).for_each(|(a, &b)| *a += b);
+        }
+    });
+    Ok(())
+}
+
+/// `relu(a + b)` in one pass.
+pub fn add_relu(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    same_shape("add", "operands", a.shape(), b.shape())?;
+    Ok(zip_map(a, b, |a, b| (a + b).max(0.0)))
+}
+
 /// `torch.cat(parts, dim=1)`.
 pub fn concat(parts: &[&Tensor]) -> Result<Tensor> {
     let shape = gastereo_core::shapes::concat(&parts.iter().map(|p| p.shape()).collect::<Vec<_>>())?;

@@ -24,11 +24,13 @@ enum Held<'a> {
 struct Plan {
     fused: HashMap<usize, usize>,
     last_use: Vec<usize>,
-    /// Convolution → (batch norm, ReLU) applied as its epilogue.
+    /// Convolution or SGA → (batch norm, ReLU) applied as its epilogue.
     epilogues: HashMap<usize, (usize, Option<usize>)>,
     /// First node → the chain (a softmin and the regression of it, maybe after an up-sampling)
     /// computed as one soft argmin.
     argmins: HashMap<usize, Vec<usize>>,
+    /// Addition → the ReLU of it, computed together.
+    add_relus: HashMap<usize, usize>,
     /// The node whose value each chain (epilogue or soft argmin) yields, for each member of the
     /// chain before it.
     yields: HashMap<usize, usize>,
@@ -38,7 +40,7 @@ impl Plan {
     fn new(graph: &Graph) -> Plan {
         let fused = graph.fused_into_conv();
         let last_use = graph.last_uses_fused(&fused);
-        let epilogues = graph.conv_epilogues();
+        let epilogues = graph.epilogues();
         let mut yields = HashMap::new();
         for (&c, &(bn, relu)) in &epilogues {
             let last = relu.unwrap_or(bn);
@@ -47,12 +49,14 @@ impl Plan {
                 yields.insert(bn, last);
             }
         }
+        let add_relus = graph.add_relus();
+        yields.extend(add_relus.iter().map(|(&a, &r)| (a, r)));
         let argmins = graph.soft_argmins();
         for chain in argmins.values() {
             let (last, members) = chain.split_last().expect("chains are not empty");
             yields.extend(members.iter().map(|&m| (m, *last)));
         }
-        Plan { fused, last_use, epilogues, argmins, yields }
+        Plan { fused, last_use, epilogues, argmins, add_relus, yields }
     }
 
     /// Whether node `v` holds a buffer of its own while it lives (a yielded value lives in the
@@ -125,7 +129,7 @@ pub fn planned_peak(graph: &Graph, threads: usize) -> u64 {
     let mut peak = 0u64;
     for (i, node) in graph.nodes().iter().enumerate() {
         // The first node of a chain makes the buffer of the value the chain yields.
-        let out = match (plan.epilogues.contains_key(&i), plan.argmins.get(&i)) {
+        let out = match (plan.epilogues.contains_key(&i) || plan.add_relus.contains_key(&i), plan.argmins.get(&i)) {
             (true, _) => bytes(&node.shape),
             (_, Some(chain)) => bytes(graph.shape(*chain.last().expect("chains are not empty"))),
             _ if plan.holds(graph, i) && !yielded.contains(&i) => bytes(&node.shape),
@@ -202,8 +206,25 @@ pub fn run_timed(
             *times.entry("soft_argmin").or_default() += started.elapsed().as_secs_f64();
             ready.insert(*chain.last().expect("chains are not empty"), disp);
             Held::Fused
-        } else if fused.contains_key(&i) || (plan.yields.contains_key(&i) && !plan.epilogues.contains_key(&i)) {
+        } else if fused.contains_key(&i)
+            || (plan.yields.contains_key(&i) && !plan.epilogues.contains_key(&i) && !plan.add_relus.contains_key(&i))
+        {
             Held::Fused
+        } else if let Some(k) = in_place_operand(graph, &plan, &values, i) {
+            // An addition at an operand's last use writes into that operand.
+            let Some(Held::Own(mut t)) = values[node.inputs[k]].take() else { unreachable!("checked") };
+            let other = values[node.inputs[1 - k]].as_ref().expect("inputs are computed before use").get();
+            let relu_after = plan.add_relus.get(&i);
+            let started = std::time::Instant::now();
+            cpu.install(|| elementwise::add_in_place(&mut t, other, relu_after.is_some()))?;
+            *times.entry("add").or_default() += started.elapsed().as_secs_f64();
+            match relu_after {
+                Some(&r) => {
+                    ready.insert(r, t);
+                    Held::Fused
+                }
+                None => Held::Own(t),
+            }
         } else if let Op::Reshape(shape) = &node.op {
             let src = node.inputs[0];
             // A reshape takes over its input's buffer where this is the input's last use.
@@ -225,7 +246,8 @@ pub fn run_timed(
                     let epilogue =
                         plan.epilogues.get(&i).map(|&(bn, relu)| epilogue(graph, feeds, bn, relu)).transpose()?;
                     let started = std::time::Instant::now();
-                    let out = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref()))?;
+                    let relu_after = plan.add_relus.contains_key(&i);
+                    let out = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref(), relu_after))?;
                     *times.entry(node.op.family()).or_default() += started.elapsed().as_secs_f64();
                     match plan.yields.get(&i) {
                         Some(&last) => {
@@ -268,6 +290,18 @@ pub fn run_timed(
         .collect()
 }
 
+/// The operand (0 or 1) an addition `i` may write into: one of its own, at its last use.
+fn in_place_operand(graph: &Graph, plan: &Plan, values: &[Option<Held>], i: usize) -> Option<usize> {
+    let node = graph.node(i);
+    if !matches!(node.op, Op::Add) || node.inputs[0] == node.inputs[1] {
+        return None;
+    }
+    (0..2).find(|&k| {
+        let v = node.inputs[k];
+        plan.last_use[v] == i && matches!(values[v], Some(Held::Own(_))) && graph.shape(v) == node.shape
+    })
+}
+
 /// The disparity of a soft-argmin chain ([`Graph::soft_argmins`]) from `x`, the input of its first
 /// node: an up-sampling is done in H and W, and its D axis read plane by plane.
 fn soft_argmin_chain(graph: &Graph, chain: &[usize], x: &Tensor) -> Result<Tensor> {
@@ -298,14 +332,15 @@ fn epilogue(graph: &Graph, feeds: &HashMap<String, Tensor>, bn: usize, relu: Opt
     Ok(Epilogue { scale, shift, relu: relu.is_some() })
 }
 
-/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`; a convolution applies
-/// `epilogue` as it writes.
+/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`; a convolution or an
+/// SGA applies `epilogue` as it writes; an addition `relu_after` is followed by its ReLU.
 fn eval<'a>(
     graph: &Graph,
     i: usize,
     args: &[&Held],
     from: &(dyn Fn(usize) -> Vec<&'a Tensor> + Sync),
     epilogue: Option<&Epilogue>,
+    relu_after: bool,
 ) -> Result<Tensor> {
     let node = graph.node(i);
     let a = |k: usize| args[k].get();
@@ -328,12 +363,13 @@ fn eval<'a>(
             batch_norm_inference(a(0), &bn, *p)?
         }
         Op::Relu => elementwise::relu(a(0)),
+        Op::Add if relu_after => elementwise::add_relu(a(0), a(1))?,
         Op::Add => elementwise::add(a(0), a(1))?,
         Op::Concat => elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?,
         Op::Resize(size) => resize::resize(a(0), size)?,
         Op::CostVolume(planes) => cost_volume::cost_volume(a(0), a(1), *planes)?,
         Op::L1Normalize(axis) => l1_normalize::l1_normalize(a(0), *axis)?,
-        Op::Sga => sga::sga_inference(a(0), a(1))?,
+        Op::Sga => sga::sga_inference(a(0), a(1), epilogue)?,
         Op::Lga => lga::lga(a(0), a(1))?,
         Op::Softmin => softmin::softmin(a(0))?,
         Op::DisparityRegression => disparity_regression::disparity_regression(a(0))?,

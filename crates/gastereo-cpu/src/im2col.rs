@@ -130,7 +130,7 @@ pub struct Epilogue {
 
 impl Epilogue {
     /// Applies the map of channel `o` to `values`.
-    fn apply(&self, o: usize, values: &mut [f32]) {
+    pub(crate) fn apply(&self, o: usize, values: &mut [f32]) {
         let (a, b) = (self.scale[o], self.shift[o]);
         if self.relu {
             values.iter_mut().for_each(|v| *v = (*v * a + b).max(0.0));

@@ -3,6 +3,7 @@
 //! A scan walks its paths a whole line of pixels at a time, vectorized over that line: rows for
 //! the vertical directions; the horizontal ones run on the transposed slab, so they are vertical too.
 
+use crate::im2col::Epilogue;
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{Result, Tensor, SGA_DIRECTIONS, SGA_WEIGHTS};
 use rayon::prelude::*;
@@ -223,13 +224,17 @@ pub fn sga(cost: &Tensor, guidance: &Tensor) -> Result<(Tensor, SgaMask)> {
     Ok((out, mask))
 }
 
-/// [`sga`] without the mask, for inference.
-pub fn sga_inference(cost: &Tensor, guidance: &Tensor) -> Result<Tensor> {
+/// [`sga`] without the mask, for inference; `epilogue` (a batch norm, ReLU) is applied to each
+/// (sample, channel) slab once it is aggregated.
+pub fn sga_inference(cost: &Tensor, guidance: &Tensor, epilogue: Option<&Epilogue>) -> Result<Tensor> {
     let d = dims(cost, guidance)?;
     let slab = d[2] * d[3] * d[4];
     let mut out = Tensor::zeros(cost.shape());
     out.data_mut().par_chunks_mut(slab).enumerate().for_each(|(nc, o)| {
         forward_slab(d, &cost.data()[nc * slab..][..slab], guidance, nc, o, None);
+        if let Some(e) = epilogue {
+            e.apply(nc % d[1], o);
+        }
     });
     Ok(out)
 }
