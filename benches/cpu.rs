@@ -14,6 +14,7 @@ use gastereo_core::{BatchNormParams, ConvParams, SeededRng, Tensor};
 use gastereo_cpu::{self as cpu, Cpu};
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::{ganet, Arch};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -34,12 +35,13 @@ fn time<R>(reps: usize, mut f: impl FnMut() -> R) -> f64 {
     t[reps / 2]
 }
 
-/// GFLOP/s of gemm on a 1024³ product on all the pool's threads: the ceiling the ops are held to.
-fn gemm_ceiling(threads: usize) -> f64 {
+/// GFLOP/s of gemm on 1024³ products on all the pool's threads, the better of two ways: gemm
+/// threading one product itself, and one single-threaded product per thread at once (as the ops
+/// run their GEMMs). The ceiling the ops are held to.
+fn gemm_ceiling(pool: &Cpu) -> f64 {
     let n = 1024;
     let (a, b) = (vec![0.5f32; n * n], vec![0.25f32; n * n]);
-    let mut c = vec![0.0f32; n * n];
-    let s = time(20, || unsafe {
+    let product = |c: &mut [f32], par: gemm::Parallelism| unsafe {
         gemm::gemm(
             n,
             n,
@@ -59,10 +61,16 @@ fn gemm_ceiling(threads: usize) -> f64 {
             false,
             false,
             false,
-            gemm::Parallelism::Rayon(threads),
+            par,
         )
-    });
-    2.0 * (n * n * n) as f64 / s / 1e9
+    };
+    let threads = pool.threads();
+    let flops = 2.0 * (n * n * n) as f64;
+    let mut c = vec![0.0f32; n * n];
+    let threaded = flops / pool.install(|| time(20, || product(&mut c, gemm::Parallelism::Rayon(threads)))) / 1e9;
+    let mut cs = vec![vec![0.0f32; n * n]; threads];
+    let each = pool.install(|| time(10, || cs.par_iter_mut().for_each(|c| product(c, gemm::Parallelism::None))));
+    threaded.max(threads as f64 * flops / each / 1e9)
 }
 
 fn numel(shape: &[usize]) -> f64 {
@@ -217,7 +225,7 @@ fn main() {
     let pool = Cpu::new(threads);
     // The machine's speed drifts (a VM sharing its host): the ceiling is measured before and
     // after the ops, and the higher figure is the one they are held to.
-    let before = pool.install(|| gemm_ceiling(pool.threads()));
+    let before = gemm_ceiling(&pool);
     let cpu_name = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -230,7 +238,7 @@ fn main() {
     let all = args.is_empty();
     if all || args[0] == "ops" {
         let rows = ops(&pool, args.get(1).cloned());
-        let after = pool.install(|| gemm_ceiling(pool.threads()));
+        let after = gemm_ceiling(&pool);
         let ceiling = before.max(after);
         println!("{:<58} {:>12} {:>16} {:>8}", "op (GA-Net-deep, KITTI 384×1248)", "time", "rate", "ceiling");
         for (name, flops, seconds) in rows {
