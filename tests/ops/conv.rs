@@ -69,6 +69,8 @@ fn conv_cpu_3d_matches_ref() {
     // chunks of the 512 KiB panel.
     CONV.cpu_check(&[
         ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
+        // One output channel (as GA-Net's last 3D convolutions): rows accumulated without gemm.
+        ("conv3d to 1 channel", &[1, 4, 3, 5, 21], &[1, 4, 3, 3, 3], ConvParams::conv3d(1, 1), 37),
         // A row of 32: whole SIMD vectors, written in place rather than through a padded tile.
         ("conv3d W=32", &[1, 3, 2, 3, 32], &[5, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 38),
         ("conv3d 150 ch panel chunks", &[1, 150, 2, 3, 100], &[4, 150, 3, 3, 3], ConvParams::conv3d(1, 1), 39),

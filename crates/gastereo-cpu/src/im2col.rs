@@ -294,6 +294,9 @@ fn gather_down(
     }
 }
 
+/// Up to this many output channels, [`down_row`] accumulates rows itself instead of calling gemm.
+const FEW_OUTPUTS: usize = 2;
+
 /// The size a panel of [`down_row`] is kept under.
 const PANEL_BYTES: usize = 512 << 10;
 
@@ -350,6 +353,23 @@ unsafe fn down_row(
             } else {
                 dst_row.fill(0.0);
             }
+        }
+        if out_channels <= FEW_OUTPUTS {
+            // One or two output channels: gemm would run a GEMV per row; axpy over the rows.
+            for o in 0..out_channels {
+                let y = std::slice::from_raw_parts_mut(out.add(o * out_rs), cols);
+                if c0 == 0 {
+                    y.fill(0.0);
+                }
+                for j in 0..cs * kd_n * kh_n {
+                    for kw in 0..kw_n {
+                        let a = w[o * k + c0 * rel.taps() + j * kw_n + kw];
+                        let x = &panel[(j * phases + kw % s) * len + kw / s..][..cols];
+                        y.iter_mut().zip(x).for_each(|(y, &x)| *y += a * x);
+                    }
+                }
+            }
+            continue;
         }
         for kw in 0..kw_n {
             gemm_rm(
