@@ -2,9 +2,10 @@
 //!
 //! A convolution relates a *big* side (`b = s·s' − p + k` along each axis) and a *small* side `s'`.
 //! Three products cover the forward and backward of both ops:
-//! - [`down`] (conv forward, transposed-conv input gradient): for a tile of small-side rows,
-//!   `Y[out, tile] = W[out, in·k³] · P[in·k³, tile]`, where `P` gathers the big side (a row-tiled
-//!   im2col that never exists for the whole volume);
+//! - [`down`] (conv forward, transposed-conv input gradient): per small-side row,
+//!   `Y[out, row] = Σ_kw W_kw[out, in·kd·kh] · P_kw[in·kd·kh, row]`, where the panel holds each big
+//!   row once per phase of the W stride and `P_kw` reads it shifted ([`down_row`]); never an
+//!   im2col of the whole volume;
 //! - [`up`] (transposed-conv forward, conv input gradient): per big-side row and parity class,
 //!   a gather of the small side with the taps of that class only (no zero insertion, no scatter);
 //! - [`weight_grad`]: `dW[a, b·k³] = Σ_tiles A[a, tile] · P[b·k³, tile]ᵀ`, over a fixed partition of
@@ -174,8 +175,8 @@ impl Relation {
         self.big.iter().product()
     }
 
-    /// Small-side rows per tile of [`down`] and [`weight_grad`]: about 256 columns, which keeps
-    /// the gathered panel near L2 size for 64 input channels.
+    /// Small-side rows per tile of [`down`] (a task) and [`weight_grad`] (one GEMM): about 256
+    /// columns.
     fn tile_rows(&self) -> usize {
         256usize.div_ceil(self.small[2]).clamp(1, self.small[1])
     }
