@@ -123,7 +123,10 @@ fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
 /// The bytes a run of `graph` holds at its peak, weights and inputs excluded: the values alive at
 /// once (by liveness, fused values never built) plus the working memory of the op being run.
 pub fn planned_peak(graph: &Graph, threads: usize) -> u64 {
-    let plan = Plan::new(graph);
+    peak_of(graph, &Plan::new(graph), threads)
+}
+
+fn peak_of(graph: &Graph, plan: &Plan, threads: usize) -> u64 {
     let yielded: Vec<usize> = plan.yields.values().copied().collect();
     let mut live = 0u64;
     let mut peak = 0u64;
@@ -176,7 +179,8 @@ pub fn run_timed(
     progress: &mut dyn FnMut(f64),
     times: &mut HashMap<&'static str, f64>,
 ) -> Result<Vec<Tensor>> {
-    let need = planned_peak(graph, cpu.threads());
+    let plan = Plan::new(graph);
+    let need = peak_of(graph, &plan, cpu.threads());
     if let Some(have) = available_memory() {
         if need > have {
             let shape = graph.nodes().iter().find(|n| matches!(n.op, Op::Input(_))).map(|n| n.shape.clone());
@@ -191,7 +195,6 @@ pub fn run_timed(
     }
     let total = graph.flops().max(1.0);
     let mut done = 0.0;
-    let plan = Plan::new(graph);
     let (fused, last_use) = (&plan.fused, &plan.last_use);
     let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
     // Values made ahead of their node by an epilogue.

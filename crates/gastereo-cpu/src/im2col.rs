@@ -260,7 +260,8 @@ fn gather_strided(dst: &mut [f32], row: &[f32], stride: usize, offset: isize) {
     }
 }
 
-/// The big-side panel of one [`down`] tile: rows (c, kd, kh, kw), columns (small h, small w).
+/// The full im2col panel of one tile of [`weight_grad`]: rows (c, kd, kh, kw), columns (small h,
+/// small w).
 fn gather_down(
     src: &Source,
     rel: &Relation,
