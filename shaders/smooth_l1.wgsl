@@ -1,4 +1,4 @@
-// Smooth L1 loss (beta 1) over pixels with target < max_disp, mean over those pixels
+// Smooth L1 loss (beta 1) over valid pixels, 0 < target < max_disp, mean over those pixels
 // (see gastereo_ref::smooth_l1). Partial sums per workgroup, then one workgroup totals them.
 
 struct Loss {
@@ -49,7 +49,7 @@ fn smooth_l1_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgro
     var v = vec2<f32>(0.0);
     if i < k.len {
         let t = target_disp[k.base1 + i];
-        if t < k.max_disp {
+        if t > 0.0 && t < k.max_disp {
             let e = abs(pred[k.base0 + i] - t);
             v = vec2<f32>(select(e - 0.5, 0.5 * e * e, e < 1.0), 1.0);
         }
@@ -76,5 +76,5 @@ fn smooth_l1_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgro
     if i >= k.len { return; }
     let t = target_disp[k.base1 + i];
     let count = max(total_in[1], 1.0);
-    gpred[k.base2 + i] = select(0.0, k.grad * clamp(pred[k.base0 + i] - t, -1.0, 1.0) / count, t < k.max_disp);
+    gpred[k.base2 + i] = select(0.0, k.grad * clamp(pred[k.base0 + i] - t, -1.0, 1.0) / count, t > 0.0 && t < k.max_disp);
 }

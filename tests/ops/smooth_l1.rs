@@ -18,14 +18,28 @@ fn smooth_l1_gradcheck() {
 
 #[test]
 fn smooth_l1_means_over_valid_pixels_only() {
-    let pred = Tensor::from_vec(&[4], vec![0.0f64, 3.0, 1.0, 100.0]);
-    let target = Tensor::from_vec(&[4], vec![0.5, 1.0, 1.0, 300.0]);
-    // 0.5·0.25 + (2 − 0.5) + 0 over 3 valid pixels; the last (target ≥ 192) is masked.
+    let pred = Tensor::from_vec(&[7], vec![0.0f64, 3.0, 1.0, 100.0, 5.0, 6.0, 7.0]);
+    let target = Tensor::from_vec(&[7], vec![0.5, 1.0, 1.0, 300.0, 0.0, f64::INFINITY, f64::NAN]);
+    // 0.5·0.25 + (2 − 0.5) + 0 over 3 valid pixels; target ≥ 192, 0 (KITTI), +inf (Middlebury)
+    // and NaN are unknown.
     let loss = smooth_l1(&pred, &target, 192.0).unwrap();
     assert!((loss - (0.125 + 1.5) / 3.0).abs() < 1e-12);
 }
 
+/// `t` with every 7th element 0 (KITTI's unknown) and every 11th +inf (Middlebury's).
+fn with_unknowns(mut t: Tensor<f32>) -> Tensor<f32> {
+    for (i, v) in t.data_mut().iter_mut().enumerate() {
+        if i % 7 == 3 {
+            *v = 0.0;
+        } else if i % 11 == 5 {
+            *v = f32::INFINITY;
+        }
+    }
+    t
+}
+
 mod gpu {
+    use super::with_unknowns;
     use crate::common::{assert_close, gpus, uniform32};
     use gastereo_core::Tensor;
     use gastereo_gpu::smooth_l1 as g;
@@ -36,9 +50,9 @@ mod gpu {
     fn smooth_l1_gpu_matches_ref() {
         for shape in [vec![2, 31, 47], vec![1, 1, 5]] {
             let pred = uniform32(120, &shape, 0.0, 10.0);
-            let target = uniform32(121, &shape, 0.0, 12.0);
+            let target = with_unknowns(uniform32(121, &shape, 0.0, 12.0));
             let loss = r::smooth_l1(&pred, &target, 9.0).unwrap();
-            let count = target.data().iter().filter(|&&t| t < 9.0).count() as f32;
+            let count = r::count_valid(&target, 9.0) as f32;
             let grad = r::smooth_l1_backward(&pred, &target, 9.0, 0.6).unwrap();
             for gpu in gpus() {
                 let (pd, td) = (gpu.upload(&pred).unwrap(), gpu.upload(&target).unwrap());
@@ -77,7 +91,7 @@ fn smooth_l1_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
     for shape in [vec![2, 31, 47], vec![1, 1, 5]] {
         let pred = uniform32(120, &shape, 0.0, 10.0);
-        let target = uniform32(121, &shape, 0.0, 12.0);
+        let target = with_unknowns(uniform32(121, &shape, 0.0, 12.0));
         let name = format!("smooth_l1 {shape:?}");
         let want = gastereo_ref::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap();
         let (got, _) = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap());

@@ -51,6 +51,55 @@ pub enum Op {
     DisparityRegression,
     /// The same values under another shape.
     Reshape(Vec<usize>),
+
+    // Training. A node that makes several values is followed at once by an `Output(k)` node for
+    // each value after its first.
+    /// Extra value `k` (1, 2, …) of the node it reads, made by that node.
+    Output(usize),
+    /// As `BatchNorm`, with the batch's statistics (biased variance); values 1 and 2 are the running
+    /// mean and variance updated with the momentum.
+    BatchNormTrain(BatchNormParams),
+    /// As `Sga`; value 1 is the direction (0..4, as f32) that won each element, for the backward.
+    SgaTrain,
+    /// prediction, target → [mean smooth L1 over valid pixels (0 < target < max), their count].
+    SmoothL1 {
+        max_disp: f64,
+    },
+
+    // Backward: each makes the gradients of one forward op from its output gradient `gy`.
+    /// weight, gy → input gradient.
+    ConvBackwardInput(ConvParams),
+    /// x, weight, gy → weight gradient.
+    ConvBackwardWeight(ConvParams),
+    /// weight, gy → input gradient.
+    ConvTransposeBackwardInput(ConvParams),
+    /// x, weight, gy → weight gradient.
+    ConvTransposeBackwardWeight(ConvParams),
+    /// x, weight, bias, running mean, running var, gy → input gradient; values 1 and 2: γ and β.
+    BatchNormTrainBackward(BatchNormParams),
+    /// x, gy
+    ReluBackward,
+    /// gy → the gradient of the first part; value k: of part k.
+    ConcatBackward,
+    /// gy → the gradient of the resized input.
+    ResizeBackward,
+    /// gy → left features; value 1: right features.
+    CostVolumeBackward,
+    /// x, gy
+    L1NormalizeBackward(usize),
+    /// cost, guidance, winning directions, gy → cost; value 1: guidance.
+    SgaBackward,
+    /// x, filters, gy → x; value 1: filters.
+    LgaBackward,
+    /// probabilities (the softmin's output), gy
+    SoftminBackward,
+    /// gy → probabilities.
+    DisparityRegressionBackward,
+    /// prediction, target, [`Op::SmoothL1`]'s output → prediction, for the loss scaled by `weight`.
+    SmoothL1Backward {
+        max_disp: f64,
+        weight: f64,
+    },
 }
 
 impl Op {
@@ -73,6 +122,20 @@ impl Op {
             Op::Softmin => "softmin",
             Op::DisparityRegression => "disparity_regression",
             Op::Reshape(_) => "reshape",
+            Op::Output(_) => "output",
+            Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => "batch_norm",
+            Op::SgaTrain | Op::SgaBackward => "sga",
+            Op::SmoothL1 { .. } | Op::SmoothL1Backward { .. } => "smooth_l1",
+            Op::ConvBackwardInput(_) | Op::ConvBackwardWeight(_) => "conv",
+            Op::ConvTransposeBackwardInput(_) | Op::ConvTransposeBackwardWeight(_) => "conv_transpose",
+            Op::ReluBackward => "relu",
+            Op::ConcatBackward => "concat",
+            Op::ResizeBackward => "resize",
+            Op::CostVolumeBackward => "cost_volume",
+            Op::L1NormalizeBackward(_) => "l1_normalize",
+            Op::LgaBackward => "lga",
+            Op::SoftminBackward => "softmin",
+            Op::DisparityRegressionBackward => "disparity_regression",
         }
     }
 }
@@ -263,11 +326,27 @@ impl Graph {
                 let w = self.shape(n.inputs[1]);
                 2.0 * numel(n.inputs[0]) * (w[1] * w[2..].iter().product::<usize>()) as f64
             }
-            Op::Sga => 40.0 * numel(v),
+            // A gradient of a (transposed) convolution costs what its forward does: 2 per tap of
+            // every element of the small side (a convolution's output, a transposed one's input).
+            Op::ConvBackwardInput(_) | Op::ConvBackwardWeight(_) => {
+                let (w, gy) = (n.inputs[n.inputs.len() - 2], n.inputs[n.inputs.len() - 1]);
+                2.0 * numel(gy) * self.shape(w)[1..].iter().product::<usize>() as f64
+            }
+            Op::ConvTransposeBackwardInput(_) | Op::ConvTransposeBackwardWeight(_) => {
+                let w = n.inputs[n.inputs.len() - 2];
+                let small = if matches!(n.op, Op::ConvTransposeBackwardInput(_)) { v } else { n.inputs[0] };
+                2.0 * numel(small) * self.shape(w)[1..].iter().product::<usize>() as f64
+            }
+            Op::Sga | Op::SgaTrain => 40.0 * numel(v),
+            Op::SgaBackward => 120.0 * numel(v),
             Op::Lga => 150.0 * numel(v),
+            Op::LgaBackward => 300.0 * numel(v),
             Op::Resize(_) => 16.0 * numel(v),
             Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression => 4.0 * numel(n.inputs[0]),
-            Op::Relu | Op::Add => numel(v),
+            Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => 8.0 * numel(n.inputs[0]),
+            Op::SoftminBackward | Op::L1NormalizeBackward(_) | Op::DisparityRegressionBackward => 4.0 * numel(v),
+            Op::ResizeBackward => 16.0 * numel(n.inputs[0]),
+            Op::Relu | Op::Add | Op::ReluBackward => numel(v),
             _ => 0.0,
         }
     }
@@ -275,6 +354,34 @@ impl Graph {
     fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {
         self.nodes.push(Node { op, inputs: inputs.to_vec(), shape });
         self.nodes.len() - 1
+    }
+
+    /// A node making one value per shape: the node itself, then an `Output(k)` node for each after
+    /// the first.
+    fn push_multi(&mut self, op: Op, inputs: &[Value], shapes: Vec<Vec<usize>>) -> Vec<Value> {
+        let mut shapes = shapes.into_iter();
+        let first = self.push(op, inputs, shapes.next().expect("a node makes a value"));
+        let mut values = vec![first];
+        values.extend(shapes.enumerate().map(|(k, s)| self.push(Op::Output(k + 1), &[first], s)));
+        values
+    }
+
+    /// The `Output` nodes of node `v`'s extra values, in order (none for a node of one value).
+    pub fn extras(&self, v: Value) -> Vec<Value> {
+        (v + 1..self.nodes.len())
+            .take_while(|&u| matches!(self.nodes[u].op, Op::Output(_)) && self.nodes[u].inputs[0] == v)
+            .collect()
+    }
+
+    /// The channels of each part a [`Op::ConcatBackward`] node `v` splits its gradient into.
+    pub fn part_channels(&self, v: Value) -> Vec<usize> {
+        std::iter::once(v).chain(self.extras(v)).map(|u| self.shape(u)[1]).collect()
+    }
+
+    /// A backward node (see [`Op`]) making values of `shapes`: the gradients of a forward node's
+    /// inputs, whose shapes the caller takes from that node.
+    pub fn gradient(&mut self, op: Op, inputs: &[Value], shapes: Vec<Vec<usize>>) -> Vec<Value> {
+        self.push_multi(op, inputs, shapes)
     }
 
     pub fn input(&mut self, name: &str, shape: &[usize]) -> Value {
@@ -304,6 +411,29 @@ impl Graph {
         shapes::batch_norm(self.shape(x), &per_channel)?;
         let shape = self.shape(x).to_vec();
         Ok(self.push(Op::BatchNorm(p), &[x, stats[0], stats[1], stats[2], stats[3]], shape))
+    }
+
+    /// Training-mode batch norm: the output, and the updated running mean and variance.
+    pub fn batch_norm_train(&mut self, x: Value, stats: [Value; 4], p: BatchNormParams) -> Result<[Value; 3]> {
+        let y = self.batch_norm(x, stats, p)?;
+        self.nodes[y].op = Op::BatchNormTrain(p);
+        let c = vec![self.shape(x)[1]];
+        let extra: Vec<Value> = (1..=2).map(|k| self.push(Op::Output(k), &[y], c.clone())).collect();
+        Ok([y, extra[0], extra[1]])
+    }
+
+    /// Training-mode SGA: the output and the winning direction of each element.
+    pub fn sga_train(&mut self, cost: Value, guidance: Value) -> Result<[Value; 2]> {
+        let y = self.sga(cost, guidance)?;
+        self.nodes[y].op = Op::SgaTrain;
+        let mask = self.push(Op::Output(1), &[y], self.shape(cost).to_vec());
+        Ok([y, mask])
+    }
+
+    /// The official loss of `pred` against `target` (same shape): [mean, count of valid pixels].
+    pub fn smooth_l1(&mut self, pred: Value, target: Value, max_disp: f64) -> Result<Value> {
+        shapes::same_shape("smooth_l1", "prediction and target", self.shape(pred), self.shape(target))?;
+        Ok(self.push(Op::SmoothL1 { max_disp }, &[pred, target], vec![2]))
     }
 
     pub fn relu(&mut self, x: Value) -> Value {

@@ -24,12 +24,25 @@ pub fn conv(x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Tensor> {
 
 /// Gradients of [`conv`] for its input and its weight.
 pub fn conv_backward(x: &Tensor, w: &Tensor, gy: &Tensor, p: ConvParams) -> Result<(Tensor, Tensor)> {
-    let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
-    same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.shape().len()))?;
+    Ok((conv_backward_input(x.shape(), w, gy, p)?, conv_backward_weight(x, w.shape(), gy, p)?))
+}
+
+fn backward_relation(x: &[usize], w: &[usize], gy: &Tensor, p: ConvParams) -> Result<(ConvGeometry, Relation)> {
+    let g = ConvGeometry::conv(x, w, p)?;
+    same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.len()))?;
     let rel = Relation::of_conv(&g);
-    // The input gradient is the transposed convolution of the output gradient by the same weight,
-    // whose (Co, Ci, k) layout is a transposed convolution's (in, out, k).
-    let gx = im2col::up(gy, w.data(), g.in_channels, &rel, x.shape(), None)?;
-    let gw = im2col::weight_grad(gy, &Source::Dense(x), &rel);
-    Ok((gx, Tensor::from_vec(w.shape(), gw)))
+    Ok((g, rel))
+}
+
+/// The gradient of [`conv`] for its input: the transposed convolution of the output gradient by the
+/// same weight, whose (Co, Ci, k) layout is a transposed convolution's (in, out, k).
+pub fn conv_backward_input(x_shape: &[usize], w: &Tensor, gy: &Tensor, p: ConvParams) -> Result<Tensor> {
+    let (g, rel) = backward_relation(x_shape, w.shape(), gy, p)?;
+    im2col::up(gy, w.data(), g.in_channels, &rel, x_shape, None)
+}
+
+/// The gradient of [`conv`] for its weight.
+pub fn conv_backward_weight(x: &Tensor, w_shape: &[usize], gy: &Tensor, p: ConvParams) -> Result<Tensor> {
+    let (_, rel) = backward_relation(x.shape(), w_shape, gy, p)?;
+    Ok(Tensor::from_vec(w_shape, im2col::weight_grad(gy, &Source::Dense(x), &rel)))
 }

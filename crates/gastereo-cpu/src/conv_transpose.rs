@@ -19,12 +19,25 @@ pub fn conv_transpose_with(x: &Tensor, w: &Tensor, p: ConvParams, epilogue: Opti
 
 /// Gradients of [`conv_transpose`] for its input and its weight.
 pub fn conv_transpose_backward(x: &Tensor, w: &Tensor, gy: &Tensor, p: ConvParams) -> Result<(Tensor, Tensor)> {
-    let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
-    same_shape("conv_transpose_backward", "output gradient", gy.shape(), &g.out_shape(x.shape().len()))?;
+    Ok((conv_transpose_backward_input(x.shape(), w, gy, p)?, conv_transpose_backward_weight(x, w.shape(), gy, p)?))
+}
+
+fn backward_relation(x: &[usize], w: &[usize], gy: &Tensor, p: ConvParams) -> Result<(ConvGeometry, Relation)> {
+    let g = ConvGeometry::conv_transpose(x, w, p)?;
+    same_shape("conv_transpose_backward", "output gradient", gy.shape(), &g.out_shape(x.len()))?;
     let rel = Relation::of_conv_transpose(&g);
-    // The input gradient is the convolution of the output gradient, the weight (Ci, Co, k) read as
-    // a convolution's (out, in, k).
-    let gx = im2col::down(&Source::Dense(gy), w.data(), g.in_channels, &rel, x.shape(), None)?;
-    let gw = im2col::weight_grad(x, &Source::Dense(gy), &rel);
-    Ok((gx, Tensor::from_vec(w.shape(), gw)))
+    Ok((g, rel))
+}
+
+/// The gradient of [`conv_transpose`] for its input: the convolution of the output gradient, the
+/// weight (Ci, Co, k) read as a convolution's (out, in, k).
+pub fn conv_transpose_backward_input(x_shape: &[usize], w: &Tensor, gy: &Tensor, p: ConvParams) -> Result<Tensor> {
+    let (g, rel) = backward_relation(x_shape, w.shape(), gy, p)?;
+    im2col::down(&Source::Dense(gy), w.data(), g.in_channels, &rel, x_shape, None)
+}
+
+/// The gradient of [`conv_transpose`] for its weight.
+pub fn conv_transpose_backward_weight(x: &Tensor, w_shape: &[usize], gy: &Tensor, p: ConvParams) -> Result<Tensor> {
+    let (_, rel) = backward_relation(x.shape(), w_shape, gy, p)?;
+    Ok(Tensor::from_vec(w_shape, im2col::weight_grad(x, &Source::Dense(gy), &rel)))
 }

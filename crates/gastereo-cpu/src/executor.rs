@@ -5,8 +5,8 @@
 
 use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::im2col::{Epilogue, Source};
+use crate::{batch_norm, resize, sga, smooth_l1, softmin, Cpu};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{resize, sga, softmin, Cpu};
 use gastereo_core::graph::{fed, Graph, Op};
 use gastereo_core::{ConvGeometry, Error, Executor, Result, Tensor};
 use std::collections::HashMap;
@@ -85,20 +85,27 @@ fn bytes(shape: &[usize]) -> u64 {
 /// Working memory of node `i` beyond its output, over all threads (the per-task panels and buffers).
 fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
     let n = graph.node(i);
+    // The forward input and weight of a (transposed) convolution or of its gradients.
+    let conv = match n.op {
+        Op::Conv(p) | Op::ConvBackwardWeight(p) => Some((graph.shape(n.inputs[0]), graph.shape(n.inputs[1]), p, false)),
+        Op::ConvTranspose(p) | Op::ConvTransposeBackwardWeight(p) => {
+            Some((graph.shape(n.inputs[0]), graph.shape(n.inputs[1]), p, true))
+        }
+        Op::ConvBackwardInput(p) => Some((n.shape.as_slice(), graph.shape(n.inputs[0]), p, false)),
+        Op::ConvTransposeBackwardInput(p) => Some((n.shape.as_slice(), graph.shape(n.inputs[0]), p, true)),
+        _ => None,
+    };
     let per_thread = match n.op {
-        Op::Conv(p) | Op::ConvTranspose(p) => {
-            let (x, w) = (graph.shape(n.inputs[0]), graph.shape(n.inputs[1]));
-            let geometry = match n.op {
-                Op::Conv(_) => ConvGeometry::conv(x, w, p),
-                _ => ConvGeometry::conv_transpose(x, w, p),
-            };
+        _ if conv.is_some() => {
+            let (x, w, p, transposed) = conv.expect("checked");
+            let geometry = if transposed { ConvGeometry::conv_transpose(x, w, p) } else { ConvGeometry::conv(x, w, p) };
             // A panel holds (input channels × taps) rows of at most max(256, a row) columns.
             geometry.map_or(0, |g| {
                 let cols = 256.max(g.out_dims[2]).max(g.in_dims[2]) as u64;
                 4 * (g.in_channels * g.kernel.iter().product::<usize>()) as u64 * cols
             })
         }
-        Op::Sga => {
+        Op::Sga | Op::SgaTrain | Op::SgaBackward => {
             let s = graph.shape(i);
             // The transposed slab and its transposed output, one direction's weights.
             2 * bytes(&s[2..]) + 5 * bytes(&s[3..])
@@ -139,7 +146,9 @@ fn peak_of(graph: &Graph, plan: &Plan, threads: usize) -> u64 {
             _ => 0,
         };
         peak = peak.max(live + out + scratch_bytes(graph, i, threads));
-        live += out;
+        if plan.last_use[i] != i {
+            live += out;
+        }
         for &v in &node.inputs {
             if plan.last_use[v] == i && plan.holds(graph, v) {
                 live -= bytes(&graph.node(v).shape);
@@ -250,8 +259,12 @@ pub fn run_timed(
                         plan.epilogues.get(&i).map(|&(bn, relu)| epilogue(graph, feeds, bn, relu)).transpose()?;
                     let started = std::time::Instant::now();
                     let relu_after = plan.add_relus.contains_key(&i);
-                    let out = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref(), relu_after))?;
+                    let made = cpu.install(|| eval(graph, i, &args, &from, epilogue.as_ref(), relu_after))?;
                     *times.entry(node.op.family()).or_default() += started.elapsed().as_secs_f64();
+                    let mut made = made.into_iter();
+                    let out = made.next().expect("a node makes a value");
+                    // The extra values wait for their `Output` nodes.
+                    ready.extend(graph.extras(i).into_iter().zip(made));
                     match plan.yields.get(&i) {
                         Some(&last) => {
                             ready.insert(last, out);
@@ -275,7 +288,10 @@ pub fn run_timed(
                 values[v] = None;
             }
         }
-        values[i] = Some(out);
+        // A value nothing reads (a gradient the training does not need) goes at once.
+        if last_use[i] != i {
+            values[i] = Some(out);
+        }
         let flops = graph.node_flops(i);
         if flops > 0.0 {
             done += flops;
@@ -335,8 +351,9 @@ fn epilogue(graph: &Graph, feeds: &HashMap<String, Tensor>, bn: usize, relu: Opt
     Ok(Epilogue { scale, shift, relu: relu.is_some() })
 }
 
-/// Node `i` on its inputs; `from(v)` gives the inputs of a fused value `v`; a convolution or an
-/// SGA applies `epilogue` as it writes; an addition `relu_after` is followed by its ReLU.
+/// The values of node `i` from its inputs; `from(v)` gives the inputs of a fused value `v`; a
+/// convolution or an SGA applies `epilogue` as it writes; an addition `relu_after` is followed by
+/// its ReLU.
 fn eval<'a>(
     graph: &Graph,
     i: usize,
@@ -344,11 +361,15 @@ fn eval<'a>(
     from: &(dyn Fn(usize) -> Vec<&'a Tensor> + Sync),
     epilogue: Option<&Epilogue>,
     relu_after: bool,
-) -> Result<Tensor> {
+) -> Result<Vec<Tensor>> {
     let node = graph.node(i);
     let a = |k: usize| args[k].get();
+    let bn =
+        |k: usize| BatchNormTensors { weight: a(k), bias: a(k + 1), running_mean: a(k + 2), running_var: a(k + 3) };
+    let one = |t: Tensor| vec![t];
+    let two = |(x, y): (Tensor, Tensor)| vec![x, y];
     Ok(match &node.op {
-        Op::Conv(p) => match args[0] {
+        Op::Conv(p) => one(match args[0] {
             Held::Fused => {
                 let v = node.inputs[0];
                 let parts = from(v);
@@ -359,24 +380,61 @@ fn eval<'a>(
                 conv::conv_with(&src, a(1), *p, epilogue)?
             }
             _ => conv::conv_with(&Source::Dense(a(0)), a(1), *p, epilogue)?,
-        },
-        Op::ConvTranspose(p) => conv_transpose::conv_transpose_with(a(0), a(1), *p, epilogue)?,
-        Op::BatchNorm(p) => {
-            let bn = BatchNormTensors { weight: a(1), bias: a(2), running_mean: a(3), running_var: a(4) };
-            batch_norm_inference(a(0), &bn, *p)?
+        }),
+        Op::ConvTranspose(p) => one(conv_transpose::conv_transpose_with(a(0), a(1), *p, epilogue)?),
+        Op::BatchNorm(p) => one(batch_norm_inference(a(0), &bn(1), *p)?),
+        Op::Relu => one(elementwise::relu(a(0))),
+        Op::Add if relu_after => one(elementwise::add_relu(a(0), a(1))?),
+        Op::Add => one(elementwise::add(a(0), a(1))?),
+        Op::Concat => one(elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?),
+        Op::Resize(size) => one(resize::resize(a(0), size)?),
+        Op::CostVolume(planes) => one(cost_volume::cost_volume(a(0), a(1), *planes)?),
+        Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(a(0), *axis)?),
+        Op::Sga => one(sga::sga_inference(a(0), a(1), epilogue)?),
+        Op::Lga => one(lga::lga(a(0), a(1))?),
+        Op::Softmin => one(softmin::softmin(a(0))?),
+        Op::DisparityRegression => one(disparity_regression::disparity_regression(a(0))?),
+        Op::BatchNormTrain(p) => {
+            let (y, mean, var) = batch_norm::batch_norm_train(a(0), &bn(1), *p)?;
+            vec![y, mean, var]
         }
-        Op::Relu => elementwise::relu(a(0)),
-        Op::Add if relu_after => elementwise::add_relu(a(0), a(1))?,
-        Op::Add => elementwise::add(a(0), a(1))?,
-        Op::Concat => elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?,
-        Op::Resize(size) => resize::resize(a(0), size)?,
-        Op::CostVolume(planes) => cost_volume::cost_volume(a(0), a(1), *planes)?,
-        Op::L1Normalize(axis) => l1_normalize::l1_normalize(a(0), *axis)?,
-        Op::Sga => sga::sga_inference(a(0), a(1), epilogue)?,
-        Op::Lga => lga::lga(a(0), a(1))?,
-        Op::Softmin => softmin::softmin(a(0))?,
-        Op::DisparityRegression => disparity_regression::disparity_regression(a(0))?,
-        Op::Input(_) | Op::Param(_) | Op::Reshape(_) => unreachable!("handled by the caller"),
+        Op::SgaTrain => {
+            let (y, mask) = sga::sga(a(0), a(1))?;
+            let directions = Tensor::from_vec(y.shape(), mask.iter().map(|&m| m as f32).collect());
+            vec![y, directions]
+        }
+        Op::SmoothL1 { max_disp } => {
+            let (loss, count) = smooth_l1::smooth_l1(a(0), a(1), *max_disp)?;
+            one(Tensor::from_vec(&[2], vec![loss, count as f32]))
+        }
+        Op::ConvBackwardInput(p) => one(conv::conv_backward_input(&node.shape, a(0), a(1), *p)?),
+        Op::ConvBackwardWeight(p) => one(conv::conv_backward_weight(a(0), a(1).shape(), a(2), *p)?),
+        Op::ConvTransposeBackwardInput(p) => {
+            one(conv_transpose::conv_transpose_backward_input(&node.shape, a(0), a(1), *p)?)
+        }
+        Op::ConvTransposeBackwardWeight(p) => {
+            one(conv_transpose::conv_transpose_backward_weight(a(0), a(1).shape(), a(2), *p)?)
+        }
+        Op::BatchNormTrainBackward(p) => {
+            let (gx, gg, gb) = batch_norm::batch_norm_train_backward(a(0), &bn(1), a(5), *p)?;
+            vec![gx, gg, gb]
+        }
+        Op::ReluBackward => one(elementwise::relu_backward(a(0), a(1))?),
+        Op::ConcatBackward => elementwise::concat_backward(a(0), &graph.part_channels(i))?,
+        Op::ResizeBackward => one(resize::resize_backward(&node.shape, a(0))?),
+        Op::CostVolumeBackward => two(cost_volume::cost_volume_backward(&node.shape, a(0))?),
+        Op::L1NormalizeBackward(axis) => one(l1_normalize::l1_normalize_backward(a(0), a(1), *axis)?),
+        Op::SgaBackward => {
+            let mask: sga::SgaMask = a(2).data().iter().map(|&d| d as u8).collect();
+            two(sga::sga_backward(a(0), a(1), &mask, a(3))?)
+        }
+        Op::LgaBackward => two(lga::lga_backward(a(0), a(1), a(2))?),
+        Op::SoftminBackward => one(softmin::softmin_backward(a(0), a(1))?),
+        Op::DisparityRegressionBackward => one(disparity_regression::disparity_regression_backward(&node.shape, a(0))?),
+        Op::SmoothL1Backward { max_disp, weight } => {
+            one(smooth_l1::smooth_l1_backward(a(0), a(1), *max_disp, *weight as f32)?)
+        }
+        Op::Input(_) | Op::Param(_) | Op::Reshape(_) | Op::Output(_) => unreachable!("handled by the caller"),
     })
 }
 

@@ -1,4 +1,4 @@
-//! The official loss, `F.smooth_l1_loss(pred[mask], target[mask])` (β 1, mask `target < max_disp`),
+//! The official loss, `F.smooth_l1_loss(pred[mask], target[mask])` (β 1, valid `0 < target < max_disp`),
 //! as `gastereo-ref/src/smooth_l1.rs`; the sum runs in f64 over fixed parts.
 
 use crate::parallel::reduction_ranges;
@@ -7,7 +7,7 @@ use gastereo_core::{Result, Tensor};
 use rayon::prelude::*;
 
 fn valid(t: f32, max_disp: f64) -> bool {
-    (t as f64) < max_disp
+    t > 0.0 && (t as f64) < max_disp
 }
 
 /// The mean loss over valid pixels (0 when there is none) and their number.

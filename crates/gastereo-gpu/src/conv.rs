@@ -266,7 +266,33 @@ pub fn conv_backward(
     gy: &GpuTensor,
     p: ConvParams,
 ) -> Result<(GpuTensor, GpuTensor)> {
-    let t = conv_taps(x.shape(), w, p)?;
+    Ok((conv_backward_input(gpu, x.shape(), w, gy, p)?, conv_backward_weight(gpu, x, w, gy, p)?))
+}
+
+fn backward_taps(x: &[usize], w: &GpuTensor, gy: &GpuTensor, p: ConvParams) -> Result<Taps> {
+    let t = conv_taps(x, w, p)?;
     t.check("conv_backward", "output gradient", gy, &t.small_shape())?;
-    Ok((to_big(gpu, &t, gy, w)?, weight_grad(gpu, &t, gy, x)?))
+    Ok(t)
+}
+
+/// The gradient of [`conv`] for its input (of shape `x_shape`).
+pub fn conv_backward_input(
+    gpu: &Gpu,
+    x_shape: &[usize],
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<GpuTensor> {
+    to_big(gpu, &backward_taps(x_shape, w, gy, p)?, gy, w)
+}
+
+/// The gradient of [`conv`] for its weight.
+pub fn conv_backward_weight(
+    gpu: &Gpu,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<GpuTensor> {
+    weight_grad(gpu, &backward_taps(x.shape(), w, gy, p)?, gy, x)
 }

@@ -44,8 +44,8 @@ pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> R
     Ok(out)
 }
 
-fn transpose_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
-    let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
+fn transpose_taps(x: &[usize], w: &GpuTensor, p: ConvParams) -> Result<Taps> {
+    let g = ConvGeometry::conv_transpose(x, w.shape(), p)?;
     Ok(Taps {
         batch: g.batch,
         a: g.in_channels,
@@ -55,13 +55,13 @@ fn transpose_taps(x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<Taps> {
         kernel: g.kernel,
         stride: g.stride,
         padding: g.padding,
-        rank: x.shape().len(),
+        rank: x.len(),
     })
 }
 
 /// `ConvTranspose2d` / `ConvTranspose3d` without bias; weight (Ci, Co, k…).
 pub fn conv_transpose(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
-    let t = transpose_taps(x, w, p)?;
+    let t = transpose_taps(x.shape(), w, p)?;
     to_big(gpu, &t, x, w)
 }
 
@@ -73,7 +73,33 @@ pub fn conv_transpose_backward(
     gy: &GpuTensor,
     p: ConvParams,
 ) -> Result<(GpuTensor, GpuTensor)> {
+    Ok((conv_transpose_backward_input(gpu, x.shape(), w, gy, p)?, conv_transpose_backward_weight(gpu, x, w, gy, p)?))
+}
+
+fn backward_taps(x: &[usize], w: &GpuTensor, gy: &GpuTensor, p: ConvParams) -> Result<Taps> {
     let t = transpose_taps(x, w, p)?;
     t.check("conv_transpose_backward", "output gradient", gy, &t.big_shape())?;
-    Ok((to_small(gpu, &t, gy, w)?, weight_grad(gpu, &t, x, gy)?))
+    Ok(t)
+}
+
+/// The gradient of [`conv_transpose`] for its input (of shape `x_shape`).
+pub fn conv_transpose_backward_input(
+    gpu: &Gpu,
+    x_shape: &[usize],
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<GpuTensor> {
+    to_small(gpu, &backward_taps(x_shape, w, gy, p)?, gy, w)
+}
+
+/// The gradient of [`conv_transpose`] for its weight.
+pub fn conv_transpose_backward_weight(
+    gpu: &Gpu,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+) -> Result<GpuTensor> {
+    weight_grad(gpu, &backward_taps(x.shape(), w, gy, p)?, x, gy)
 }

@@ -5,8 +5,8 @@
 
 use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::runtime::{Gpu, GpuTensor};
+use crate::{batch_norm, resize, sga, smooth_l1, softmin};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{resize, sga, softmin};
 use gastereo_core::graph::{fed, Graph, Op};
 use gastereo_core::{Executor, Result, Tensor};
 use std::collections::HashMap;
@@ -112,6 +112,8 @@ fn record(
     let fused = graph.fused_into_conv();
     let last_use = graph.last_uses_fused(&fused);
     let mut values: Vec<Option<Held>> = (0..graph.nodes().len()).map(|_| None).collect();
+    // The extra values of a multi-value node, until their `Output` node takes them.
+    let mut extras: HashMap<usize, GpuTensor> = HashMap::new();
     for (i, node) in graph.nodes().iter().enumerate() {
         // A reshape takes over its input's buffer where this is the input's last use.
         if let Op::Reshape(shape) = &node.op {
@@ -150,31 +152,20 @@ fn record(
                 continue;
             }
         }
-        let out = {
-            let arg = |k: usize| values[node.inputs[k]].as_ref().expect("inputs are computed before use").get();
-            match &node.op {
-                Op::Input(name) | Op::Param(name) => Held::Fed(fed(feeds, name, &node.shape, GpuTensor::shape)?),
-                Op::Conv(p) => Held::Own(conv::conv(gpu, arg(0), arg(1), *p)?),
-                Op::ConvTranspose(p) => Held::Own(conv_transpose::conv_transpose(gpu, arg(0), arg(1), *p)?),
-                Op::BatchNorm(p) => {
-                    let bn =
-                        BatchNormTensors { weight: arg(1), bias: arg(2), running_mean: arg(3), running_var: arg(4) };
-                    Held::Own(batch_norm_inference(gpu, arg(0), &bn, *p)?)
-                }
-                Op::Relu => Held::Own(elementwise::relu(gpu, arg(0))?),
-                Op::Add => Held::Own(elementwise::add(gpu, arg(0), arg(1))?),
-                Op::Concat => {
-                    let parts: Vec<&GpuTensor> = (0..node.inputs.len()).map(arg).collect();
-                    Held::Own(elementwise::concat(gpu, &parts)?)
-                }
-                Op::Resize(size) => Held::Own(resize::resize(gpu, arg(0), size)?),
-                Op::CostVolume(planes) => Held::Own(cost_volume::cost_volume(gpu, arg(0), arg(1), *planes)?),
-                Op::L1Normalize(axis) => Held::Own(l1_normalize::l1_normalize(gpu, arg(0), *axis)?),
-                Op::Sga => Held::Own(sga::sga(gpu, arg(0), arg(1))?.0),
-                Op::Lga => Held::Own(lga::lga(gpu, arg(0), arg(1))?),
-                Op::Softmin => Held::Own(softmin::softmin(gpu, arg(0))?),
-                Op::DisparityRegression => Held::Own(disparity_regression::disparity_regression(gpu, arg(0))?),
-                Op::Reshape(shape) => Held::Own(copy_of(gpu, arg(0), shape)?),
+        let out = match &node.op {
+            Op::Input(name) | Op::Param(name) => Held::Fed(fed(feeds, name, &node.shape, GpuTensor::shape)?),
+            Op::Output(_) => Held::Own(extras.remove(&i).expect("made by its node")),
+            _ => {
+                let args: Vec<&GpuTensor> = node
+                    .inputs
+                    .iter()
+                    .map(|&v| values[v].as_ref().expect("inputs are computed before use").get())
+                    .collect();
+                let mut made = eval(gpu, graph, i, &args)?.into_iter();
+                let out = made.next().expect("a node makes a value");
+                // The extra values wait for their `Output` nodes.
+                extras.extend(graph.extras(i).into_iter().zip(made));
+                Held::Own(out)
             }
         };
         for &v in &node.inputs {
@@ -182,7 +173,10 @@ fn record(
                 values[v] = None;
             }
         }
-        values[i] = Some(out);
+        // A value nothing reads (a gradient the training does not need) goes at once.
+        if last_use[i] != i {
+            values[i] = Some(out);
+        }
         part_done(i)?;
     }
     graph
@@ -194,6 +188,64 @@ fn record(
             Held::Deferred => unreachable!("outputs are never deferred"),
         })
         .collect()
+}
+
+/// The values node `i` makes from its inputs `a`.
+fn eval(gpu: &Gpu, graph: &Graph, i: usize, a: &[&GpuTensor]) -> Result<Vec<GpuTensor>> {
+    let node = graph.node(i);
+    let bn =
+        |k: usize| BatchNormTensors { weight: a[k], bias: a[k + 1], running_mean: a[k + 2], running_var: a[k + 3] };
+    let one = |t: GpuTensor| vec![t];
+    let two = |(x, y): (GpuTensor, GpuTensor)| vec![x, y];
+    Ok(match &node.op {
+        Op::Conv(p) => one(conv::conv(gpu, a[0], a[1], *p)?),
+        Op::ConvTranspose(p) => one(conv_transpose::conv_transpose(gpu, a[0], a[1], *p)?),
+        Op::BatchNorm(p) => one(batch_norm_inference(gpu, a[0], &bn(1), *p)?),
+        Op::Relu => one(elementwise::relu(gpu, a[0])?),
+        Op::Add => one(elementwise::add(gpu, a[0], a[1])?),
+        Op::Concat => one(elementwise::concat(gpu, a)?),
+        Op::Resize(size) => one(resize::resize(gpu, a[0], size)?),
+        Op::CostVolume(planes) => one(cost_volume::cost_volume(gpu, a[0], a[1], *planes)?),
+        Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(gpu, a[0], *axis)?),
+        Op::Sga => one(sga::sga(gpu, a[0], a[1])?.0),
+        Op::Lga => one(lga::lga(gpu, a[0], a[1])?),
+        Op::Softmin => one(softmin::softmin(gpu, a[0])?),
+        Op::DisparityRegression => one(disparity_regression::disparity_regression(gpu, a[0])?),
+        Op::Reshape(shape) => one(copy_of(gpu, a[0], shape)?),
+        Op::BatchNormTrain(p) => {
+            let (y, mean, var) = batch_norm::batch_norm_train(gpu, a[0], &bn(1), *p)?;
+            vec![y, mean, var]
+        }
+        Op::SgaTrain => two(sga::sga(gpu, a[0], a[1])?),
+        Op::SmoothL1 { max_disp } => one(smooth_l1::smooth_l1(gpu, a[0], a[1], *max_disp)?),
+        Op::ConvBackwardInput(p) => one(conv::conv_backward_input(gpu, &node.shape, a[0], a[1], *p)?),
+        Op::ConvBackwardWeight(p) => one(conv::conv_backward_weight(gpu, a[0], a[1], a[2], *p)?),
+        Op::ConvTransposeBackwardInput(p) => {
+            one(conv_transpose::conv_transpose_backward_input(gpu, &node.shape, a[0], a[1], *p)?)
+        }
+        Op::ConvTransposeBackwardWeight(p) => {
+            one(conv_transpose::conv_transpose_backward_weight(gpu, a[0], a[1], a[2], *p)?)
+        }
+        Op::BatchNormTrainBackward(p) => {
+            let (gx, gg, gb) = batch_norm::batch_norm_train_backward(gpu, a[0], &bn(1), a[5], *p)?;
+            vec![gx, gg, gb]
+        }
+        Op::ReluBackward => one(elementwise::relu_backward(gpu, a[0], a[1])?),
+        Op::ConcatBackward => elementwise::concat_backward(gpu, a[0], &graph.part_channels(i))?,
+        Op::ResizeBackward => one(resize::resize_backward(gpu, &node.shape, a[0])?),
+        Op::CostVolumeBackward => two(cost_volume::cost_volume_backward(gpu, &node.shape, a[0])?),
+        Op::L1NormalizeBackward(axis) => one(l1_normalize::l1_normalize_backward(gpu, a[0], a[1], *axis)?),
+        Op::SgaBackward => two(sga::sga_backward(gpu, a[0], a[1], a[2], a[3])?),
+        Op::LgaBackward => two(lga::lga_backward(gpu, a[0], a[1], a[2])?),
+        Op::SoftminBackward => one(softmin::softmin_backward(gpu, a[0], a[1])?),
+        Op::DisparityRegressionBackward => {
+            one(disparity_regression::disparity_regression_backward(gpu, &node.shape, a[0])?)
+        }
+        Op::SmoothL1Backward { max_disp, weight } => {
+            one(smooth_l1::smooth_l1_backward(gpu, a[0], a[1], a[2], *max_disp, *weight as f32)?)
+        }
+        Op::Input(_) | Op::Param(_) | Op::Output(_) => unreachable!("handled by the caller"),
+    })
 }
 
 /// The GPU behind the [`Executor`] interface: weights uploaded once, inputs with every run.

@@ -27,16 +27,24 @@ impl Kind {
     }
 }
 
-/// A graph under construction and the module path its parameters are named by.
+/// A graph under construction and the module path its parameters are named by. In training mode
+/// batch norms use the batch's statistics and SGA keeps what its backward needs.
 pub struct Builder {
     pub graph: Graph,
     path: Vec<String>,
     params: HashMap<String, Value>,
+    training: bool,
+    /// Training mode: each running statistic's name and its value after the batch.
+    pub running: Vec<(String, Value)>,
 }
 
 impl Builder {
-    pub fn new() -> Builder {
-        Builder { graph: Graph::default(), path: Vec::new(), params: HashMap::new() }
+    pub fn new(training: bool) -> Builder {
+        Builder { graph: Graph::default(), path: Vec::new(), params: HashMap::new(), training, running: Vec::new() }
+    }
+
+    pub fn training(&self) -> bool {
+        self.training
     }
 
     /// Runs `f` inside module `name` (nested names join with dots, as in a state_dict).
@@ -47,14 +55,20 @@ impl Builder {
         r
     }
 
-    /// The parameter `name` of the current module; asking twice (the shared feature net) gives the
-    /// same value.
-    pub fn param(&mut self, name: &str, shape: &[usize]) -> Result<Value> {
+    /// The full name of parameter `name` of the current module.
+    fn full_name(&self, name: &str) -> String {
         let mut full = self.path.join(".");
         if !full.is_empty() {
             full.push('.');
         }
         full.push_str(name);
+        full
+    }
+
+    /// The parameter `name` of the current module; asking twice (the shared feature net) gives the
+    /// same value.
+    pub fn param(&mut self, name: &str, shape: &[usize]) -> Result<Value> {
+        let full = self.full_name(name);
         if let Some(&v) = self.params.get(&full) {
             if self.graph.shape(v) != shape {
                 return Err(Error::shape("model", format!("{full} used as {shape:?} and {:?}", self.graph.shape(v))));
@@ -70,7 +84,8 @@ impl Builder {
         self.graph.shape(x)[1]
     }
 
-    /// `BatchNorm2d/3d` of the current module, inference with running statistics.
+    /// `BatchNorm2d/3d` of the current module: inference with running statistics, or training with
+    /// the batch's.
     pub fn batch_norm(&mut self, x: Value) -> Result<Value> {
         let c = self.channels(x);
         let stats = [
@@ -79,7 +94,22 @@ impl Builder {
             self.param("running_mean", &[c])?,
             self.param("running_var", &[c])?,
         ];
-        self.graph.batch_norm(x, stats, BatchNormParams::default())
+        if !self.training {
+            return self.graph.batch_norm(x, stats, BatchNormParams::default());
+        }
+        let [y, mean, var] = self.graph.batch_norm_train(x, stats, BatchNormParams::default())?;
+        self.running.push((self.full_name("running_mean"), mean));
+        self.running.push((self.full_name("running_var"), var));
+        Ok(y)
+    }
+
+    /// SGA of `cost` with normalized `guidance`.
+    pub fn sga(&mut self, cost: Value, guidance: Value) -> Result<Value> {
+        if self.training {
+            Ok(self.graph.sga_train(cost, guidance)?[0])
+        } else {
+            self.graph.sga(cost, guidance)
+        }
     }
 
     /// A bias-free convolution whose weight is `<current module>.weight`.
@@ -160,7 +190,7 @@ impl Builder {
             let g = b.graph.reshape(guidance, &[n, 4 * c, 5, h, w])?;
             let g = b.graph.l1_normalize(g, 2)?;
             let g = b.graph.reshape(g, &[n, 20 * c, h, w])?;
-            let y = b.graph.sga(x, g)?;
+            let y = b.sga(x, g)?;
             let y = b.module("bn_relu", |b| b.module("0", |b| b.batch_norm(y)))?;
             let mut y = b.graph.relu(y);
             if refine {

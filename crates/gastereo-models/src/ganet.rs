@@ -8,9 +8,43 @@ use gastereo_core::{Error, Result};
 use std::collections::HashMap;
 
 /// The graph of `arch` for a batch of `n` padded images of `height × width` (multiples of
-/// `arch.multiple()`) and disparities 0..=`max_disp` (a multiple of `arch.max_disp_multiple()`). Inputs "left" and "right" (N, 3, H, W),
-/// output the disparity (N, H, W).
+/// `arch.multiple()`) and disparities 0..=`max_disp` (a multiple of `arch.max_disp_multiple()`).
+/// Inputs "left" and "right" (N, 3, H, W), output the disparity (N, H, W).
 pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
+    let mut b = Builder::new(false);
+    let heads = assemble(&mut b, arch, max_disp, n, height, width)?;
+    b.graph.set_outputs(&[heads.last().expect("a model has a head").0]);
+    Ok(b.graph)
+}
+
+/// A forward graph in training mode: batch norms on the batch's statistics and every training head.
+pub struct Training {
+    /// Its outputs are the heads' disparities.
+    pub graph: Graph,
+    /// Each head's disparity (N, H, W) and its weight in the loss (the official `train.py`'s), the
+    /// inference head last.
+    pub heads: Vec<(Value, f64)>,
+    /// Each running statistic's name and its value after the batch.
+    pub running: Vec<(String, Value)>,
+}
+
+/// [`build`] in training mode.
+pub fn build_training(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Training> {
+    let mut b = Builder::new(true);
+    let heads = assemble(&mut b, arch, max_disp, n, height, width)?;
+    b.graph.set_outputs(&heads.iter().map(|h| h.0).collect::<Vec<_>>());
+    Ok(Training { graph: b.graph, heads, running: b.running })
+}
+
+/// Builds the model into `b`; returns its heads (only the inference head unless `b` trains).
+fn assemble(
+    b: &mut Builder,
+    arch: Arch,
+    max_disp: usize,
+    n: usize,
+    height: usize,
+    width: usize,
+) -> Result<Vec<(Value, f64)>> {
     let m = arch.multiple();
     if !height.is_multiple_of(m) || !width.is_multiple_of(m) || height == 0 || width == 0 {
         return Err(Error::shape("ganet", format!("input {height}×{width} is not a multiple of {m}")));
@@ -20,9 +54,8 @@ pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize)
         return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of {k} for {arch}")));
     }
     if arch == Arch::Ganet1 {
-        return crate::ganet1::build(max_disp, n, height, width);
+        return crate::ganet1::assemble(b, max_disp, n, height, width);
     }
-    let mut b = Builder::new();
     let left = b.graph.input("left", &[n, 3, height, width]);
     let right = b.graph.input("right", &[n, 3, height, width]);
     let k3: &[usize] = &[3, 3];
@@ -43,9 +76,7 @@ pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize)
     let x1 = b.graph.relu(x1);
     let gin = b.graph.concat(&[g, x1])?;
     let guid = b.module("guidance", |b| guidance(b, arch, gin))?;
-    let disp = b.module("cost_agg", |b| cost_aggregation(b, arch, cv, &guid, max_disp))?;
-    b.graph.set_outputs(&[disp]);
-    Ok(b.graph)
+    b.module("cost_agg", |b| cost_aggregation(b, arch, cv, &guid, max_disp))
 }
 
 /// `Feature`: the stacked 2D hourglass, shared by both images, to 1/3 resolution and 32 channels.
@@ -149,10 +180,36 @@ fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_d
     })
 }
 
-fn cost_aggregation(b: &mut Builder, arch: Arch, cv: Value, g: &Guidance, max_disp: usize) -> Result<Value> {
+/// `Disp`, a training head: one channel, trilinear to full resolution and `max_disp + 1` bins,
+/// softmin, regression.
+pub(crate) fn disp(b: &mut Builder, name: &str, x: Value, scale: usize, max_disp: usize) -> Result<Value> {
+    let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+    b.module(name, |b| {
+        let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
+        let c = b.graph.resize(c, &[max_disp + 1, scale * h, scale * w])?;
+        let c = b.graph.reshape(c, &[n, max_disp + 1, scale * h, scale * w])?;
+        let p = b.graph.softmin(c)?;
+        b.graph.disparity_regression(p)
+    })
+}
+
+/// The official `CostAggregation`; its heads and their loss weights (training heads only when `b`
+/// trains).
+fn cost_aggregation(
+    b: &mut Builder,
+    arch: Arch,
+    cv: Value,
+    g: &Guidance,
+    max_disp: usize,
+) -> Result<Vec<(Value, f64)>> {
+    let deep = arch == Arch::GanetDeep;
+    let mut heads = Vec::new();
     let k3: &[usize] = &[3, 3, 3];
     let x = b.basic_conv("conv_start", cv, 32, Kind::Conv3d, k3, 1, 1, false)?;
     let x = b.sga_block("sga1", x, g.sg["sg1"], true)?;
+    if b.training() {
+        heads.push((disp(b, "disp0", x, 3, max_disp)?, if deep { 0.2 } else { 0.4 }));
+    }
     let rem0 = x;
     let x = b.basic_conv("conv1a", x, 48, Kind::Conv3d, k3, 2, 1, true)?;
     let x = b.sga_block("sga11", x, g.sg["sg11"], true)?;
@@ -164,8 +221,12 @@ fn cost_aggregation(b: &mut Builder, arch: Arch, cv: Value, g: &Guidance, max_di
     let rem1 = x;
     let x = b.conv2x("deconv1a", x, rem0, 32, Kind::Deconv3d, false)?;
     let x = b.sga_block("sga2", x, g.sg["sg2"], true)?;
-    if arch == Arch::Ganet11 {
-        return disp_agg(b, "disp1", x, g.lg1, g.lg2, max_disp);
+    if !deep {
+        heads.push((disp_agg(b, "disp1", x, g.lg1, g.lg2, max_disp)?, 1.2));
+        return Ok(heads);
+    }
+    if b.training() {
+        heads.push((disp(b, "disp1", x, 3, max_disp)?, 0.6));
     }
     let rem0 = x;
     let x = b.conv2x("conv1b", x, rem1, 48, Kind::Conv3d, true)?;
@@ -176,7 +237,8 @@ fn cost_aggregation(b: &mut Builder, arch: Arch, cv: Value, g: &Guidance, max_di
     let x = b.sga_block("sga14", x, g.sg["sg14"], true)?;
     let x = b.conv2x("deconv1b", x, rem0, 32, Kind::Deconv3d, false)?;
     let x = b.sga_block("sga3", x, g.sg["sg3"], true)?;
-    disp_agg(b, "disp2", x, g.lg1, g.lg2, max_disp)
+    heads.push((disp_agg(b, "disp2", x, g.lg1, g.lg2, max_disp)?, 1.0));
+    Ok(heads)
 }
 
 /// State-dict entries the official models hold but inference does not use.

@@ -15,14 +15,23 @@
 //! | `cost_agg.sga1` | SGA, BN + ReLU, skip, ReLU (`SGABlock(refine=False)`) | 16 × (D/4+1) × H/4 |
 //! | `cost_agg.disp1` | 3×3×3 conv 16→1, trilinear to (D+1) × H × W, softmin, regression | H × W |
 //!
+//! It trains on its one head, `disp1`, with loss weight 1: the network is too shallow for an
+//! intermediate head to help.
+//!
 //! About 0.34 M parameters (the paper: about 0.5 M) and 45 GFLOP at 1000×300 (see `flops`).
 
 use crate::builder::{Builder, Kind};
-use gastereo_core::graph::{Graph, Value};
+use gastereo_core::graph::Value;
 use gastereo_core::Result;
 
-pub fn build(max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
-    let mut b = Builder::new();
+/// Builds GA-Net-1 into `b`; returns its one head and its loss weight.
+pub(crate) fn assemble(
+    b: &mut Builder,
+    max_disp: usize,
+    n: usize,
+    height: usize,
+    width: usize,
+) -> Result<Vec<(Value, f64)>> {
     let left = b.graph.input("left", &[n, 3, height, width]);
     let right = b.graph.input("right", &[n, 3, height, width]);
     let k3: &[usize] = &[3, 3];
@@ -38,17 +47,9 @@ pub fn build(max_disp: usize, n: usize, height: usize, width: usize) -> Result<G
     let disp = b.module("cost_agg", |b| {
         let x = b.basic_conv("conv_start", cv, 16, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
         let x = b.sga_block("sga1", x, sg, false)?;
-        b.module("disp1", |b| {
-            let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
-            let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
-            let c = b.graph.resize(c, &[max_disp + 1, 4 * h, 4 * w])?;
-            let c = b.graph.reshape(c, &[n, max_disp + 1, 4 * h, 4 * w])?;
-            let p = b.graph.softmin(c)?;
-            b.graph.disparity_regression(p)
-        })
+        crate::ganet::disp(b, "disp1", x, 4, max_disp)
     })?;
-    b.graph.set_outputs(&[disp]);
-    Ok(b.graph)
+    Ok(vec![(disp, 1.0)])
 }
 
 fn feature(b: &mut Builder, x: Value) -> Result<Value> {

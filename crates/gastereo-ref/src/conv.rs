@@ -65,26 +65,61 @@ pub fn conv_backward<T: Real>(
     gy: &Tensor<T>,
     p: ConvParams,
 ) -> Result<(Tensor<T>, Tensor<T>)> {
-    let g = ConvGeometry::conv(x.shape(), w.shape(), p)?;
-    gastereo_core::shapes::same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.shape().len()))?;
+    Ok((conv_backward_input(x.shape(), w, gy, p)?, conv_backward_weight(x, w.shape(), gy, p)?))
+}
+
+fn backward_geometry<T: Real>(x: &[usize], w: &[usize], gy: &Tensor<T>, p: ConvParams) -> Result<ConvGeometry> {
+    let g = ConvGeometry::conv(x, w, p)?;
+    gastereo_core::shapes::same_shape("conv_backward", "output gradient", gy.shape(), &g.out_shape(x.len()))?;
+    Ok(g)
+}
+
+/// The gradient of [`conv`] for its input (of shape `x_shape`).
+pub fn conv_backward_input<T: Real>(
+    x_shape: &[usize],
+    w: &Tensor<T>,
+    gy: &Tensor<T>,
+    p: ConvParams,
+) -> Result<Tensor<T>> {
+    let g = backward_geometry(x_shape, w.shape(), gy, p)?;
     let (ci, co) = (g.in_channels, g.out_channels);
     let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let mut gx = Tensor::zeros(x.shape());
-    let mut gw = Tensor::zeros(w.shape());
+    let mut gx = Tensor::zeros(x_shape);
     for n in 0..g.batch {
         for o in 0..co {
             let go = &gy.data()[(n * co + o) * small..][..small];
             for i in 0..ci {
-                let base_x = (n * ci + i) * big;
-                let base_w = (o * ci + i) * kn;
-                let (gxd, gwd) = (gx.data_mut(), gw.data_mut());
-                for_each_tap(g.out_dims, g.in_dims, &g, |s, b, k| {
-                    gxd[base_x + b] = gxd[base_x + b] + w.data()[base_w + k] * go[s];
-                    gwd[base_w + k] = gwd[base_w + k] + x.data()[base_x + b] * go[s];
-                });
+                let gxi = &mut gx.data_mut()[(n * ci + i) * big..][..big];
+                let wk = &w.data()[(o * ci + i) * kn..][..kn];
+                for_each_tap(g.out_dims, g.in_dims, &g, |s, b, k| gxi[b] = gxi[b] + wk[k] * go[s]);
             }
         }
     }
-    Ok((gx, gw))
+    Ok(gx)
+}
+
+/// The gradient of [`conv`] for its weight (of shape `w_shape`).
+pub fn conv_backward_weight<T: Real>(
+    x: &Tensor<T>,
+    w_shape: &[usize],
+    gy: &Tensor<T>,
+    p: ConvParams,
+) -> Result<Tensor<T>> {
+    let g = backward_geometry(x.shape(), w_shape, gy, p)?;
+    let (ci, co) = (g.in_channels, g.out_channels);
+    let (big, small) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
+    let kn: usize = g.kernel.iter().product();
+    let mut gw = Tensor::zeros(w_shape);
+    for n in 0..g.batch {
+        for o in 0..co {
+            let go = &gy.data()[(n * co + o) * small..][..small];
+            for i in 0..ci {
+                let xi = &x.data()[(n * ci + i) * big..][..big];
+                let gwk = &mut gw.data_mut()[(o * ci + i) * kn..][..kn];
+                for_each_tap(g.out_dims, g.in_dims, &g, |s, b, k| gwk[k] = gwk[k] + xi[b] * go[s]);
+            }
+        }
+    }
+    Ok(gw)
 }

@@ -32,31 +32,61 @@ pub fn conv_transpose_backward<T: Real>(
     gy: &Tensor<T>,
     p: ConvParams,
 ) -> Result<(Tensor<T>, Tensor<T>)> {
-    let g = ConvGeometry::conv_transpose(x.shape(), w.shape(), p)?;
-    gastereo_core::shapes::same_shape(
-        "conv_transpose_backward",
-        "output gradient",
-        gy.shape(),
-        &g.out_shape(x.shape().len()),
-    )?;
+    Ok((conv_transpose_backward_input(x.shape(), w, gy, p)?, conv_transpose_backward_weight(x, w.shape(), gy, p)?))
+}
+
+fn backward_geometry<T: Real>(x: &[usize], w: &[usize], gy: &Tensor<T>, p: ConvParams) -> Result<ConvGeometry> {
+    let g = ConvGeometry::conv_transpose(x, w, p)?;
+    gastereo_core::shapes::same_shape("conv_transpose_backward", "output gradient", gy.shape(), &g.out_shape(x.len()))?;
+    Ok(g)
+}
+
+/// The gradient of [`conv_transpose`] for its input (of shape `x_shape`).
+pub fn conv_transpose_backward_input<T: Real>(
+    x_shape: &[usize],
+    w: &Tensor<T>,
+    gy: &Tensor<T>,
+    p: ConvParams,
+) -> Result<Tensor<T>> {
+    let g = backward_geometry(x_shape, w.shape(), gy, p)?;
     let (ci, co) = (g.in_channels, g.out_channels);
     let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
     let kn: usize = g.kernel.iter().product();
-    let mut gx = Tensor::zeros(x.shape());
-    let mut gw = Tensor::zeros(w.shape());
+    let mut gx = Tensor::zeros(x_shape);
     for n in 0..g.batch {
         for i in 0..ci {
-            let base_x = (n * ci + i) * small;
+            let gxi = &mut gx.data_mut()[(n * ci + i) * small..][..small];
             for o in 0..co {
                 let go = &gy.data()[(n * co + o) * big..][..big];
-                let base_w = (i * co + o) * kn;
-                let (gxd, gwd) = (gx.data_mut(), gw.data_mut());
-                for_each_tap(g.in_dims, g.out_dims, &g, |s, b, k| {
-                    gxd[base_x + s] = gxd[base_x + s] + w.data()[base_w + k] * go[b];
-                    gwd[base_w + k] = gwd[base_w + k] + x.data()[base_x + s] * go[b];
-                });
+                let wk = &w.data()[(i * co + o) * kn..][..kn];
+                for_each_tap(g.in_dims, g.out_dims, &g, |s, b, k| gxi[s] = gxi[s] + wk[k] * go[b]);
             }
         }
     }
-    Ok((gx, gw))
+    Ok(gx)
+}
+
+/// The gradient of [`conv_transpose`] for its weight (of shape `w_shape`).
+pub fn conv_transpose_backward_weight<T: Real>(
+    x: &Tensor<T>,
+    w_shape: &[usize],
+    gy: &Tensor<T>,
+    p: ConvParams,
+) -> Result<Tensor<T>> {
+    let g = backward_geometry(x.shape(), w_shape, gy, p)?;
+    let (ci, co) = (g.in_channels, g.out_channels);
+    let (small, big) = (g.in_dims.iter().product::<usize>(), g.out_dims.iter().product::<usize>());
+    let kn: usize = g.kernel.iter().product();
+    let mut gw = Tensor::zeros(w_shape);
+    for n in 0..g.batch {
+        for i in 0..ci {
+            let xi = &x.data()[(n * ci + i) * small..][..small];
+            for o in 0..co {
+                let go = &gy.data()[(n * co + o) * big..][..big];
+                let gwk = &mut gw.data_mut()[(i * co + o) * kn..][..kn];
+                for_each_tap(g.in_dims, g.out_dims, &g, |s, b, k| gwk[k] = gwk[k] + xi[s] * go[b]);
+            }
+        }
+    }
+    Ok(gw)
 }

@@ -1,15 +1,16 @@
-//! `F.smooth_l1_loss(pred[mask], target[mask])` with beta 1, the mask being `target < max_disp`
-//! as in the official training: the mean over valid pixels of `0.5·e²` (|e| < 1) or `|e| − 0.5`.
-//! With no valid pixel the loss is 0 (PyTorch would give NaN).
+//! `F.smooth_l1_loss(pred[mask], target[mask])` with beta 1, the mean over valid pixels of `0.5·e²`
+//! (|e| < 1) or `|e| − 0.5`. Valid is `0 < target < max_disp`: the official training's
+//! `target < max_disp`, and also KITTI's 0 and Middlebury's +inf (and NaN) marked unknown. With no
+//! valid pixel the loss is 0 (PyTorch would give NaN).
 
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{Real, Result, Tensor};
 
 fn valid<T: Real>(target: T, max_disp: f64) -> bool {
-    target < T::of(max_disp)
+    target > T::zero() && target < T::of(max_disp)
 }
 
-fn count_valid<T: Real>(target: &Tensor<T>, max_disp: f64) -> usize {
+pub fn count_valid<T: Real>(target: &Tensor<T>, max_disp: f64) -> usize {
     target.data().iter().filter(|&&t| valid(t, max_disp)).count()
 }
 

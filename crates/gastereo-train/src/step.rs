@@ -1,0 +1,112 @@
+//! One training step on any executor: forward, the official loss and backward as one graph, then
+//! the optimizer on the host.
+
+use crate::autodiff::TrainGraph;
+use crate::optim::Optimizer;
+use gastereo_core::{Error, Executor, Result, Tensor};
+use std::collections::HashMap;
+
+/// Standardized, cropped images (N, 3, H, W) and the ground truth (N, H, W).
+#[derive(Clone, Debug)]
+pub struct Batch {
+    pub left: Tensor,
+    pub right: Tensor,
+    pub target: Tensor,
+}
+
+/// What one forward and backward pass gave.
+#[derive(Clone, Debug)]
+pub struct Pass {
+    /// Σ weight · loss over the heads.
+    pub loss: f64,
+    /// Each head's loss, the inference head last.
+    pub terms: Vec<f64>,
+    /// The inference head's end-point error over valid pixels (NaN with none).
+    pub epe: f64,
+    pub grads: HashMap<String, Tensor>,
+    /// The running statistics after the batch.
+    pub running: HashMap<String, Tensor>,
+}
+
+/// Mean |d − gt| over the pixels the loss counts (0 < gt < max_disp).
+pub fn epe(disp: &Tensor, target: &Tensor, max_disp: f64) -> f64 {
+    let (sum, count) = disp.data().iter().zip(target.data()).fold((0.0, 0usize), |(s, c), (&d, &t)| {
+        if t > 0.0 && (t as f64) < max_disp {
+            (s + (d - t).abs() as f64, c + 1)
+        } else {
+            (s, c)
+        }
+    });
+    sum / count as f64
+}
+
+/// Forward and backward of `batch` with the executor's loaded weights.
+pub fn pass(exec: &mut dyn Executor, tg: &TrainGraph, batch: &Batch, max_disp: f64) -> Result<Pass> {
+    let inputs = HashMap::from([
+        ("left".to_string(), batch.left.clone()),
+        ("right".to_string(), batch.right.clone()),
+        ("target".to_string(), batch.target.clone()),
+    ]);
+    let mut out: Vec<Option<Tensor>> = exec.run(&tg.graph, &inputs, None)?.into_iter().map(Some).collect();
+    let mut take = |k: usize| out[k].take().expect("each output is read once");
+    let terms: Vec<f64> = tg.heads.iter().map(|h| take(h.loss).data()[0] as f64).collect();
+    let loss = tg.heads.iter().zip(&terms).map(|(h, l)| h.weight * l).sum();
+    let last = tg.heads.last().expect("a model has a head");
+    let epe = epe(&take(last.disparity), &batch.target, max_disp);
+    let grads = tg.grads.iter().map(|(n, k)| (n.clone(), take(*k))).collect();
+    let running = tg.running.iter().map(|(n, k)| (n.clone(), take(*k))).collect();
+    Ok(Pass { loss, terms, epe, grads, running })
+}
+
+/// The mean loss, its terms and the EPE of a step's passes.
+#[derive(Clone, Debug)]
+pub struct StepReport {
+    pub loss: f64,
+    pub terms: Vec<f64>,
+    pub epe: f64,
+}
+
+/// One optimizer step at rate `lr` over `batches` (gradient accumulation: the gradients are
+/// averaged; each pass updates the running statistics in turn, as PyTorch's forwards do). A loss
+/// that is not finite leaves `weights` and `opt` untouched and is an error.
+pub fn step(
+    exec: &mut dyn Executor,
+    tg: &TrainGraph,
+    batches: &[Batch],
+    weights: &mut HashMap<String, Tensor>,
+    opt: &mut Optimizer,
+    lr: f32,
+    max_disp: f64,
+) -> Result<StepReport> {
+    let mut grads: HashMap<String, Tensor> = HashMap::new();
+    let mut running: HashMap<String, Tensor> = HashMap::new();
+    let mut reports = Vec::new();
+    for batch in batches {
+        let mut current = weights.clone();
+        current.extend(running.drain());
+        exec.load(&current)?;
+        let p = pass(exec, tg, batch, max_disp)?;
+        if !p.loss.is_finite() {
+            return Err(Error::Invalid(format!("the loss is {} (terms {:?})", p.loss, p.terms)));
+        }
+        for (name, g) in p.grads {
+            match grads.get_mut(&name) {
+                Some(sum) => sum.data_mut().iter_mut().zip(g.data()).for_each(|(s, v)| *s += v),
+                None => {
+                    grads.insert(name, g);
+                }
+            }
+        }
+        running = p.running;
+        reports.push((p.loss, p.terms, p.epe));
+    }
+    let k = batches.len() as f32;
+    if batches.len() > 1 {
+        grads.values_mut().for_each(|g| g.data_mut().iter_mut().for_each(|v| *v /= k));
+    }
+    opt.update(weights, &grads, lr)?;
+    weights.extend(running);
+    let mean = |f: &dyn Fn(&(f64, Vec<f64>, f64)) -> f64| reports.iter().map(f).sum::<f64>() / reports.len() as f64;
+    let terms = (0..reports[0].1.len()).map(|t| mean(&|r| r.1[t])).collect();
+    Ok(StepReport { loss: mean(&|r| r.0), terms, epe: mean(&|r| r.2) })
+}
