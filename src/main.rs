@@ -9,6 +9,10 @@ use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod curves;
+mod evaluate;
+mod training;
+
 #[derive(Parser)]
 #[command(name = "gastereo", version, about = "GA-Net stereo matching on any GPU (wgpu) or the CPU")]
 struct Cli {
@@ -22,6 +26,12 @@ enum Command {
     Infer(InferArgs),
     /// Lists where models can run: the GPU adapters wgpu finds and the CPU backends.
     Devices,
+    /// Trains a model (from scratch, or from --init weights) on a list file or synthetic scenes.
+    Train(training::TrainArgs),
+    /// A model's EPE, bad-1/2/3 and D1 over pairs with ground truth or held-out synthetic scenes.
+    Eval(evaluate::EvalArgs),
+    /// Writes synthetic stereo scenes: PNG pairs, PFM ground truth, colorized previews, a list file.
+    Synth(training::SynthArgs),
     /// Converts a PyTorch checkpoint (.pth, zip or legacy format) to safetensors.
     Convert {
         checkpoint: PathBuf,
@@ -336,6 +346,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Infer(args) => infer(args),
         Command::Devices => devices(),
+        Command::Train(args) => training::run(args),
+        Command::Synth(args) => training::synth_cmd(args),
+        Command::Eval(args) => evaluate::run(args),
         Command::Convert { checkpoint, output, arch, max_disp } => convert(&checkpoint, &output, arch, max_disp),
     };
     if let Some(dir) = runtime_dir {

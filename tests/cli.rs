@@ -39,8 +39,17 @@ fn weights(dir: &Path) -> PathBuf {
     let graph = ganet::build(Arch::Ganet11, 12, 1, 48, 48).unwrap();
     let tensors = synthetic_weights(&graph, 3).into_iter().collect();
     let path = dir.join("ganet11.safetensors");
-    save_safetensors(&path, &Checkpoint { path: path.clone(), tensors, arch: Some(Arch::Ganet11), max_disp: Some(12) })
-        .unwrap();
+    save_safetensors(
+        &path,
+        &Checkpoint {
+            path: path.clone(),
+            tensors,
+            arch: Some(Arch::Ganet11),
+            max_disp: Some(12),
+            meta: Default::default(),
+        },
+    )
+    .unwrap();
     path
 }
 
@@ -199,7 +208,13 @@ fn cli_errors_are_one_line_and_name_the_problem() {
     let wrong = dir.join("wrong.safetensors");
     save_safetensors(
         &wrong,
-        &Checkpoint { path: wrong.clone(), tensors, arch: Some(Arch::Ganet11), max_disp: Some(12) },
+        &Checkpoint {
+            path: wrong.clone(),
+            tensors,
+            arch: Some(Arch::Ganet11),
+            max_disp: Some(12),
+            meta: Default::default(),
+        },
     )
     .unwrap();
     fails_with(&["infer", l, r, "-o", o, "--model", s(&wrong)], "[48, 32, 3, 3, 1]");

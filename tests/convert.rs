@@ -71,6 +71,7 @@ fn convert_cli_writes_safetensors_that_run_like_their_twin() {
         tensors: want.clone(),
         arch: Some(gastereo_models::Arch::Ganet11),
         max_disp: Some(12),
+        meta: Default::default(),
     };
     gastereo_models::weights::save_safetensors(&twin, &ckpt).unwrap();
     let left = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/middlebury2006-aloe/left.jpg");

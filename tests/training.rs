@@ -228,3 +228,127 @@ fn training_pass_is_the_same_on_every_backend() {
         }
     }
 }
+
+mod runs {
+    use gastereo_data::dataset::Synthetic;
+    use gastereo_data::{Dataset, Sample};
+    use gastereo_models::{ganet, Arch};
+    use gastereo_train::checkpoint::{Settings, State};
+    use gastereo_train::init::fresh_weights;
+    use gastereo_train::optim::{Kind, Optimizer, Schedule};
+    use gastereo_train::run::{train, Stop};
+    use std::path::{Path, PathBuf};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("gastereo-train-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn settings(crop: (usize, usize), batch: usize, max_disp: usize) -> Settings {
+        Settings {
+            arch: Arch::Ganet1,
+            max_disp,
+            data: "test".into(),
+            crop,
+            batch,
+            accumulate: 1,
+            optimizer: Kind::ADAM,
+            lr: Schedule { base: 1e-3, drops: vec![(2, 0.5)] },
+            seed: 9,
+            save_every: 100,
+        }
+    }
+
+    fn fresh(s: &Settings) -> State {
+        let graph = ganet::build_training(s.arch, s.max_disp, 1, 16, 16).unwrap().graph;
+        State { settings: s.clone(), weights: fresh_weights(&graph, s.seed), optimizer: Optimizer::new(s.optimizer) }
+    }
+
+    fn run_to(state: &mut State, data: Arc<dyn Dataset>, dir: &Path, steps: u64) -> Vec<f64> {
+        let mut losses = Vec::new();
+        let mut exec = gastereo_cpu::CpuExecutor::new(0);
+        let stop = train(
+            &mut exec,
+            state,
+            data,
+            dir,
+            steps,
+            &AtomicBool::new(false),
+            &mut |l| losses.push(l.loss),
+            &mut |_| Ok(()),
+        );
+        assert_eq!(stop.unwrap(), Stop::Finished);
+        losses
+    }
+
+    /// 1 step, then `--resume` to 3, gives bit-identically the weights, optimizer state and losses
+    /// of 3 steps at once: random crops of 48×96 scenes to 32×64, Adam, a rate drop after step 2.
+    #[test]
+    fn resumed_run_equals_an_uninterrupted_one() {
+        let s = settings((32, 64), 2, 16);
+        let data: Arc<dyn Dataset> = Arc::new(Synthetic { seed: 4, height: 48, width: 96, max_disp: 16.0 });
+        let (whole, parts) = (temp_dir("whole"), temp_dir("parts"));
+        let mut a = fresh(&s);
+        let la = run_to(&mut a, data.clone(), &whole, 3);
+        let mut b = fresh(&s);
+        let mut lb = run_to(&mut b, data.clone(), &parts, 1);
+        let mut b = State::load(&parts).unwrap();
+        assert_eq!(b.optimizer.step, 1);
+        lb.extend(run_to(&mut b, data, &parts, 3));
+        assert_eq!(la, lb, "the losses of each step");
+        let resumed = State::load(&parts).unwrap();
+        assert!(resumed.weights == a.weights, "weights after 3 steps");
+        assert!(resumed.optimizer.buffers == a.optimizer.buffers && resumed.optimizer.step == 3, "Adam's state");
+        let log = std::fs::read_to_string(parts.join("log.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 3, "one log line per step: {log}");
+        for dir in [whole, parts] {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+
+    /// One fixed pair, always the same: the loss falls at least 10× in 40 steps.
+    #[test]
+    fn ganet1_overfits_one_pair() {
+        struct One(Sample);
+        impl Dataset for One {
+            fn pairs(&self) -> Option<usize> {
+                Some(1)
+            }
+            fn get(&self, _: u64) -> gastereo_core::Result<Sample> {
+                Ok(self.0.clone())
+            }
+            fn describe(&self) -> String {
+                "one pair".into()
+            }
+        }
+        let s = settings((64, 128), 1, 32);
+        let mut state = fresh(&s);
+        state.settings.lr.drops.clear();
+        let dir = temp_dir("overfit");
+        let pair = gastereo_data::synth::scene(3, 64, 128, 32.0);
+        let losses = run_to(&mut state, Arc::new(One(pair)), &dir, 40);
+        let (first, last) = (losses[0], *losses.last().unwrap());
+        println!("OVERFIT ganet-1: loss {first:.3} → {last:.3} in 40 steps");
+        assert!(last * 10.0 <= first, "loss {first} → {last}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+/// A loss that is not finite is an error naming it, and leaves the weights and the optimizer as
+/// they were.
+#[test]
+fn a_nan_loss_stops_the_step_and_changes_nothing() {
+    let mut t = tiny(Arch::Ganet1, 1, 32, 32);
+    t.batch.left.data_mut()[5] = f32::NAN;
+    let tg = t.train_graph();
+    let mut weights = t.weights.clone();
+    let mut opt = gastereo_train::optim::Optimizer::new(gastereo_train::optim::Kind::ADAM);
+    let mut exec = gastereo_cpu::CpuExecutor::new(0);
+    let err = gastereo_train::step::step(&mut exec, &tg, &[t.batch.clone()], &mut weights, &mut opt, 1e-3, 8.0);
+    assert!(err.unwrap_err().to_string().contains("loss is NaN"));
+    assert!(weights == t.weights && opt.step == 0 && opt.buffers.is_empty());
+}

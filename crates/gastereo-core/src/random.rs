@@ -31,6 +31,20 @@ impl SeededRng {
         Tensor::from_vec(shape, v)
     }
 
+    /// One value uniform in [lo, hi).
+    pub fn between(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.0.f32()
+    }
+
+    /// True with probability `p`.
+    pub fn chance(&mut self, p: f32) -> bool {
+        self.0.f32() < p
+    }
+
+    pub fn u64(&mut self) -> u64 {
+        self.0.u64(..)
+    }
+
     pub fn usize(&mut self, range: std::ops::RangeInclusive<usize>) -> usize {
         self.0.usize(range)
     }

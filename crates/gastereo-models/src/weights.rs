@@ -17,6 +17,8 @@ pub struct Checkpoint {
     pub tensors: BTreeMap<String, Tensor<f32>>,
     pub arch: Option<Arch>,
     pub max_disp: Option<usize>,
+    /// The rest of the metadata (a training checkpoint's settings and step).
+    pub meta: BTreeMap<String, String>,
 }
 
 fn key(name: &str) -> String {
@@ -57,7 +59,8 @@ pub fn load_safetensors(path: &Path) -> Result<Checkpoint> {
         .get("max_disp")
         .map(|m| m.parse().map_err(|_| Error::weights(path, format!("metadata max_disp {m:?} is not a number"))))
         .transpose()?;
-    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch, max_disp })
+    let meta = meta.into_iter().filter(|(k, _)| k != "arch" && k != "max_disp").collect();
+    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch, max_disp, meta })
 }
 
 /// Writes `ckpt` as safetensors with its architecture and maximum disparity in the metadata.
@@ -70,7 +73,7 @@ pub fn save_safetensors(path: &Path, ckpt: &Checkpoint) -> Result<()> {
         .zip(&bytes)
         .map(|((name, t), b)| (name.clone(), TensorView::new(Dtype::F32, t.shape().to_vec(), b).expect("sized")))
         .collect();
-    let mut meta = HashMap::new();
+    let mut meta: HashMap<String, String> = ckpt.meta.clone().into_iter().collect();
     if let Some(a) = ckpt.arch {
         meta.insert("arch".to_string(), a.name().to_string());
     }
@@ -111,7 +114,7 @@ pub fn load_pth(path: &Path) -> Result<Checkpoint> {
         };
         tensors.insert(k, Tensor::from_vec(t.shape(), floats(dtype, &bytes).expect("float dtype")));
     }
-    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch: None, max_disp: None })
+    Ok(Checkpoint { path: path.to_path_buf(), tensors, arch: None, max_disp: None, meta: BTreeMap::new() })
 }
 
 /// The weights `graph` needs, taken strictly from `ckpt`: a missing, misshaped or unexpected

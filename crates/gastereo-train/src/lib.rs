@@ -2,5 +2,9 @@
 //! loss, the optimizers and the training step.
 
 pub mod autodiff;
+pub mod checkpoint;
+pub mod init;
+pub mod metrics;
 pub mod optim;
+pub mod run;
 pub mod step;

@@ -80,7 +80,7 @@ pub fn step(
 ) -> Result<StepReport> {
     let mut grads: HashMap<String, Tensor> = HashMap::new();
     let mut running: HashMap<String, Tensor> = HashMap::new();
-    let mut reports = Vec::new();
+    let mut reports: Vec<StepReport> = Vec::new();
     for batch in batches {
         let mut current = weights.clone();
         current.extend(running.drain());
@@ -98,7 +98,7 @@ pub fn step(
             }
         }
         running = p.running;
-        reports.push((p.loss, p.terms, p.epe));
+        reports.push(StepReport { loss: p.loss, terms: p.terms, epe: p.epe });
     }
     let k = batches.len() as f32;
     if batches.len() > 1 {
@@ -106,7 +106,7 @@ pub fn step(
     }
     opt.update(weights, &grads, lr)?;
     weights.extend(running);
-    let mean = |f: &dyn Fn(&(f64, Vec<f64>, f64)) -> f64| reports.iter().map(f).sum::<f64>() / reports.len() as f64;
-    let terms = (0..reports[0].1.len()).map(|t| mean(&|r| r.1[t])).collect();
-    Ok(StepReport { loss: mean(&|r| r.0), terms, epe: mean(&|r| r.2) })
+    let mean = |f: &dyn Fn(&StepReport) -> f64| reports.iter().map(f).sum::<f64>() / reports.len() as f64;
+    let terms = (0..reports[0].terms.len()).map(|t| mean(&|r| r.terms[t])).collect();
+    Ok(StepReport { loss: mean(&|r| r.loss), terms, epe: mean(&|r| r.epe) })
 }

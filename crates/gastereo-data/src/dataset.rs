@@ -1,0 +1,124 @@
+//! Where training pairs come from: a list file (`LEFT RIGHT DISP` per line, relative to the
+//! list's folder) or the synthetic scene generator.
+
+use crate::sample::Sample;
+use crate::synth;
+use gastereo_core::{Error, Result};
+use gastereo_io::{disparity, images};
+use std::path::{Path, PathBuf};
+
+pub trait Dataset: Send + Sync {
+    /// The number of pairs; `None` for an unlimited source.
+    fn pairs(&self) -> Option<usize>;
+    /// Pair `index` (modulo the length), images in [0, 1], not yet standardized.
+    fn get(&self, index: u64) -> Result<Sample>;
+    /// One line for the logs.
+    fn describe(&self) -> String;
+}
+
+/// Synthetic scenes of a fixed size; scene `index` is the same on every run with this seed.
+pub struct Synthetic {
+    pub seed: u64,
+    pub height: usize,
+    pub width: usize,
+    pub max_disp: f32,
+}
+
+impl Dataset for Synthetic {
+    fn pairs(&self) -> Option<usize> {
+        None
+    }
+
+    fn get(&self, index: u64) -> Result<Sample> {
+        let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index;
+        Ok(synth::scene(seed, self.height, self.width, self.max_disp))
+    }
+
+    fn describe(&self) -> String {
+        format!("synthetic scenes {}×{} (seed {})", self.height, self.width, self.seed)
+    }
+}
+
+/// One pair of a list file and the line it is on.
+#[derive(Clone, Debug)]
+pub struct Entry {
+    pub left: PathBuf,
+    pub right: PathBuf,
+    pub disp: PathBuf,
+    pub line: usize,
+}
+
+pub struct ListFile {
+    pub path: PathBuf,
+    pub entries: Vec<Entry>,
+}
+
+impl ListFile {
+    /// Reads a list: `LEFT RIGHT DISP` per line, blank lines and `#` comments skipped.
+    pub fn open(path: &Path) -> Result<ListFile> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut entries = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            let line_no = i + 1;
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            if fields.is_empty() || fields[0].starts_with('#') {
+                continue;
+            }
+            let [left, right, disp] = fields[..] else {
+                return Err(Error::file(
+                    path,
+                    format!("line {line_no}: expected LEFT RIGHT DISP, got {} fields", fields.len()),
+                ));
+            };
+            entries.push(Entry { left: dir.join(left), right: dir.join(right), disp: dir.join(disp), line: line_no });
+        }
+        if entries.is_empty() {
+            return Err(Error::file(path, "the list names no pair"));
+        }
+        Ok(ListFile { path: path.to_path_buf(), entries })
+    }
+
+    /// Pair `e`, its files checked against each other; an error names the file and its line.
+    pub fn read(&self, e: &Entry) -> Result<Sample> {
+        let at = |err: Error| Error::Invalid(format!("{} line {}: {err}", self.path.display(), e.line));
+        let left = images::read_rgb(&e.left).map_err(at)?;
+        let right = images::read_rgb(&e.right).map_err(at)?;
+        let disp = disparity::read(&e.disp).map_err(at)?;
+        let size = |w: usize, h: usize| format!("{w}×{h}");
+        if (right.width, right.height) != (left.width, left.height) {
+            return Err(at(Error::file(
+                &e.right,
+                format!("is {}, the left image {}", size(right.width, right.height), size(left.width, left.height)),
+            )));
+        }
+        if disp.shape() != [left.height, left.width] {
+            let [h, w] = disp.shape()[..] else { unreachable!("disparity maps are 2D") };
+            return Err(at(Error::file(
+                &e.disp,
+                format!("is {}, the images {}", size(w, h), size(left.width, left.height)),
+            )));
+        }
+        Ok(Sample {
+            height: left.height,
+            width: left.width,
+            left: left.planes,
+            right: right.planes,
+            disp: disp.data().to_vec(),
+        })
+    }
+}
+
+impl Dataset for ListFile {
+    fn pairs(&self) -> Option<usize> {
+        Some(self.entries.len())
+    }
+
+    fn get(&self, index: u64) -> Result<Sample> {
+        self.read(&self.entries[(index % self.entries.len() as u64) as usize])
+    }
+
+    fn describe(&self) -> String {
+        format!("{} ({} pairs)", self.path.display(), self.entries.len())
+    }
+}

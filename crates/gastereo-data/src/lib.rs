@@ -1,0 +1,11 @@
+//! Training data: stereo pairs with ground truth from list files or generated scenes, standardized
+//! as the official loader does, cropped at random and batched on background threads.
+
+pub mod dataset;
+pub mod loader;
+pub mod sample;
+pub mod synth;
+mod textures;
+
+pub use dataset::Dataset;
+pub use sample::Sample;

@@ -1,0 +1,341 @@
+//! Synthetic rectified stereo scenes with exact ground truth, unlimited and deterministic by seed.
+//!
+//! A scene is a textured background surface and foreground objects (ellipses, star-shaped
+//! polygons, thin bars), each on its own smooth surface `d(x, y) = d0 + gx·(x − cx) + gy·(y − cy)
+//! + k·r²` in disparity, with the texture fixed to the surface. The left view shows at each pixel
+//! the layer of largest disparity covering it; the right view finds, for each pixel `xr`, the
+//! left position `x = xr + d(x, y)` of every layer (fixed-point iteration, exact for planes) and
+//! shows the nearest, so occlusions are correct in both views. Colours are averaged over 2×2
+//! samples; the ground truth is the disparity at the pixel centre. Then photometric changes that
+//! differ between the views: gain, gamma, noise, and sometimes dark scenes and a right-image
+//! eraser (what `reference/synthetic-stereo.md` found to carry synthetic training to real pairs).
+
+use crate::sample::Sample;
+use crate::textures::{images, Image};
+use gastereo_core::SeededRng;
+
+#[derive(Clone, Debug)]
+enum Shape {
+    Everywhere,
+    Ellipse {
+        cx: f32,
+        cy: f32,
+        rx: f32,
+        ry: f32,
+        cos: f32,
+        sin: f32,
+    },
+    /// Star-convex: the radius at each of its angles, linearly interpolated.
+    Polygon {
+        cx: f32,
+        cy: f32,
+        radii: Vec<f32>,
+    },
+    Bar {
+        cx: f32,
+        cy: f32,
+        half_len: f32,
+        half_thick: f32,
+        cos: f32,
+        sin: f32,
+    },
+}
+
+impl Shape {
+    fn contains(&self, x: f32, y: f32) -> bool {
+        match self {
+            Shape::Everywhere => true,
+            Shape::Ellipse { cx, cy, rx, ry, cos, sin } => {
+                let (u, v) = rotate(x - cx, y - cy, *cos, *sin);
+                (u / rx).powi(2) + (v / ry).powi(2) <= 1.0
+            }
+            Shape::Polygon { cx, cy, radii } => {
+                let (dx, dy) = (x - cx, y - cy);
+                let t = (dy.atan2(dx) / std::f32::consts::TAU).rem_euclid(1.0) * radii.len() as f32;
+                let (i, f) = (t.floor() as usize % radii.len(), t.fract());
+                let r = radii[i] * (1.0 - f) + radii[(i + 1) % radii.len()] * f;
+                dx * dx + dy * dy <= r * r
+            }
+            Shape::Bar { cx, cy, half_len, half_thick, cos, sin } => {
+                let (u, v) = rotate(x - cx, y - cy, *cos, *sin);
+                u.abs() <= *half_len && v.abs() <= *half_thick
+            }
+        }
+    }
+}
+
+fn rotate(x: f32, y: f32, cos: f32, sin: f32) -> (f32, f32) {
+    (x * cos + y * sin, -x * sin + y * cos)
+}
+
+/// Disparity as a smooth function of the left-image position.
+#[derive(Clone, Copy, Debug)]
+struct Surface {
+    d0: f32,
+    gx: f32,
+    gy: f32,
+    curve: f32,
+    cx: f32,
+    cy: f32,
+    max: f32,
+}
+
+impl Surface {
+    fn at(&self, x: f32, y: f32) -> f32 {
+        let (dx, dy) = (x - self.cx, y - self.cy);
+        (self.d0 + self.gx * dx + self.gy * dy + self.curve * (dx * dx + dy * dy)).clamp(0.0, self.max)
+    }
+}
+
+#[derive(Clone, Debug)]
+enum Pattern {
+    Image { index: usize, scale: f32, cos: f32, sin: f32, ox: f32, oy: f32 },
+    Noise { freq: f32, octaves: u32, seed: u32 },
+    Stripes { freq: f32, cos: f32, sin: f32 },
+    Checker { size: f32, cos: f32, sin: f32 },
+    Flat,
+}
+
+/// A pattern between two colours (image textures keep their own colours, tinted).
+#[derive(Clone, Debug)]
+struct Texture {
+    pattern: Pattern,
+    a: [f32; 3],
+    b: [f32; 3],
+}
+
+impl Texture {
+    fn color(&self, x: f32, y: f32, images: &[Image]) -> [f32; 3] {
+        let t = match &self.pattern {
+            Pattern::Image { index, scale, cos, sin, ox, oy } => {
+                let (u, v) = rotate(x, y, *cos, *sin);
+                let c = images[*index].sample(u * scale + ox, v * scale + oy);
+                return [0, 1, 2].map(|k| c[k] * self.a[k] * 2.0);
+            }
+            Pattern::Noise { freq, octaves, seed } => fbm(x * freq, y * freq, *octaves, *seed),
+            Pattern::Stripes { freq, cos, sin } => 0.5 + 0.5 * (rotate(x, y, *cos, *sin).0 * freq).sin(),
+            Pattern::Checker { size, cos, sin } => {
+                let (u, v) = rotate(x, y, *cos, *sin);
+                (((u / size).floor() + (v / size).floor()) as i64).rem_euclid(2) as f32
+            }
+            Pattern::Flat => 0.0,
+        };
+        [0, 1, 2].map(|k| self.a[k] * (1.0 - t) + self.b[k] * t)
+    }
+}
+
+fn hash(x: i32, y: i32, seed: u32) -> f32 {
+    let mut h =
+        (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0x5bd1_e995);
+    h ^= h >> 15;
+    (h & 0xffff) as f32 / 65535.0
+}
+
+/// Value noise, smoothly interpolated, summed over octaves; in [0, 1].
+fn fbm(x: f32, y: f32, octaves: u32, seed: u32) -> f32 {
+    let (mut sum, mut amp, mut norm, mut f) = (0.0, 1.0, 0.0, 1.0);
+    for o in 0..octaves {
+        let (px, py) = (x * f, y * f);
+        let (ix, iy) = (px.floor() as i32, py.floor() as i32);
+        let (fx, fy) = (px - ix as f32, py - iy as f32);
+        let s = |t: f32| t * t * (3.0 - 2.0 * t);
+        let (sx, sy) = (s(fx), s(fy));
+        let seed = seed.wrapping_add(o * 101);
+        let top = hash(ix, iy, seed) * (1.0 - sx) + hash(ix + 1, iy, seed) * sx;
+        let bottom = hash(ix, iy + 1, seed) * (1.0 - sx) + hash(ix + 1, iy + 1, seed) * sx;
+        sum += amp * (top * (1.0 - sy) + bottom * sy);
+        norm += amp;
+        amp *= 0.5;
+        f *= 2.0;
+    }
+    sum / norm
+}
+
+#[derive(Clone, Debug)]
+struct Layer {
+    shape: Shape,
+    surface: Surface,
+    texture: Texture,
+}
+
+fn random_color(rng: &mut SeededRng) -> [f32; 3] {
+    let base = rng.between(0.05, 0.95);
+    [0, 1, 2].map(|_| (base + rng.between(-0.25, 0.25)).clamp(0.0, 1.0))
+}
+
+fn random_texture(rng: &mut SeededRng, size: f32) -> Texture {
+    let angle = rng.between(0.0, std::f32::consts::TAU);
+    let (cos, sin) = (angle.cos(), angle.sin());
+    let n_images = images().len();
+    let pattern = match rng.usize(0..=9) {
+        0..=3 => Pattern::Image {
+            index: rng.usize(0..=n_images - 1),
+            scale: rng.between(0.3, 2.5),
+            cos,
+            sin,
+            ox: rng.between(0.0, 1000.0),
+            oy: rng.between(0.0, 1000.0),
+        },
+        4..=6 => {
+            Pattern::Noise { freq: rng.between(0.02, 0.5), octaves: rng.usize(1..=5) as u32, seed: rng.u64() as u32 }
+        }
+        7 => Pattern::Stripes { freq: rng.between(0.2, 2.0), cos, sin },
+        8 => Pattern::Checker { size: rng.between(2.0, size.max(3.0) / 4.0), cos, sin },
+        _ => Pattern::Flat,
+    };
+    let (a, mut b) = (random_color(rng), random_color(rng));
+    if matches!(pattern, Pattern::Image { .. }) {
+        // A tint around grey: the image's own colours, lighter or darker.
+        let gain = rng.between(0.6, 1.4) * 0.5;
+        b = [0, 1, 2].map(|k| gain * (0.8 + 0.4 * a[k]));
+        return Texture { pattern, a: b, b };
+    }
+    Texture { pattern, a, b }
+}
+
+/// A surface around disparity `d0` at (cx, cy), tilted by at most `tilt` pixels of disparity per
+/// pixel, sometimes curved.
+fn random_surface(
+    rng: &mut SeededRng,
+    d0: f32,
+    (cx, cy): (f32, f32),
+    tilt: f32,
+    size: f32,
+    max: f32,
+    curved: bool,
+) -> Surface {
+    let curve = if curved { rng.between(-1.0, 1.0) * tilt / size.max(1.0) } else { 0.0 };
+    Surface { d0, gx: rng.between(-tilt, tilt), gy: rng.between(-tilt, tilt), curve, cx, cy, max }
+}
+
+fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32) -> Vec<Layer> {
+    let (h, w) = (height as f32, width as f32);
+    let size = h.min(w);
+    let (d0, curved) = (rng.between(0.0, 0.4) * max_disp, rng.chance(0.3));
+    let surface = random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, max_disp, curved);
+    let background = Layer { shape: Shape::Everywhere, surface, texture: random_texture(rng, size) };
+    let mut layers = vec![background];
+    for _ in 0..rng.usize(3..=14) {
+        let (cx, cy) = (rng.between(-0.1, 1.1) * w, rng.between(-0.1, 1.1) * h);
+        let r = rng.between(0.04, 0.35) * size;
+        let angle = rng.between(0.0, std::f32::consts::TAU);
+        let (cos, sin) = (angle.cos(), angle.sin());
+        let shape = match rng.usize(0..=5) {
+            0 | 1 => Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.3, 1.0), cos, sin },
+            2..=4 => {
+                Shape::Polygon { cx, cy, radii: (0..rng.usize(3..=9)).map(|_| r * rng.between(0.4, 1.0)).collect() }
+            }
+            _ => Shape::Bar { cx, cy, half_len: r * 1.5, half_thick: rng.between(0.5, 3.0), cos, sin },
+        };
+        // In front of the background where it stands, anywhere up to the maximum disparity.
+        let behind = layers[0].surface.at(cx.clamp(0.0, w), cy.clamp(0.0, h));
+        let d0 = behind + rng.between(0.0, 1.0).powf(0.7) * (0.97 * max_disp - behind).max(0.0);
+        let curved = rng.chance(0.3);
+        let surface = random_surface(rng, d0, (cx, cy), 0.3, r, max_disp, curved);
+        layers.push(Layer { shape, surface, texture: random_texture(rng, r) });
+    }
+    layers
+}
+
+/// The nearest layer at left position (x, y): its index and disparity.
+fn visible_left(layers: &[Layer], x: f32, y: f32) -> (usize, f32) {
+    let mut best = (0, f32::NEG_INFINITY);
+    for (i, l) in layers.iter().enumerate() {
+        if l.shape.contains(x, y) {
+            let d = l.surface.at(x, y);
+            if d > best.1 {
+                best = (i, d);
+            }
+        }
+    }
+    best
+}
+
+/// The nearest layer seen at right position (xr, y): its index and the left position it shows.
+fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
+    let mut best = (0, f32::NEG_INFINITY, xr);
+    for (i, l) in layers.iter().enumerate() {
+        let mut x = xr + l.surface.at(xr, y);
+        for _ in 0..6 {
+            x = xr + l.surface.at(x, y);
+        }
+        let d = l.surface.at(x, y);
+        if (x - xr - d).abs() < 0.05 && l.shape.contains(x, y) && d > best.1 {
+            best = (i, d, x);
+        }
+    }
+    (best.0, best.2)
+}
+
+/// The scene of `seed`: an `height × width` pair and its left disparity in [0, `max_disp`), images
+/// in [0, 1].
+pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
+    let mut rng = SeededRng::new(seed ^ 0x05EE_D0F5_CE7E);
+    let layers = random_layers(&mut rng, height, width, max_disp - 1.0);
+    let images = images();
+    let hw = height * width;
+    let (mut left, mut right, mut disp) = (vec![0.0; 3 * hw], vec![0.0; 3 * hw], vec![0.0; hw]);
+    let offsets = [0.25f32, 0.75];
+    for y in 0..height {
+        for x in 0..width {
+            let (mut cl, mut cr) = ([0.0f32; 3], [0.0f32; 3]);
+            for oy in offsets {
+                for ox in offsets {
+                    let (sx, sy) = (x as f32 + ox, y as f32 + oy);
+                    let (i, _) = visible_left(&layers, sx, sy);
+                    let c = layers[i].texture.color(sx, sy, images);
+                    let (j, lx) = visible_right(&layers, sx, sy);
+                    let d = layers[j].texture.color(lx, sy, images);
+                    for k in 0..3 {
+                        cl[k] += c[k] / 4.0;
+                        cr[k] += d[k] / 4.0;
+                    }
+                }
+            }
+            for k in 0..3 {
+                left[k * hw + y * width + x] = cl[k];
+                right[k * hw + y * width + x] = cr[k];
+            }
+            disp[y * width + x] = visible_left(&layers, x as f32 + 0.5, y as f32 + 0.5).1;
+        }
+    }
+    let dark = rng.chance(0.2).then(|| rng.between(0.15, 0.5));
+    for img in [&mut left, &mut right] {
+        photometric(img, hw, dark, &mut rng);
+    }
+    if rng.chance(0.4) {
+        erase(&mut right, height, width, &mut rng);
+    }
+    Sample { height, width, left, right, disp }
+}
+
+/// Gain per channel, gamma and noise, drawn for each view; `dark` scales the whole scene.
+fn photometric(img: &mut [f32], hw: usize, dark: Option<f32>, rng: &mut SeededRng) {
+    let gamma = rng.between(0.75, 1.35);
+    let gain = rng.between(0.8, 1.2) * dark.unwrap_or(1.0);
+    let noise = rng.between(0.0, 0.025);
+    for k in 0..3 {
+        let g = gain * rng.between(0.92, 1.08);
+        let n = rng.normal(&[hw], noise);
+        for (v, e) in img[k * hw..(k + 1) * hw].iter_mut().zip(n.data()) {
+            *v = (v.max(0.0).powf(gamma) * g + e).clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// A rectangle of the right image filled with its mean colour: the network must fill in what one
+/// view cannot see.
+fn erase(img: &mut [f32], height: usize, width: usize, rng: &mut SeededRng) {
+    let (eh, ew) = (rng.usize(height / 10..=height / 4).max(1), rng.usize(width / 10..=width / 4).max(1));
+    let (y0, x0) = (rng.usize(0..=height - eh), rng.usize(0..=width - ew));
+    let hw = height * width;
+    for k in 0..3 {
+        let plane = &mut img[k * hw..(k + 1) * hw];
+        let mean = plane.iter().sum::<f32>() / hw as f32;
+        for y in y0..y0 + eh {
+            plane[y * width + x0..y * width + x0 + ew].fill(mean);
+        }
+    }
+}

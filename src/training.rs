@@ -1,0 +1,238 @@
+//! `gastereo train` and `gastereo synth`.
+
+use gastereo::engine::{executor, Device};
+use gastereo_core::{Error, Result};
+use gastereo_data::dataset::{ListFile, Synthetic};
+use gastereo_data::Dataset;
+use gastereo_io::disparity;
+use gastereo_models::weights::load_safetensors;
+use gastereo_models::{ganet, Arch};
+use gastereo_train::checkpoint::{parse_drop, parse_size, Settings, State};
+use gastereo_train::init::{bind_for_training, fresh_weights};
+use gastereo_train::optim::{Kind, Optimizer, Schedule};
+use gastereo_train::run::{train, Stop};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    #[arg(long, default_value = "ganet-1")]
+    arch: Arch,
+    /// `synthetic` (scenes generated on the fly) or a list file of `LEFT RIGHT DISP` lines.
+    #[arg(long, required_unless_present = "resume")]
+    data: Option<String>,
+    /// Crop HxW (multiples of the architecture's 16 or 48).
+    #[arg(long, default_value = "240x576")]
+    crop: String,
+    #[arg(long, default_value_t = 1)]
+    batch: usize,
+    /// The run's total number of optimizer steps.
+    #[arg(long)]
+    steps: u64,
+    /// The run's folder: checkpoint, model, log.jsonl, curves.png.
+    #[arg(long, required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continues the run in this folder with its recorded settings.
+    #[arg(long, conflicts_with_all = ["data", "out", "init"])]
+    resume: Option<PathBuf>,
+    /// Initial weights (safetensors); by default the official initialization.
+    #[arg(long)]
+    init: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, value_enum, default_value = "auto")]
+    device: Device,
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    #[arg(long, default_value_t = 192)]
+    max_disp: usize,
+    #[arg(long, default_value_t = 100)]
+    save_every: u64,
+    #[arg(long, default_value = "adam", value_parser = ["adam", "sgd"])]
+    optimizer: String,
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f32,
+    #[arg(long, default_value_t = 0.9)]
+    momentum: f32,
+    /// STEP:FACTOR: after STEP steps the rate is multiplied by FACTOR (repeatable).
+    #[arg(long)]
+    lr_drop: Vec<String>,
+    /// Passes averaged into each step, for batches that do not fit at once.
+    #[arg(long, default_value_t = 1)]
+    accumulate: usize,
+}
+
+/// The dataset a `--data` spec names; scenes are made at the crop size.
+fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
+    if spec == "synthetic" {
+        let (height, width) = s.crop;
+        return Ok(Arc::new(Synthetic { seed: s.seed, height, width, max_disp: s.max_disp as f32 }));
+    }
+    let path = Path::new(spec);
+    if path.is_dir() {
+        return Err(Error::file(path, "dataset folders are not read yet: give a list file of LEFT RIGHT DISP lines"));
+    }
+    Ok(Arc::new(ListFile::open(path)?))
+}
+
+fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
+    let crop = parse_size(&args.crop)?;
+    let m = args.arch.multiple();
+    if crop.0 % m != 0 || crop.1 % m != 0 {
+        return Err(Error::Invalid(format!("--crop {}: {} needs multiples of {m}", args.crop, args.arch)));
+    }
+    let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;
+    let optimizer = if args.optimizer == "sgd" { Kind::Sgd { momentum: args.momentum } } else { Kind::ADAM };
+    let settings = Settings {
+        arch: args.arch,
+        max_disp: args.max_disp,
+        data: args.data.clone().expect("clap requires it"),
+        crop,
+        batch: args.batch.max(1),
+        accumulate: args.accumulate.max(1),
+        optimizer,
+        lr: Schedule { base: args.lr, drops },
+        seed: args.seed,
+        save_every: args.save_every,
+    };
+    let graph = ganet::build_training(args.arch, args.max_disp, 1, m, m)?.graph;
+    let (weights, note) = match &args.init {
+        None => (fresh_weights(&graph, args.seed), None),
+        Some(path) => {
+            let ckpt = load_safetensors(path)?;
+            let heads = ["cost_agg.disp0.", "cost_agg.disp1."];
+            let what = path.display().to_string();
+            let heads: &[&str] = if args.arch == Arch::Ganet1 { &[] } else { &heads[..] };
+            bind_for_training(ckpt.tensors.into_iter().collect(), &graph, heads, args.seed, &what)?
+        }
+    };
+    let out = args.out.clone().expect("clap requires it");
+    if gastereo_train::checkpoint::checkpoint_path(&out).exists() {
+        return Err(Error::file(&out, "holds a run already: --resume it, or choose another --out"));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, e))?;
+    Ok((State { settings, weights, optimizer: Optimizer::new(optimizer) }, out, note))
+}
+
+pub fn run(args: TrainArgs) -> Result<()> {
+    let (mut state, dir, note) = match &args.resume {
+        Some(dir) => (State::load(dir)?, dir.clone(), None),
+        None => new_state(&args)?,
+    };
+    if let Some(note) = note {
+        eprintln!("{note}");
+    }
+    let done = state.optimizer.step;
+    if done >= args.steps {
+        return Err(Error::Invalid(format!("{} is at step {done} already; --steps is the run's total", dir.display())));
+    }
+    let s = state.settings.clone();
+    let data = dataset(&s.data, &s)?;
+    let (mut exec, why) = executor(args.device, args.threads)?;
+    eprintln!(
+        "training {} on {} ({}), crop {}×{}, batch {}×{}, steps {}..{}",
+        s.arch,
+        data.describe(),
+        exec.name(),
+        s.crop.0,
+        s.crop.1,
+        s.batch,
+        s.accumulate,
+        done + 1,
+        args.steps
+    );
+    if let Some(why) = why {
+        eprintln!("{why}");
+    }
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: writing a checkpoint after this step (Ctrl-C again to quit at once)");
+    })
+    .map_err(|e| Error::Invalid(format!("cannot catch Ctrl-C: {e}")))?;
+    let bar = indicatif::ProgressBar::new(args.steps);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} step {pos}/{len}  {msg}  {per_sec} eta {eta}")
+            .expect("a valid template"),
+    );
+    bar.set_position(done);
+    let mut on_step = |l: &gastereo_train::run::StepLog| {
+        bar.set_message(format!("loss {:.3}  EPE {:.2} px  {:.1} s/step", l.loss, l.epe, l.seconds));
+        bar.set_position(l.step);
+    };
+    let curves = dir.join("curves.png");
+    let log = dir.join("log.jsonl");
+    let mut on_save = |_: &State| crate::curves::draw(&log, &curves);
+    let stop = train(exec.as_mut(), &mut state, data, &dir, args.steps, &interrupt, &mut on_step, &mut on_save);
+    bar.finish();
+    let stop = stop?;
+    let peak =
+        exec.peak_bytes().map(|b| format!(", peak {:.2} GiB", b as f64 / (1u64 << 30) as f64)).unwrap_or_default();
+    match stop {
+        Stop::Finished => {
+            eprintln!("step {} done{peak}: {}", state.optimizer.step, dir.join("model.safetensors").display())
+        }
+        Stop::Interrupted => {
+            eprintln!(
+                "stopped at step {}: `gastereo train --resume {} --steps {}` continues",
+                state.optimizer.step,
+                dir.display(),
+                args.steps
+            )
+        }
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct SynthArgs {
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 8)]
+    count: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value = "240x576")]
+    size: String,
+    #[arg(long, default_value_t = 192)]
+    max_disp: usize,
+}
+
+/// Writes `count` scenes as PNG pairs with PFM ground truth and a list file.
+pub fn synth_cmd(args: SynthArgs) -> Result<()> {
+    let (height, width) = parse_size(&args.size)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
+    let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32 };
+    let mut list = String::new();
+    let bar = indicatif::ProgressBar::new(args.count);
+    for i in 0..args.count {
+        let s = ds.get(i)?;
+        let name = format!("{i:06}");
+        for (side, planes) in [("left", &s.left), ("right", &s.right)] {
+            let path = args.out.join(format!("{name}_{side}.png"));
+            let mut img = image::RgbImage::new(width as u32, height as u32);
+            for (k, px) in img.pixels_mut().enumerate() {
+                px.0 = [0, 1, 2].map(|c| (planes[c * height * width + k] * 255.0).round().clamp(0.0, 255.0) as u8);
+            }
+            img.save(&path).map_err(|e| Error::file(&path, e))?;
+        }
+        let disp = gastereo_core::Tensor::from_vec(&[height, width], s.disp.clone());
+        disparity::write(&args.out.join(format!("{name}_disp.pfm")), &disp)?;
+        gastereo_io::colormap::write_png(
+            &args.out.join(format!("{name}_disp_color.png")),
+            &disp,
+            args.max_disp as f32,
+        )?;
+        list.push_str(&format!("{name}_left.png {name}_right.png {name}_disp.pfm\n"));
+        bar.inc(1);
+    }
+    bar.finish();
+    let path = args.out.join("list.txt");
+    std::fs::write(&path, list).map_err(|e| Error::file(&path, e))?;
+    eprintln!("{} scenes in {} (list.txt)", args.count, args.out.display());
+    Ok(())
+}
