@@ -17,7 +17,8 @@ pub struct EvalArgs {
     /// Weights (safetensors or .pth).
     #[arg(long)]
     model: PathBuf,
-    /// A list file of `LEFT RIGHT DISP` lines, or `synthetic` (with --count, --size, --seed).
+    /// A list file of `LEFT RIGHT DISP` lines, a SceneFlow, KITTI or Middlebury 2014 folder, or
+    /// `synthetic` (with --count, --size, --seed).
     #[arg(long)]
     data: String,
     #[arg(long)]
@@ -70,7 +71,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
         (names, Box::new(Synthetic { seed: args.seed, height, width, max_disp: max_disp as f32 }))
     } else {
-        let list = ListFile::open(std::path::Path::new(&args.data))?;
+        let path = std::path::Path::new(&args.data);
+        let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
         let names = list.entries.iter().map(|e| e.left.display().to_string()).collect();
         (names, Box::new(list))
     };

@@ -19,7 +19,8 @@ use std::sync::Arc;
 pub struct TrainArgs {
     #[arg(long, default_value = "ganet-1")]
     arch: Arch,
-    /// `synthetic` (scenes generated on the fly) or a list file of `LEFT RIGHT DISP` lines.
+    /// `synthetic` (scenes generated on the fly), a list file of `LEFT RIGHT DISP` lines, or a
+    /// SceneFlow, KITTI 2012/2015 or Middlebury 2014 folder.
     #[arg(long, required_unless_present = "resume")]
     data: Option<String>,
     /// Crop HxW (multiples of the architecture's 16 or 48).
@@ -71,7 +72,7 @@ fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
     }
     let path = Path::new(spec);
     if path.is_dir() {
-        return Err(Error::file(path, "dataset folders are not read yet: give a list file of LEFT RIGHT DISP lines"));
+        return Ok(Arc::new(gastereo_data::layouts::open_folder(path)?));
     }
     Ok(Arc::new(ListFile::open(path)?))
 }

@@ -343,12 +343,15 @@ mod runs {
 #[test]
 fn a_nan_loss_stops_the_step_and_changes_nothing() {
     let mut t = tiny(Arch::Ganet1, 1, 32, 32);
-    t.batch.left.data_mut()[5] = f32::NAN;
+    // In the last layer: a NaN earlier would be stopped by a ReLU (max(NaN, 0) is 0).
+    t.weights.get_mut("cost_agg.disp1.conv32x1.weight").unwrap().data_mut()[5] = f32::NAN;
     let tg = t.train_graph();
     let mut weights = t.weights.clone();
     let mut opt = gastereo_train::optim::Optimizer::new(gastereo_train::optim::Kind::ADAM);
     let mut exec = gastereo_cpu::CpuExecutor::new(0);
     let err = gastereo_train::step::step(&mut exec, &tg, &[t.batch.clone()], &mut weights, &mut opt, 1e-3, 8.0);
     assert!(err.unwrap_err().to_string().contains("loss is NaN"));
-    assert!(weights == t.weights && opt.step == 0 && opt.buffers.is_empty());
+    let bits = |w: &HashMap<String, Tensor<f32>>, n: &str| w[n].data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert!(t.weights.keys().all(|n| bits(&weights, n) == bits(&t.weights, n)), "the weights moved");
+    assert!(opt.step == 0 && opt.buffers.is_empty());
 }

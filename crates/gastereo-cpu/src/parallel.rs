@@ -72,7 +72,10 @@ pub(crate) fn exp_nonpositive(x: f32) -> f32 {
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
     let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
-    if x < -87.0 {
+    // NaN stays NaN (a broken input must reach the loss, not vanish in the clamp).
+    if x.is_nan() {
+        x
+    } else if x < -87.0 {
         0.0
     } else {
         p * scale
@@ -97,6 +100,7 @@ mod tests {
                 assert!(got == 0.0 && want < 1.7e-38, "exp({x}) = {got}");
             }
         }
+        assert!(super::exp_nonpositive(f32::NAN).is_nan());
         println!("exp_nonpositive: max relative error {worst:.2e}, {worst_ulp} ulp");
     }
 }

@@ -2,6 +2,7 @@
 //! as the official loader does, cropped at random and batched on background threads.
 
 pub mod dataset;
+pub mod layouts;
 pub mod loader;
 pub mod sample;
 pub mod synth;

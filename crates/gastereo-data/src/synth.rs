@@ -42,6 +42,17 @@ enum Shape {
 }
 
 impl Shape {
+    /// (x0, y0, x1, y1) around the shape.
+    fn bounds(&self) -> (f32, f32, f32, f32) {
+        let around = |cx: f32, cy: f32, r: f32| (cx - r, cy - r, cx + r, cy + r);
+        match self {
+            Shape::Everywhere => (f32::NEG_INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::INFINITY),
+            Shape::Ellipse { cx, cy, rx, ry, .. } => around(*cx, *cy, rx.max(*ry)),
+            Shape::Polygon { cx, cy, radii } => around(*cx, *cy, radii.iter().fold(0.0, |m, &r| m.max(r))),
+            Shape::Bar { cx, cy, half_len, half_thick, .. } => around(*cx, *cy, half_len + half_thick),
+        }
+    }
+
     fn contains(&self, x: f32, y: f32) -> bool {
         match self {
             Shape::Everywhere => true,
@@ -158,6 +169,26 @@ struct Layer {
     shape: Shape,
     surface: Surface,
     texture: Texture,
+    /// The shape's bounds in the left view (x0, y0, x1, y1).
+    bounds: (f32, f32, f32, f32),
+}
+
+impl Layer {
+    fn new(shape: Shape, surface: Surface, texture: Texture) -> Layer {
+        let bounds = shape.bounds();
+        Layer { shape, surface, texture, bounds }
+    }
+
+    fn may_cover_left(&self, x: f32, y: f32) -> bool {
+        let (x0, y0, x1, y1) = self.bounds;
+        x >= x0 && x <= x1 && y >= y0 && y <= y1
+    }
+
+    /// A right-view point shows left positions `xr + d`, d in [0, max].
+    fn may_cover_right(&self, xr: f32, y: f32) -> bool {
+        let (x0, y0, x1, y1) = self.bounds;
+        xr >= x0 - self.surface.max && xr <= x1 && y >= y0 && y <= y1
+    }
 }
 
 fn random_color(rng: &mut SeededRng) -> [f32; 3] {
@@ -215,7 +246,7 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
     let size = h.min(w);
     let (d0, curved) = (rng.between(0.0, 0.4) * max_disp, rng.chance(0.3));
     let surface = random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, max_disp, curved);
-    let background = Layer { shape: Shape::Everywhere, surface, texture: random_texture(rng, size) };
+    let background = Layer::new(Shape::Everywhere, surface, random_texture(rng, size));
     let mut layers = vec![background];
     for _ in 0..rng.usize(3..=14) {
         let (cx, cy) = (rng.between(-0.1, 1.1) * w, rng.between(-0.1, 1.1) * h);
@@ -234,7 +265,7 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
         let d0 = behind + rng.between(0.0, 1.0).powf(0.7) * (0.97 * max_disp - behind).max(0.0);
         let curved = rng.chance(0.3);
         let surface = random_surface(rng, d0, (cx, cy), 0.3, r, max_disp, curved);
-        layers.push(Layer { shape, surface, texture: random_texture(rng, r) });
+        layers.push(Layer::new(shape, surface, random_texture(rng, r)));
     }
     layers
 }
@@ -243,7 +274,7 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
 fn visible_left(layers: &[Layer], x: f32, y: f32) -> (usize, f32) {
     let mut best = (0, f32::NEG_INFINITY);
     for (i, l) in layers.iter().enumerate() {
-        if l.shape.contains(x, y) {
+        if l.may_cover_left(x, y) && l.shape.contains(x, y) {
             let d = l.surface.at(x, y);
             if d > best.1 {
                 best = (i, d);
@@ -256,7 +287,7 @@ fn visible_left(layers: &[Layer], x: f32, y: f32) -> (usize, f32) {
 /// The nearest layer seen at right position (xr, y): its index and the left position it shows.
 fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
     let mut best = (0, f32::NEG_INFINITY, xr);
-    for (i, l) in layers.iter().enumerate() {
+    for (i, l) in layers.iter().enumerate().filter(|(_, l)| l.may_cover_right(xr, y)) {
         let mut x = xr + l.surface.at(xr, y);
         for _ in 0..6 {
             x = xr + l.surface.at(x, y);

@@ -129,7 +129,9 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
             let (w, h): (usize, usize) =
                 (fields[1].parse().map_err(|_| bad("bad width"))?, fields[2].parse().map_err(|_| bad("bad height"))?);
             let little = fields[3].starts_with('-');
-            let body = bytes.get(at..at + 4 * w * h).ok_or_else(|| bad("truncated PFM data"))?;
+            // The payload must be in the file before anything of the claimed size is allocated.
+            let end = w.checked_mul(h).and_then(|n| n.checked_mul(4)).and_then(|n| n.checked_add(at));
+            let body = end.and_then(|end| bytes.get(at..end)).ok_or_else(|| bad("truncated PFM data"))?;
             let mut data = vec![0.0; w * h];
             for (i, b) in body.chunks_exact(4).enumerate() {
                 let v = if little {
@@ -152,7 +154,7 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
                 return Err(bad("not an NPY file"));
             }
             let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-            let header = String::from_utf8_lossy(&bytes[10..10 + len]);
+            let header = String::from_utf8_lossy(bytes.get(10..10 + len).ok_or_else(|| bad("truncated NPY header"))?);
             if !header.contains("'<f4'") || header.contains("'fortran_order': True") {
                 return Err(bad("only little-endian float32 C-order NPY is read"));
             }
@@ -166,7 +168,7 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
                 .collect();
             let data: Vec<f32> =
                 bytes[10 + len..].chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
-            if shape.len() != 2 || data.len() != shape[0] * shape[1] {
+            if shape.len() != 2 || Some(data.len()) != shape[0].checked_mul(shape[1]) {
                 return Err(bad("NPY is not a 2-D float32 map"));
             }
             Ok(Tensor::from_vec(&shape, data))

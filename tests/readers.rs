@@ -1,0 +1,168 @@
+//! Disparity readers: round trips of every format, dataset layouts found, and a seeded mutation
+//! test: truncated files, flipped bytes and absurd header sizes are errors, never panics or
+//! allocations of what a header merely claims. `GASTEREO_MUTATIONS=N` runs N per format (the suite
+//! runs 2000).
+
+use gastereo_core::{SeededRng, Tensor};
+use gastereo_io::disparity;
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gastereo-readers-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A 5 × 7 map of disparities on the 1/256 grid of 16-bit PNG (whose writer keeps 0 for unknown
+/// pixels and writes a disparity 0 as 1/256).
+fn map() -> Tensor<f32> {
+    let mut rng = SeededRng::new(3);
+    let mut t = rng.uniform(&[5, 7], 0.5, 200.0);
+    t.data_mut().iter_mut().for_each(|v| *v = (*v * 256.0).round() / 256.0);
+    t
+}
+
+#[test]
+fn disparity_formats_round_trip() {
+    let dir = scratch("round");
+    let want = map();
+    for ext in ["pfm", "png", "npy", "exr"] {
+        let path = dir.join(format!("d.{ext}"));
+        disparity::write(&path, &want).unwrap();
+        let got = disparity::read(&path).unwrap();
+        assert_eq!(got, want, "{ext} round trip");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+fn touch_pair(left: &Path, right: &Path, disp: &Path, disp_value: &Tensor<f32>) {
+    for p in [left, right] {
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        image::RgbImage::new(7, 5).save(p).unwrap();
+    }
+    std::fs::create_dir_all(disp.parent().unwrap()).unwrap();
+    disparity::write(disp, disp_value).unwrap();
+}
+
+#[test]
+fn dataset_layouts_are_found() {
+    use gastereo_data::layouts::open_folder;
+    use gastereo_data::Dataset;
+    let d = map();
+    let kitti = scratch("kitti15");
+    for n in ["000000_10.png", "000001_10.png"] {
+        touch_pair(
+            &kitti.join("image_2").join(n),
+            &kitti.join("image_3").join(n),
+            &kitti.join("disp_occ_0").join(n),
+            &d,
+        );
+    }
+    let k2012 = scratch("kitti12");
+    touch_pair(
+        &k2012.join("colored_0/000000_10.png"),
+        &k2012.join("colored_1/000000_10.png"),
+        &k2012.join("disp_occ/000000_10.png"),
+        &d,
+    );
+    let sf = scratch("sceneflow");
+    touch_pair(
+        &sf.join("frames_finalpass/TRAIN/A/0000/left/0006.png"),
+        &sf.join("frames_finalpass/TRAIN/A/0000/right/0006.png"),
+        &sf.join("disparity/TRAIN/A/0000/left/0006.pfm"),
+        &d,
+    );
+    let mb = scratch("middlebury");
+    touch_pair(&mb.join("Adirondack/im0.png"), &mb.join("Adirondack/im1.png"), &mb.join("Adirondack/disp0GT.pfm"), &d);
+    for (dir, layout, pairs) in
+        [(&kitti, "KITTI 2015", 2), (&k2012, "KITTI 2012", 1), (&sf, "SceneFlow", 1), (&mb, "Middlebury 2014", 1)]
+    {
+        let list = open_folder(dir).unwrap();
+        assert!(list.describe().contains(layout), "{}", list.describe());
+        assert_eq!(list.pairs(), Some(pairs));
+        let s = list.get(0).unwrap();
+        assert_eq!((s.height, s.width), (5, 7));
+        assert_eq!(s.disp, d.data(), "{layout}: the ground truth read back");
+    }
+    let empty = scratch("empty");
+    let err = open_folder(&empty).err().expect("an empty folder is an error").to_string();
+    assert!(err.contains("no known dataset layout"), "{err}");
+    for dir in [kitti, k2012, sf, mb, empty] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+/// `bytes` mutated: truncated, bytes flipped, or a header number made absurd.
+fn mutate(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    match rng.usize(0..=2) {
+        0 => b.truncate(rng.usize(0..=bytes.len())),
+        1 => {
+            for _ in 0..rng.usize(1..=4) {
+                let i = rng.usize(0..=b.len() - 1);
+                b[i] ^= 1 << rng.usize(0..=7);
+            }
+        }
+        _ => {
+            // The first run of ASCII digits (PFM and NPY sizes) or some header bytes set high.
+            let head = b.len().min(64);
+            match b[..head].iter().position(u8::is_ascii_digit) {
+                Some(i) if rng.chance(0.5) => {
+                    let end = (i..head).find(|&j| !b[j].is_ascii_digit()).unwrap_or(head);
+                    b.splice(i..end, b"4000000000".iter().copied());
+                }
+                _ => {
+                    let i = rng.usize(0..=head - 1);
+                    b[i] = 0xFF;
+                }
+            }
+        }
+    }
+    b
+}
+
+#[test]
+fn mutated_files_are_errors_not_panics() {
+    let count: usize = std::env::var("GASTEREO_MUTATIONS").ok().and_then(|v| v.parse().ok()).unwrap_or(2000);
+    let dir = scratch("mutations");
+    let mut rng = SeededRng::new(17);
+    let st = dir.join("w.safetensors");
+    let ckpt = gastereo_models::weights::Checkpoint {
+        path: st.clone(),
+        tensors: [("a.weight".to_string(), map())].into_iter().collect(),
+        arch: Some(gastereo_models::Arch::Ganet1),
+        max_disp: Some(16),
+        meta: Default::default(),
+    };
+    gastereo_models::weights::save_safetensors(&st, &ckpt).unwrap();
+    let mut originals = vec![("safetensors", std::fs::read(&st).unwrap())];
+    for ext in ["pfm", "png", "npy", "exr"] {
+        let p = dir.join(format!("d.{ext}"));
+        disparity::write(&p, &map()).unwrap();
+        originals.push((ext, std::fs::read(&p).unwrap()));
+    }
+    std::panic::set_hook(Box::new(|_| {}));
+    for (ext, bytes) in &originals {
+        let path = dir.join(format!("m.{ext}"));
+        let (mut errors, mut read) = (0, 0);
+        for _ in 0..count {
+            std::fs::write(&path, mutate(bytes, &mut rng)).unwrap();
+            let outcome = std::panic::catch_unwind(|| match *ext {
+                "safetensors" => gastereo_models::weights::load_safetensors(&path).map(|c| c.tensors.len()),
+                _ => disparity::read(&path).map(|t| t.numel()),
+            });
+            match outcome {
+                Ok(Ok(_)) => read += 1,
+                Ok(Err(_)) => errors += 1,
+                Err(_) => {
+                    let _ = std::panic::take_hook();
+                    panic!("{ext}: a mutated file panicked the reader (kept as {})", path.display());
+                }
+            }
+        }
+        println!("MUTATIONS {ext}: {count} files, {errors} errors, {read} read (mutations that kept the file valid)");
+    }
+    let _ = std::panic::take_hook();
+    let _ = std::fs::remove_dir_all(dir);
+}
