@@ -71,10 +71,9 @@ fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
         return Ok(Arc::new(Synthetic { seed: s.seed, height, width, max_disp: s.max_disp as f32 }));
     }
     let path = Path::new(spec);
-    if path.is_dir() {
-        return Ok(Arc::new(gastereo_data::layouts::open_folder(path)?));
-    }
-    Ok(Arc::new(ListFile::open(path)?))
+    let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
+    list.check_crop(s.crop)?;
+    Ok(Arc::new(list))
 }
 
 fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {

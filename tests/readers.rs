@@ -93,6 +93,16 @@ fn dataset_layouts_are_found() {
     }
 }
 
+/// An EXR whose mutated header claims 140 TB of samples: the exr crate aborted the process
+/// allocating them (found by the long mutation run).
+#[test]
+fn an_exr_claiming_terabytes_is_an_error() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/claims_140tb.exr");
+    let err = disparity::read(&path).unwrap_err().to_string();
+    assert!(err.contains("claims") && err.contains("more than the file can hold"), "{err}");
+    println!("{err}");
+}
+
 /// `bytes` mutated: truncated, bytes flipped, or a header number made absurd.
 fn mutate(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
     let mut b = bytes.to_vec();

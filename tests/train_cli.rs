@@ -61,6 +61,10 @@ fn cli_train_writes_a_run_that_resumes_and_evaluates() {
     fails_with(&args, "holds a run already");
 
     let model = run.join("model.safetensors");
+    let other = dir.join("other");
+    let mut init = vec!["train", "--arch", "ganet11", "--init", s(&model), "--data", "synthetic", "--crop", "48x48"];
+    init.extend(["--max-disp", "12", "--steps", "1", "--out", s(&other)]);
+    fails_with(&init, "no tensor");
     let json = dir.join("eval.json");
     let mut eval = vec!["eval", "--model", s(&model), "--data", "synthetic", "--count", "2", "--size", "32x64"];
     eval.extend(["--json", s(&json), "--save", s(&dir)]);
@@ -117,6 +121,8 @@ fn cli_train_and_eval_errors_name_the_problem() {
     let short = dir.join("short.txt");
     std::fs::write(&short, "a.png b.png\n").unwrap();
     run(base(s(&short), "32x32"), "expected LEFT RIGHT DISP");
+    ok(&["synth", "--out", s(&dir.join("small")), "--count", "2", "--size", "32x48"]);
+    run(base(s(&dir.join("small/list.txt")), "64x64"), "larger than every image");
     fails_with(&["train", "--resume", s(&dir), "--steps", "2"], "no checkpoint");
     fails_with(&["eval", "--model", s(&dir.join("none.safetensors")), "--data", ALOE_HALF], "no such file");
     let _ = std::fs::remove_dir_all(dir);

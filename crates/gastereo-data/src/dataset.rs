@@ -79,6 +79,30 @@ impl ListFile {
         Ok(ListFile { path: path.to_path_buf(), entries })
     }
 
+    /// An error unless some pair is at least `crop` (h, w): a crop larger than every image would
+    /// train on padding alone. Reads only the left images' headers.
+    pub fn check_crop(&self, crop: (usize, usize)) -> Result<()> {
+        let mut largest = (0, 0);
+        for e in &self.entries {
+            let (w, h) = image::image_dimensions(&e.left).map_err(|err| {
+                Error::Invalid(format!("{} line {}: {}: {err}", self.path.display(), e.line, e.left.display()))
+            })?;
+            let (h, w) = (h as usize, w as usize);
+            if h >= crop.0 && w >= crop.1 {
+                return Ok(());
+            }
+            largest = (largest.0.max(h), largest.1.max(w));
+        }
+        Err(Error::Invalid(format!(
+            "--crop {}x{} is larger than every image of {} (the largest are {}×{} pixels high and wide)",
+            crop.0,
+            crop.1,
+            self.path.display(),
+            largest.0,
+            largest.1
+        )))
+    }
+
     /// Pair `e`, its files checked against each other; an error names the file and its line.
     pub fn read(&self, e: &Entry) -> Result<Sample> {
         let at = |err: Error| Error::Invalid(format!("{} line {}: {err}", self.path.display(), e.line));

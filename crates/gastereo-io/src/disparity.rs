@@ -103,6 +103,7 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
     match Format::of(path)? {
         Format::Exr => {
             use exr::prelude::read_first_flat_layer_from_file;
+            check_exr_size(path)?;
             let image = read_first_flat_layer_from_file(path).map_err(|e| Error::file(path, e))?;
             let size = image.layer_data.size;
             let channel = image.layer_data.channel_data.list.first().ok_or_else(|| bad("no channel"))?;
@@ -174,6 +175,32 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
             Ok(Tensor::from_vec(&shape, data))
         }
     }
+}
+
+/// The exr crate allocates every layer at the size its header states, so a corrupt header could ask
+/// for terabytes: refuse headers whose samples could not come from this file (uncompressed: 4 bytes
+/// a sample at least, half-floats 2; compressed: at most 1024 samples a byte of the file).
+fn check_exr_size(path: &Path) -> Result<()> {
+    let file_len = std::fs::metadata(path).map_err(|e| Error::file(path, e))?.len() as u128;
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| Error::file(path, e))?;
+    for h in &meta.headers {
+        let samples = h.layer_size.width() as u128 * h.layer_size.height() as u128 * h.channels.list.len() as u128;
+        let most = match h.compression {
+            exr::compression::Compression::Uncompressed => file_len / 2,
+            _ => file_len * 1024,
+        };
+        if samples > most {
+            return Err(Error::file(
+                path,
+                format!(
+                    "its header claims {}×{} pixels, more than the file can hold",
+                    h.layer_size.width(),
+                    h.layer_size.height()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Runs `write` on a temporary next to `path`, then renames it: `path` is written whole or not at
