@@ -23,6 +23,8 @@ struct Geometry {
     accumulate: u32,
     total: u32,
     a_win: u32, base_small1: u32, base_small2: u32,
+    // conv_weight_grad: the rows (small_d · small_h flattened) this dispatch sums over.
+    row0: u32, rows: u32,
 }
 
 @group(0) @binding(0) var<uniform> g: Geometry;
@@ -191,7 +193,8 @@ fn store(win: u32, at: u32, v: f32) {
     }
 }
 
-// One invocation per (a, b, kd, kh) computes the k_w (≤ 8) taps of that row of the kernel.
+// One invocation per (a, b, kd, kh) computes the k_w (≤ 8) taps of that row of the kernel, summed
+// over rows row0..row0 + rows of the output (later dispatches add the other rows).
 @compute @workgroup_size(WG)
 fn conv_weight_grad(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                     @builtin(local_invocation_index) li: u32) {
@@ -205,20 +208,19 @@ fn conv_weight_grad(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroup
     let small_slab = g.small_d * g.small_h * g.small_w;
     let big_slab = g.big_d * g.big_h * g.big_w;
     var acc: array<f32, 8>;
-    for (var sd = 0u; sd < g.small_d; sd++) {
+    for (var r = g.row0; r < g.row0 + g.rows; r++) {
+        let sd = r / g.small_h;
+        let sh = r % g.small_h;
         let bd = src(sd, kd, g.s_d, g.p_d, g.big_d);
-        if bd < 0 { continue; }
-        for (var sh = 0u; sh < g.small_h; sh++) {
-            let bh = src(sh, kh, g.s_h, g.p_h, g.big_h);
-            if bh < 0 { continue; }
-            let s_row = g.base_small + a * small_slab + (sd * g.small_h + sh) * g.small_w;
-            let b_row = g.base_big + b * big_slab + (u32(bd) * g.big_h + u32(bh)) * g.big_w;
-            for (var sw = 0u; sw < g.small_w; sw++) {
-                let sv = small_in[s_row + sw];
-                for (var kw = 0u; kw < g.k_w; kw++) {
-                    let bw = src(sw, kw, g.s_w, g.p_w, g.big_w);
-                    if bw >= 0 { acc[kw] += sv * big_in[b_row + u32(bw)]; }
-                }
+        let bh = src(sh, kh, g.s_h, g.p_h, g.big_h);
+        if bd < 0 || bh < 0 { continue; }
+        let s_row = g.base_small + a * small_slab + r * g.small_w;
+        let b_row = g.base_big + b * big_slab + (u32(bd) * g.big_h + u32(bh)) * g.big_w;
+        for (var sw = 0u; sw < g.small_w; sw++) {
+            let sv = small_in[s_row + sw];
+            for (var kw = 0u; kw < g.k_w; kw++) {
+                let bw = src(sw, kw, g.s_w, g.p_w, g.big_w);
+                if bw >= 0 { acc[kw] += sv * big_in[b_row + u32(bw)]; }
             }
         }
     }

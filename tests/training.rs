@@ -188,10 +188,10 @@ fn pass_on(exec: &mut dyn Executor, t: &Tiny, tg: &TrainGraph) -> Pass {
 /// GA-Net11's gradients move by up to ~20 % of a tensor when the left image moves by 1e-6. The
 /// floor of each tensor is the larger of that move and of the reference's own f32 error; the
 /// tolerance, in ‖difference‖ / ‖f64 reference‖ per tensor, is 1e-3 + 8 × floor, at most 0.5 (a wrong
-/// wiring moves a tensor by its whole size). The GPU is checked on GA-Net-1 only: on GA-Net11 and
-/// GA-Net-deep its gradients lie 10–20 × farther from the f64 reference than the CPU backend's
-/// (e.g. `cost_agg.disp0.conv32x1.weight`, 1.1e-3 against a floor of 9e-5), which is not
-/// explained yet.
+/// wiring moves a tensor by its whole size). The GPU is checked on GA-Net-1 here: on GA-Net11 and
+/// GA-Net-deep at these sizes its gradients lie 10–20 × farther from the f64 reference than the
+/// CPU backend's, within what this chaos allows but not within this bound;
+/// `ganet11_training_pass_matches_pytorch` checks the GPU on GA-Net11 at 96×192.
 #[test]
 fn training_pass_is_the_same_on_every_backend() {
     for (arch, n, h, w) in [(Arch::Ganet1, 2, 32, 48), (Arch::Ganet11, 1, 48, 48), (Arch::GanetDeep, 1, 48, 48)] {
@@ -354,4 +354,92 @@ fn a_nan_loss_stops_the_step_and_changes_nothing() {
     let bits = |w: &HashMap<String, Tensor<f32>>, n: &str| w[n].data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
     assert!(t.weights.keys().all(|n| bits(&weights, n) == bits(&t.weights, n)), "the weights moved");
     assert!(opt.step == 0 && opt.buffers.is_empty());
+}
+
+/// One training pass of GA-Net11 on the native CPU backend against PyTorch (ganet_reference.py in
+/// training mode, float64) on a 96×192 crop of the Aloe pair at half resolution:
+/// `tests/fixtures/ganet11_train_step.safetensors` (gen_train_fixture.py) holds each gradient's
+/// norm and four seeded ±1 projections, and how far PyTorch's own float32 pass lies from them (the
+/// floor). Tolerance per tensor, relative to its norm: 1e-3 + 8 × floor; the loss terms within
+/// 1e-4.
+#[test]
+fn ganet11_training_pass_matches_pytorch() {
+    use gastereo_models::preprocess::prepare;
+    use safetensors::SafeTensors;
+    let bytes =
+        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/ganet11_train_step.safetensors")).unwrap();
+    let st = SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+    let meta = header.metadata().clone().unwrap();
+    let num = |k: &str| meta[k].parse::<usize>().unwrap();
+    let (top, left, h, w, max_disp) = (num("top"), num("left"), num("height"), num("width"), num("max_disp"));
+    let f64s = |name: &str| -> Vec<f64> {
+        st.tensor(name).unwrap().data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect()
+    };
+    let half = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/middlebury2006-aloe/half");
+    let crop = |planes: &[f32], channels: usize, full_w: usize, full_h: usize| {
+        let mut out = Vec::with_capacity(channels * h * w);
+        for c in 0..channels {
+            for y in top..top + h {
+                out.extend_from_slice(&planes[(c * full_h + y) * full_w + left..][..w]);
+            }
+        }
+        out
+    };
+    let view = |name: &str| {
+        let img = gastereo_io::images::read_rgb(&std::path::Path::new(half).join(name)).unwrap();
+        let std = prepare(&img.planes, img.height, img.width, 1).unwrap();
+        Tensor::from_vec(&[1, 3, h, w], crop(std.tensor.data(), 3, img.width, img.height))
+    };
+    let gt = gastereo_io::disparity::read(&std::path::Path::new(half).join("disp.png")).unwrap();
+    let [gh, gw] = *gt.shape() else { unreachable!() };
+    let batch = Batch {
+        left: view("left.png"),
+        right: view("right.png"),
+        target: Tensor::from_vec(&[1, h, w], crop(gt.data(), 1, gw, gh)),
+    };
+    let training = ganet::build_training(Arch::Ganet11, max_disp, 1, h, w).unwrap();
+    let weights = synthetic_weights(&training.graph, 7);
+    let tg = with_backward(training, max_disp as f64).unwrap();
+    let gpu = gastereo_gpu::Gpu::new(&gastereo_gpu::GpuOptions::default()).unwrap();
+    let gpu_name = gpu.name().to_string();
+    let executors: Vec<(String, Box<dyn Executor>)> = vec![
+        ("native CPU".into(), Box::new(gastereo_cpu::CpuExecutor::new(0))),
+        (gpu_name, Box::new(gastereo_gpu::executor::GpuExecutor::new(gpu))),
+    ];
+    for (backend, mut exec) in executors {
+        exec.load(&weights).unwrap();
+        let p = pass(exec.as_mut(), &tg, &batch, max_disp as f64).unwrap();
+        let terms = f64s("terms64");
+        for (k, (&got, &want)) in p.terms.iter().zip(&terms).enumerate() {
+            assert!((got - want).abs() <= 1e-4 * want.abs(), "{backend}: loss term {k}: {got} vs PyTorch {want}");
+        }
+        let (mut margin, mut worst) = (f64::INFINITY, String::new());
+        for (name, g) in &p.grads {
+            let (norm, projections, floor) = (
+                f64s(&format!("{name}/norm"))[0],
+                f64s(&format!("{name}/projections")),
+                f64s(&format!("{name}/floor"))[0],
+            );
+            let ours_norm = g.data().iter().map(|&v| (v as f64).powi(2)).sum::<f64>().sqrt();
+            let mut err = (ours_norm - norm).abs();
+            for (k, want) in projections.iter().enumerate() {
+                let signs = gastereo_models::synthetic::uniforms(name, k as u64 + 1, g.numel());
+                let got: f64 =
+                    g.data().iter().zip(signs).map(|(&v, u)| if u < 0.5 { -(v as f64) } else { v as f64 }).sum();
+                err = err.max((got - want).abs());
+            }
+            let (err, tol) = (err / norm.max(1e-30), 1e-3 + 8.0 * floor);
+            assert!(err <= tol, "{backend}: {name} is {err:.1e} of its norm from PyTorch (float32 floor {floor:.1e})");
+            if tol / err.max(1e-12) < margin {
+                (margin, worst) = (tol / err.max(1e-12), format!("{name}: {err:.1e}, floor {floor:.1e}"));
+            }
+        }
+        assert_eq!(
+            p.grads.len(),
+            st.names().iter().filter(|n| n.ends_with("/norm")).count(),
+            "every gradient compared"
+        );
+        println!("TORCHCHECK ganet11 training pass on {backend}: loss {:?} vs {terms:?}; smallest margin {margin:.1}× in {worst}", p.terms);
+    }
 }

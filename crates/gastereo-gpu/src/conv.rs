@@ -208,6 +208,9 @@ pub fn conv_of_concat(gpu: &Gpu, parts: &[&GpuTensor], w: &GpuTensor, p: ConvPar
 }
 
 /// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]` (the `conv_weight_grad` kernel).
+/// Output positions one weight-gradient dispatch sums over.
+const ROW_SUM: usize = 4096;
+
 pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTensor) -> Result<GpuTensor> {
     if t.kernel[2] > 8 {
         return Err(Error::shape("conv_backward", format!("kernel width {} > 8", t.kernel[2])));
@@ -222,15 +225,22 @@ pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTenso
                 let (ws, base_s) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
                 let (wb, base_b) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
                 let invocations = a.1 * b.1 * t.kernel[0] * t.kernel[1];
-                let mut p = t.words(a, b);
-                p.extend([base_b, base_w, base_s, (n > 0) as u32, invocations as u32]);
-                let windows = [ws, wb, wg];
-                gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "conv_weight_grad" },
-                    &p,
-                    &windows,
-                    grid(invocations.div_ceil(WG)),
-                );
+                // Each dispatch sums over at most ROW_SUM output positions: one long sum over
+                // 16384 or more (a 128 × 128 map) left its results unwritten on lavapipe.
+                let rows = t.small[0] * t.small[1];
+                let per = (ROW_SUM / t.small[2].max(1)).max(1);
+                for (k, chunk) in pieces(rows, per).enumerate() {
+                    let mut p = t.words(a, b);
+                    p.extend([base_b, base_w, base_s, (n > 0 || k > 0) as u32, invocations as u32]);
+                    p.extend([0, 0, 0, chunk.0 as u32, chunk.1 as u32]);
+                    let windows = [ws, wb, wg];
+                    gpu.dispatch(
+                        Kernel { shader: &SHADER, entry: "conv_weight_grad" },
+                        &p,
+                        &windows,
+                        grid(invocations.div_ceil(WG)),
+                    );
+                }
             }
         }
     }

@@ -10,7 +10,8 @@ fn fnv1a(name: &str) -> u64 {
     name.bytes().fold(0xCBF2_9CE4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
 }
 
-fn uniforms(name: &str, seed: u64, count: usize) -> impl Iterator<Item = f64> {
+/// `count` uniforms in [0, 1) for `name` and `seed` (also the seeded ±1 projections of the training fixture).
+pub fn uniforms(name: &str, seed: u64, count: usize) -> impl Iterator<Item = f64> {
     let state = fnv1a(name) ^ seed;
     (1..=count as u64).map(move |i| {
         let mut z = state.wrapping_add(i.wrapping_mul(0x9E37_79B9_7F4A_7C15));
