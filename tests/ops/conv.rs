@@ -91,3 +91,23 @@ fn conv_gpu_of_concat_matches_ref() {
         assert_close("conv of a concatenation", gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
     }
 }
+
+/// A weight gradient summed over a large map (130 × 128 positions): one dispatch per 4096
+/// positions; a single long sum left the results unwritten on lavapipe. Default binding limit only
+/// (one plane is larger than the 2 KiB test device's binding). Tolerance 1e-3 + 1e-4 relative: each
+/// value sums 16 640 products of up to 1 in f32.
+#[test]
+fn conv_gpu_weight_grad_sums_large_maps() {
+    use crate::common::{assert_close, gpus, uniform32};
+    let (x, w, gy) = (
+        uniform32(60, &[1, 2, 130, 128], -1.0, 1.0),
+        uniform32(61, &[3, 2, 3, 3], -1.0, 1.0),
+        uniform32(62, &[1, 3, 130, 128], -1.0, 1.0),
+    );
+    let p = ConvParams::conv2d(1, 1);
+    let want = gastereo_ref::conv::conv_backward_weight(&x, w.shape(), &gy, p).unwrap();
+    let gpu = gpus()[0];
+    let (xd, wd, gyd) = (gpu.upload(&x).unwrap(), gpu.upload(&w).unwrap(), gpu.upload(&gy).unwrap());
+    let got = gastereo_gpu::conv::conv_backward_weight(gpu, &xd, &wd, &gyd, p).unwrap();
+    assert_close("conv2d weight grad 130×128", gpu, &gpu.download(&got).unwrap(), &want, 1e-3, 1e-4);
+}
