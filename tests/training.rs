@@ -443,3 +443,28 @@ fn ganet11_training_pass_matches_pytorch() {
         println!("TORCHCHECK ganet11 training pass on {backend}: loss {:?} vs {terms:?}; smallest margin {margin:.1}× in {worst}", p.terms);
     }
 }
+
+/// `--accumulate`: a step over the same batch twice averages two equal gradients, so it moves
+/// the weights exactly as a step over it once; the running statistics are updated twice, as two
+/// PyTorch forwards would.
+#[test]
+fn accumulating_a_batch_twice_is_one_step_of_it() {
+    use gastereo_train::optim::{Kind, Optimizer};
+    let t = tiny(Arch::Ganet1, 1, 32, 32);
+    let tg = t.train_graph();
+    let mut exec = gastereo_cpu::CpuExecutor::new(0);
+    let run = |batches: &[Batch], exec: &mut gastereo_cpu::CpuExecutor| {
+        let (mut weights, mut opt) = (t.weights.clone(), Optimizer::new(Kind::ADAM));
+        gastereo_train::step::step(exec, &tg, batches, &mut weights, &mut opt, 1e-3, 8.0).unwrap();
+        weights
+    };
+    let once = run(std::slice::from_ref(&t.batch), &mut exec);
+    let twice = run(&[t.batch.clone(), t.batch.clone()], &mut exec);
+    for (name, w) in &once {
+        if trainable(name) {
+            assert_eq!(w, &twice[name], "{name}");
+        } else if name.ends_with("running_mean") {
+            assert_ne!(w, &twice[name], "{name} is updated by each pass");
+        }
+    }
+}
