@@ -2,7 +2,7 @@
 //
 // Per-channel state lives in `st`, slot-major (slot·C + c): the sums of bn_sums, the statistics and
 // the coefficients bn_finish derives from them, the gradients of γ and β.
-//   0 s1 = Σ(a − ca)   1 s2 = Σ(a − ca)(b − cb)   2 mean   3 sigma   4 scale   5 shift
+//   0 s1 = Σ(a − ca)   1 s2 = Σ(a − ca)(b − cb)   2 mean   3 sigma   4 scale γ/σ   5 β
 //   6 k2   7 k3   8 new running_mean   9 new running_var   10 grad γ   11 grad β
 // Slot 12 (ZERO) reads as 0.
 
@@ -90,7 +90,7 @@ fn bn_finish(@builtin(global_invocation_id) gid: vec3<u32>) {
             st[slot(2u, c)] = mean;
             st[slot(3u, c)] = sigma;
             st[slot(4u, c)] = gamma[c] / sigma;
-            st[slot(5u, c)] = beta[c] - mean * gamma[c] / sigma;
+            st[slot(5u, c)] = beta[c];
         }
         case 1u: { // training, after the first sums: the batch mean
             st[slot(2u, c)] = st[slot(0u, c)] / m;
@@ -101,7 +101,7 @@ fn bn_finish(@builtin(global_invocation_id) gid: vec3<u32>) {
             let sigma = sqrt(variance + k.eps);
             st[slot(3u, c)] = sigma;
             st[slot(4u, c)] = gamma[c] / sigma;
-            st[slot(5u, c)] = beta[c] - mean * gamma[c] / sigma;
+            st[slot(5u, c)] = beta[c];
             st[slot(8u, c)] = (1.0 - k.momentum) * running_mean[c] + k.momentum * mean;
             st[slot(9u, c)] = (1.0 - k.momentum) * running_var[c] + k.momentum * variance;
         }
@@ -129,7 +129,10 @@ fn bn_apply(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     let i = element(wg, nwg, li);
     if i >= k.c_len * k.spatial { return; }
     let c = k.c0 + i / k.spatial;
-    y[k.base2 + i] = x[k.base0 + i] * st_in[4u * k.c_total + c] + st_in[5u * k.c_total + c];
+    // Centred first, as the reference does: x·(γ/σ) + (β − mean·γ/σ) loses the digits of a channel
+    // whose spread is small next to its mean (batch statistics of a few pixels).
+    let centred = x[k.base0 + i] - st_in[2u * k.c_total + c];
+    y[k.base2 + i] = centred * st_in[4u * k.c_total + c] + st_in[5u * k.c_total + c];
 }
 
 // gx = k1·(g − k2 − (x − mean)·k3)

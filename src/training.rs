@@ -62,6 +62,11 @@ pub struct TrainArgs {
     /// Passes averaged into each step, for batches that do not fit at once.
     #[arg(long, default_value_t = 1)]
     accumulate: usize,
+    /// Photometric augmentation, for real datasets (off, as in the official code): gain, gamma
+    /// and noise drawn for each view, and sometimes a rectangle of the right image erased.
+    /// Synthetic scenes always get their own.
+    #[arg(long)]
+    augment: bool,
 }
 
 /// The dataset a `--data` spec names; scenes are made at the crop size.
@@ -95,6 +100,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         lr: Schedule { base: args.lr, drops },
         seed: args.seed,
         save_every: args.save_every,
+        augment: args.augment,
     };
     let graph = ganet::build_training(args.arch, args.max_disp, 1, m, m)?.graph;
     let (weights, note) = match &args.init {

@@ -188,10 +188,9 @@ fn pass_on(exec: &mut dyn Executor, t: &Tiny, tg: &TrainGraph) -> Pass {
 /// GA-Net11's gradients move by up to ~20 % of a tensor when the left image moves by 1e-6. The
 /// floor of each tensor is the larger of that move and of the reference's own f32 error; the
 /// tolerance, in ‖difference‖ / ‖f64 reference‖ per tensor, is 1e-3 + 8 × floor, at most 0.5 (a wrong
-/// wiring moves a tensor by its whole size). The GPU is checked on GA-Net-1 here: on GA-Net11 and
-/// GA-Net-deep at these sizes its gradients lie 10–20 × farther from the f64 reference than the
-/// CPU backend's, within what this chaos allows but not within this bound;
-/// `ganet11_training_pass_matches_pytorch` checks the GPU on GA-Net11 at 96×192.
+/// wiring moves a tensor by its whole size). This test found the GPU's batch norm applying
+/// x·(γ/σ) + (β − mean·γ/σ), which lost the digits of channels with a small spread (GA-Net11's and
+/// GA-Net-deep's gradients lay 10–20 × farther from the f64 reference than the CPU backend's).
 #[test]
 fn training_pass_is_the_same_on_every_backend() {
     for (arch, n, h, w) in [(Arch::Ganet1, 2, 32, 48), (Arch::Ganet11, 1, 48, 48), (Arch::GanetDeep, 1, 48, 48)] {
@@ -206,12 +205,10 @@ fn training_pass_is_the_same_on_every_backend() {
         let cpu3 = pass_on(&mut gastereo_cpu::CpuExecutor::new(3), &t, &tg);
         assert!(tensors(&cpu1) == tensors(&cpu3), "{arch}: 1 and 3 threads give other results");
         drop(cpu3);
-        let mut backends = vec![("native CPU".to_string(), cpu1)];
-        if arch == Arch::Ganet1 {
-            let gpu = gastereo_gpu::Gpu::new(&gastereo_gpu::GpuOptions::default()).unwrap();
-            let name = gpu.name().to_string();
-            backends.push((name, pass_on(&mut gastereo_gpu::executor::GpuExecutor::new(gpu), &t, &tg)));
-        }
+        let gpu = gastereo_gpu::Gpu::new(&gastereo_gpu::GpuOptions::default()).unwrap();
+        let name = gpu.name().to_string();
+        let gpu = pass_on(&mut gastereo_gpu::executor::GpuExecutor::new(gpu), &t, &tg);
+        let backends = [("native CPU".to_string(), cpu1), (name, gpu)];
         for (backend, p) in &backends {
             let (mut margin, mut worst) = (f64::INFINITY, String::new());
             for (k, (n, got)) in tensors(p).iter().enumerate() {
@@ -260,6 +257,7 @@ mod runs {
             lr: Schedule { base: 1e-3, drops: vec![(2, 0.5)] },
             seed: 9,
             save_every: 100,
+            augment: true,
         }
     }
 

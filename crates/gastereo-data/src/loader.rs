@@ -36,11 +36,17 @@ pub struct Plan {
     pub batch: usize,
     pub crop: (usize, usize),
     pub seed: u64,
+    /// Photometric augmentation ([`crate::synth::augment`]), before standardizing.
+    pub augment: bool,
 }
 
-/// Sample `k`: standardized over the whole image, then cropped.
+/// Sample `k`: augmented if the plan says so, standardized over the whole image, then cropped.
 pub fn sample(ds: &dyn Dataset, plan: Plan, k: u64) -> Result<Sample> {
-    let s = ds.get(pair_index(plan.seed, k, ds.pairs()))?.standardized()?;
+    let mut s = ds.get(pair_index(plan.seed, k, ds.pairs()))?;
+    if plan.augment {
+        crate::synth::augment(&mut s, &mut SeededRng::new(mix(plan.seed ^ 0xA06, k)));
+    }
+    let s = s.standardized()?;
     let mut rng = SeededRng::new(mix(plan.seed ^ 0xC409, k));
     Ok(if (s.height, s.width) == plan.crop { s } else { s.crop(plan.crop.0, plan.crop.1, &mut rng) })
 }
@@ -82,5 +88,26 @@ impl Loader {
         let batch = self.ready.remove(&self.next).expect("checked");
         self.next += 1;
         batch
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Synthetic;
+
+    #[test]
+    fn augmentation_changes_each_view_its_own_way_and_not_the_ground_truth() {
+        let ds = Synthetic { seed: 3, height: 32, width: 48, max_disp: 16.0 };
+        let plan = Plan { batch: 1, crop: (32, 48), seed: 5, augment: false };
+        let augmented = Plan { augment: true, ..plan };
+        let (plain, aug) = (sample(&ds, plan, 7).unwrap(), sample(&ds, augmented, 7).unwrap());
+        assert_eq!(aug, sample(&ds, augmented, 7).unwrap(), "the same (seed, sample), the same pair");
+        assert_eq!(aug.disp, plain.disp);
+        let change = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x - y).collect::<Vec<_>>();
+        let (dl, dr) = (change(&aug.left, &plain.left), change(&aug.right, &plain.right));
+        assert!(dl.iter().any(|d| d.abs() > 1e-3) && dr.iter().any(|d| d.abs() > 1e-3));
+        assert_ne!(dl, dr, "both views changed alike");
+        assert_ne!(aug, sample(&ds, augmented, 8).unwrap());
     }
 }

@@ -332,14 +332,27 @@ pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
             disp[y * width + x] = visible_left(&layers, x as f32 + 0.5, y as f32 + 0.5).1;
         }
     }
+    let mut s = Sample { height, width, left, right, disp };
     let dark = rng.chance(0.2).then(|| rng.between(0.15, 0.5));
-    for img in [&mut left, &mut right] {
-        photometric(img, hw, dark, &mut rng);
+    views_apart(&mut s, dark, &mut rng);
+    s
+}
+
+/// Photometric augmentation for real pairs (`train --augment`): what [`scene`] does to its views,
+/// without the dark scenes. The ground truth is unchanged.
+pub fn augment(s: &mut Sample, rng: &mut SeededRng) {
+    views_apart(s, None, rng);
+}
+
+/// Gain, gamma and noise drawn for each view, and with probability 0.4 a right-image eraser.
+fn views_apart(s: &mut Sample, dark: Option<f32>, rng: &mut SeededRng) {
+    let hw = s.height * s.width;
+    for img in [&mut s.left, &mut s.right] {
+        photometric(img, hw, dark, rng);
     }
     if rng.chance(0.4) {
-        erase(&mut right, height, width, &mut rng);
+        erase(&mut s.right, s.height, s.width, rng);
     }
-    Sample { height, width, left, right, disp }
 }
 
 /// Gain per channel, gamma and noise, drawn for each view; `dark` scales the whole scene.

@@ -23,6 +23,8 @@ pub struct Settings {
     pub lr: Schedule,
     pub seed: u64,
     pub save_every: u64,
+    /// Photometric augmentation of every pair (`--augment`).
+    pub augment: bool,
 }
 
 impl Settings {
@@ -43,6 +45,7 @@ impl Settings {
             ("lr_drops", drops.join(",")),
             ("seed", self.seed.to_string()),
             ("save_every", self.save_every.to_string()),
+            ("augment", self.augment.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -72,6 +75,8 @@ impl Settings {
             lr: Schedule { base: num("lr")? as f32, drops },
             seed: get("seed")?.parse().map_err(|_| bad("seed"))?,
             save_every: num("save_every")? as u64,
+            // Checkpoints from before the option trained without it.
+            augment: ckpt.meta.get("train.augment").is_some_and(|a| a == "true"),
         })
     }
 }
@@ -120,12 +125,15 @@ impl State {
     pub fn save(&self, dir: &Path) -> Result<()> {
         let s = &self.settings;
         let weights: BTreeMap<String, Tensor> = self.weights.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut meta = s.to_meta();
+        meta.insert("train.step".into(), self.optimizer.step.to_string());
+        // The settings go into the model too, so that exported weights say how they were made.
         let model = Checkpoint {
             path: dir.join("model.safetensors"),
             tensors: weights.clone(),
             arch: Some(s.arch),
             max_disp: Some(s.max_disp),
-            meta: BTreeMap::from([("train.step".to_string(), self.optimizer.step.to_string())]),
+            meta: meta.clone(),
         };
         let mut tensors = weights;
         for (name, bufs) in &self.optimizer.buffers {
@@ -133,8 +141,6 @@ impl State {
                 tensors.insert(format!("{BUFFER}{k}.{name}"), b.clone());
             }
         }
-        let mut meta = s.to_meta();
-        meta.insert("train.step".into(), self.optimizer.step.to_string());
         let ckpt =
             Checkpoint { path: checkpoint_path(dir), tensors, arch: Some(s.arch), max_disp: Some(s.max_disp), meta };
         atomically(&ckpt.path, &ckpt)?;

@@ -98,7 +98,7 @@ pub fn train(
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| Error::file(&log_path, e))?;
     let k = s.accumulate.max(1) as u64;
-    let plan = Plan { batch: s.batch, crop: s.crop, seed: s.seed };
+    let plan = Plan { batch: s.batch, crop: s.crop, seed: s.seed, augment: s.augment };
     let mut loader = Loader::start(dataset, plan, done * k + 1, 2);
     for n in done + 1..=steps {
         let started = std::time::Instant::now();
