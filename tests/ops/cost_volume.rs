@@ -99,7 +99,7 @@ fn cost_volume_cpu_matches_ref() {
     use gastereo_cpu::cost_volume as c;
     use gastereo_cpu::im2col::Source;
     use gastereo_ref::cost_volume as r;
-    for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1)] {
+    for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1), ([1, 3, 5, 11], 14)] {
         let (l, rt) = (uniform32(100, &shape, -1.0, 1.0), uniform32(101, &shape, -1.0, 1.0));
         let cv = r::cost_volume(&l, &rt, planes).unwrap();
         let name = format!("cost_volume {shape:?} planes {planes}");

@@ -2,6 +2,7 @@
 //! forward and the input gradient as gathers into GEMMs, the weight gradient as a GEMM reduction
 //! (see [`crate::im2col`]).
 
+use crate::cost_volume_conv;
 use crate::im2col::{self, Epilogue, Relation, Source};
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{ConvGeometry, ConvParams, Result, Tensor};
@@ -15,6 +16,11 @@ pub fn conv_of(src: &Source, w: &Tensor, p: ConvParams) -> Result<Tensor> {
 pub fn conv_with(src: &Source, w: &Tensor, p: ConvParams, epilogue: Option<&Epilogue>) -> Result<Tensor> {
     let shape = src.shape();
     let g = ConvGeometry::conv(&shape, w.shape(), p)?;
+    if let Source::CostVolume { left, right, planes } = src {
+        if cost_volume_conv::applies(w.shape(), p) {
+            return cost_volume_conv::conv3x3x3(left, right, *planes, w, epilogue);
+        }
+    }
     im2col::down(src, w.data(), g.out_channels, &Relation::of_conv(&g), &g.out_shape(shape.len()), epilogue)
 }
 
