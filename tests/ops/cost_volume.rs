@@ -72,21 +72,26 @@ mod gpu {
     }
 }
 
-/// The fused path GA-Net's first 3D convolution takes: the volume is built per input-channel chunk
-/// (here chunks straddle the left/right halves on the 2 KiB device). Tolerance 1e-4 + 1e-4 rel.
+/// The convolution of a never-built volume: GA-Net's 3×3×3 by kernel columns (on the 2 KiB device
+/// one output channel per dispatch; more planes than columns; two samples), any other with the
+/// volume built per input-channel chunk (chunks straddle the left/right halves there). Tolerance
+/// 1e-4 + 1e-4 rel.
 #[test]
 fn cost_volume_gpu_conv_of_the_volume_matches_ref() {
     use crate::common::{assert_close, gpus, uniform32};
     use gastereo_core::ConvParams;
-    let shape = [1, 3, 4, 9];
-    let (l, r) = (uniform32(103, &shape, -1.0, 1.0), uniform32(104, &shape, -1.0, 1.0));
-    let w = uniform32(105, &[5, 6, 3, 3, 3], -1.0, 1.0);
-    let p = ConvParams::conv3d(1, 1);
-    let want = gastereo_ref::conv::conv(&cost_volume(&l, &r, 4).unwrap(), &w, p).unwrap();
-    for gpu in gpus() {
-        let (ld, rd, wd) = (gpu.upload(&l).unwrap(), gpu.upload(&r).unwrap(), gpu.upload(&w).unwrap());
-        let got = gastereo_gpu::cost_volume::cost_volume_conv(gpu, (&ld, &rd), 4, &wd, p).unwrap();
-        assert_close("conv of the cost volume", gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+    let cases = [([1, 3, 4, 9], 4, ConvParams::conv3d(1, 1)), ([2, 2, 3, 5], 7, ConvParams::conv3d(1, 1))];
+    let strided = ([1, 3, 4, 9], 4, ConvParams::conv3d(2, 1));
+    for (shape, planes, p) in cases.into_iter().chain([strided]) {
+        let (l, r) = (uniform32(103, &shape, -1.0, 1.0), uniform32(104, &shape, -1.0, 1.0));
+        let w = uniform32(105, &[5, 2 * shape[1], 3, 3, 3], -1.0, 1.0);
+        let want = gastereo_ref::conv::conv(&cost_volume(&l, &r, planes).unwrap(), &w, p).unwrap();
+        for gpu in gpus() {
+            let (ld, rd, wd) = (gpu.upload(&l).unwrap(), gpu.upload(&r).unwrap(), gpu.upload(&w).unwrap());
+            let got = gastereo_gpu::cost_volume::cost_volume_conv(gpu, (&ld, &rd), planes, &wd, p).unwrap();
+            let name = format!("conv {p:?} of the cost volume {shape:?} D={planes}");
+            assert_close(&name, gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+        }
     }
 }
 
