@@ -44,3 +44,16 @@ fn add(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n: vec3<u3
     if i >= p.len { return; }
     out2[p.base2 + i] = in0[p.base0 + i] + in1[p.base1 + i];
 }
+
+// A plain copy, four floats at a time: the bandwidth ceiling of `gastereo bench` (len and the bases
+// in vec4s).
+@group(0) @binding(1) var<storage, read> src4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> dst4: array<vec4<f32>>;
+
+@compute @workgroup_size(WG)
+fn copy(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = flat(wg, n, li);
+    if i >= p.len { return; }
+    dst4[p.base1 + i] = src4[p.base0 + i];
+}

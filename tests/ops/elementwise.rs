@@ -44,6 +44,10 @@ mod gpu {
             assert_close("relu_backward", gpu, &back, &r::relu_backward(&x, &y).unwrap(), 0.0, 0.0);
             let sum = gpu.download(&g::add(gpu, &xg, &yg).unwrap()).unwrap();
             assert_close("add", gpu, &sum, &r::add(&x, &y).unwrap(), 0.0, 0.0);
+            // 3044 elements from the second: windows of whole vec4s at unaligned offsets.
+            let four = gastereo_core::Tensor::from_vec(&[761, 4], x.data()[1..3045].to_vec());
+            let copied = gpu.download(&g::copy(gpu, &gpu.upload(&four).unwrap()).unwrap()).unwrap();
+            assert_close("copy", gpu, &copied, &four, 0.0, 0.0);
         }
     }
 

@@ -12,6 +12,7 @@ mod disparity_regression;
 mod elementwise;
 mod l1_normalize;
 mod lga;
+mod matmul;
 mod resize;
 mod sga;
 mod smooth_l1;

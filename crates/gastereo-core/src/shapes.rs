@@ -92,3 +92,11 @@ pub fn concat(parts: &[&[usize]]) -> Result<Vec<usize>> {
     }
     Ok(shape)
 }
+
+/// A (M, K) and B (K, N) of a matmul: `[M, K, N]`.
+pub fn matmul(a: &[usize], b: &[usize]) -> Result<[usize; 3]> {
+    match (a, b) {
+        (&[m, k], &[k2, n]) if k == k2 => Ok([m, k, n]),
+        _ => Err(Error::shape("matmul", format!("A (M, K) and B (K, N); got {a:?} and {b:?}"))),
+    }
+}

@@ -51,6 +51,23 @@ pub fn add(gpu: &Gpu, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
     Ok(y)
 }
 
+/// A copy of `x` by a kernel, four floats at a time (`x` of a multiple of 4 elements): the
+/// bandwidth ceiling of `gastereo bench`.
+pub fn copy(gpu: &Gpu, x: &GpuTensor) -> Result<GpuTensor> {
+    if !x.numel().is_multiple_of(4) {
+        return Err(Error::shape("copy", format!("{:?}: not a multiple of 4 elements", x.shape())));
+    }
+    let y = gpu.empty(x.shape())?;
+    // Windows of whole vec4s, aligned so that their element offsets are too.
+    for (start, len) in pieces(x.numel() / 4, (gpu.max_window_elems() / 4).saturating_sub(64).max(1)) {
+        let (wx, bx) = x.window(gpu, 4 * start, 4 * len)?;
+        let (wy, by) = y.window(gpu, 4 * start, 4 * len)?;
+        let params = [len as u32, bx / 4, by / 4];
+        gpu.dispatch(Kernel { shader: &SHADER, entry: "copy" }, &params, &[wx, wy], grid(len.div_ceil(WG)));
+    }
+    Ok(y)
+}
+
 /// `torch.cat(parts, dim=1)`, as buffer copies: per sample, each part is one contiguous block.
 pub fn concat(gpu: &Gpu, parts: &[&GpuTensor]) -> Result<GpuTensor> {
     let first = parts.first().ok_or_else(|| Error::shape("concat", "no inputs"))?;

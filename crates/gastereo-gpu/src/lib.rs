@@ -11,6 +11,7 @@ mod axis;
 pub mod disparity_regression;
 pub mod l1_normalize;
 pub mod lga;
+pub mod matmul;
 pub mod smooth_l1;
 pub mod softmin;
 

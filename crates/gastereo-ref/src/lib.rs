@@ -13,6 +13,7 @@ pub mod elementwise;
 pub mod executor;
 pub mod l1_normalize;
 pub mod lga;
+pub mod matmul;
 pub mod resize;
 pub mod sga;
 pub mod smooth_l1;
