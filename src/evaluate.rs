@@ -5,18 +5,18 @@ use gastereo::engine::{executor, Device, Engine};
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::{ListFile, Synthetic};
 use gastereo_data::{Dataset, Sample};
-use gastereo_io::disparity;
 use gastereo_io::images::RgbImage;
+use gastereo_io::{colormap, disparity};
 use gastereo_models::Arch;
 use gastereo_train::checkpoint::parse_size;
 use gastereo_train::metrics::{frame_mean, sums, Metrics, Sums};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// Weights (safetensors or .pth).
+    /// Weights (safetensors or .pth); by default the built-in model.
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// A list file of `LEFT RIGHT DISP` lines, a SceneFlow, KITTI or Middlebury 2014 folder, or
     /// `synthetic` (with --count, --size, --seed).
     #[arg(long)]
@@ -32,7 +32,8 @@ pub struct EvalArgs {
     /// Writes the figures as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Writes each disparity (PFM) and the per-image CSV (`metrics.csv`) here.
+    /// Writes each disparity (PFM), its picture and its errors (PNG), and the per-image CSV
+    /// (`metrics.csv`) here.
     #[arg(long)]
     save: Option<PathBuf>,
     /// Synthetic scenes: how many, their size and their seed (keep it away from training seeds).
@@ -60,8 +61,19 @@ fn rgb(s: &Sample, planes: &[f32]) -> RgbImage {
     RgbImage { width: s.width, height: s.height, planes: planes.to_vec() }
 }
 
+/// Writes pair `i`'s disparity (PFM), its picture (white at the largest ground truth) and its
+/// errors against the ground truth (blue within 2 px, red beyond).
+fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Result<()> {
+    let map = Tensor::from_vec(&[s.height, s.width], disp.to_vec());
+    let gt = Tensor::from_vec(&[s.height, s.width], s.disp.clone());
+    let white = s.disp.iter().filter(|d| d.is_finite()).fold(0.0f32, |m, &d| m.max(d));
+    disparity::write(&dir.join(format!("{i:06}.pfm")), &map)?;
+    colormap::write_png(&dir.join(format!("{i:06}.png")), &map, if white > 0.0 { white } else { max_disp as f32 })?;
+    colormap::write_error_png(&dir.join(format!("{i:06}-errors.png")), &map, &gt, 2.0)
+}
+
 pub fn run(args: EvalArgs) -> Result<()> {
-    let ckpt = crate::open_weights(&args.model)?;
+    let (ckpt, model) = crate::weights(args.model.as_deref())?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
     let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
     let (exec, _) = executor(args.device, args.threads)?;
@@ -79,7 +91,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e))?;
     }
-    eprintln!("evaluating {arch} ({}) on {} with {}", args.model.display(), ds.describe(), engine.device_name());
+    eprintln!(
+        "evaluating {arch} ({model}, max disparity {max_disp}) on {} with {}",
+        ds.describe(),
+        engine.device_name()
+    );
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =
         (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1\n"));
@@ -95,10 +111,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             f.pixels, m.epe, m.bad1, m.bad2, m.bad3, m.d1
         ));
         if let Some(dir) = &args.save {
-            disparity::write(
-                &dir.join(format!("{i:06}.pfm")),
-                &Tensor::from_vec(&[s.height, s.width], disp.data().to_vec()),
-            )?;
+            save(dir, i, &s, disp.data(), max_disp)?;
         }
         bar.inc(1);
     }
@@ -118,8 +131,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
         fr.bad2
     );
     if let Some(path) = &args.json {
-        let text =
-            format!("{{{}, \"pixels\": {}, \"per_frame_mean\": {{{}}}}}\n", json_of(&px), total.pixels, json_of(&fr));
+        let model = serde_json::to_string(&model).expect("a string");
+        let text = format!(
+            "{{{}, \"pixels\": {}, \"per_frame_mean\": {{{}}}, \"model\": {model}}}\n",
+            json_of(&px),
+            total.pixels,
+            json_of(&fr)
+        );
         std::fs::write(path, text).map_err(|e| Error::file(path, e))?;
     }
     if let Some(dir) = &args.save {

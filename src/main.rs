@@ -1,14 +1,17 @@
 //! The `gastereo` command: disparity maps from stereo pairs, adapters, checkpoint conversion.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use gastereo::default_model;
 use gastereo::engine::{executor, Device, Engine};
-use gastereo_core::{Error, Result};
-use gastereo_io::{colormap, disparity, images};
+use gastereo_core::{Error, Result, Tensor};
+use gastereo_io::images::{self, RgbImage};
+use gastereo_io::{colormap, disparity};
 use gastereo_models::weights::{load_pth, load_safetensors, save_safetensors, Checkpoint};
 use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod bench;
 mod curves;
 mod evaluate;
 mod training;
@@ -32,6 +35,23 @@ enum Command {
     Eval(evaluate::EvalArgs),
     /// Writes synthetic stereo scenes: PNG pairs, PFM ground truth, colorized previews, a list file.
     Synth(training::SynthArgs),
+    /// Benchmarks every GPU kernel family and whole models on an adapter against its own ceilings.
+    Bench(bench::BenchArgs),
+    /// Draws a disparity map (EXR, PFM, PNG or NPY) in the KITTI colours, or with --gt its errors.
+    Colorize {
+        disparity: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        /// The disparity drawn white; by default the map's largest finite value.
+        #[arg(long)]
+        max_disp: Option<f32>,
+        /// Ground truth (0 = unknown): draws the errors instead, in the KITTI devkit's colours,
+        /// blue within --threshold pixels and red beyond.
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        #[arg(long, default_value_t = 2.0)]
+        threshold: f32,
+    },
     /// Converts a PyTorch checkpoint (.pth, zip or legacy format) to safetensors.
     Convert {
         checkpoint: PathBuf,
@@ -48,7 +68,8 @@ enum Command {
 
 #[derive(clap::Args)]
 struct InferArgs {
-    /// Left (reference) image: PNG or JPEG, 8 or 16 bit, gray, RGB or RGBA; the disparity is its.
+    /// Left (reference) image: PNG or JPEG, 8 or 16 bit, gray, RGB or RGBA. The disparity map is
+    /// the left image's: pixel (x, y) of LEFT shows what RIGHT shows at (x − d, y).
     left: Option<PathBuf>,
     /// Right image, the same size as the left.
     right: Option<PathBuf>,
@@ -59,13 +80,16 @@ struct InferArgs {
     /// Also writes a colorized PNG (KITTI colormap).
     #[arg(long)]
     color: Option<PathBuf>,
-    /// Weights (safetensors; `gastereo convert` makes them from an official .pth).
+    /// Weights (safetensors; `gastereo convert` makes them from an official .pth); by default the
+    /// built-in model (GA-Net-1 trained by gastereo on synthetic scenes; `gastereo --version` names it).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Architecture; by default the one recorded in the weights.
     #[arg(long)]
     arch: Option<Arch>,
-    /// Maximum disparity; by default the one recorded in the weights, else 192.
+    /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192
+    /// for the built-in model), else 192. Raise it for pairs with larger disparities: `infer` warns
+    /// when many pixels reach it.
     #[arg(long)]
     max_disp: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
@@ -110,34 +134,53 @@ fn open_weights(path: &Path) -> Result<Checkpoint> {
     }
 }
 
-/// The engine, its maximum disparity, and why `auto` passed over an adapter (if it did).
-fn engine(args: &InferArgs) -> Result<(Engine, usize, Option<String>)> {
-    let model = args.model.as_ref().ok_or_else(|| {
-        Error::Invalid(
-            "no default model is built in yet: pass --model WEIGHTS.safetensors \
-             (`gastereo convert CHECKPOINT.pth` makes one from an official GA-Net checkpoint)"
-                .into(),
-        )
-    })?;
-    let ckpt = open_weights(model)?;
+/// The weights of `model`, else the built-in model; and how a summary names them.
+fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
+    match model {
+        Some(path) => Ok((open_weights(path)?, path.display().to_string())),
+        None => {
+            let ckpt = default_model::load()?;
+            let name = format!("the built-in {}", ckpt.meta.get("name").map_or("model", String::as_str));
+            Ok((ckpt, name))
+        }
+    }
+}
+
+/// What `infer` runs: the engine and how to describe it.
+struct Setup {
+    engine: Engine,
+    max_disp: usize,
+    /// "the built-in … (ganet-1, max disparity 192)" or the weights' path.
+    model: String,
+    /// Why `auto` passed over an adapter, if it did.
+    note: Option<String>,
+}
+
+fn engine(args: &InferArgs) -> Result<Setup> {
+    let (ckpt, name) = weights(args.model.as_deref())?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
     let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
     let (executor, note) = executor(args.device, args.threads)?;
-    Ok((Engine::new(&ckpt, arch, max_disp, executor)?, max_disp, note))
+    let engine = Engine::new(&ckpt, arch, max_disp, executor)?;
+    Ok(Setup { engine, max_disp, model: format!("{name} ({arch}, max disparity {max_disp})"), note })
 }
 
-fn infer_one(
-    engine: &mut Engine,
-    left: &Path,
-    right: &Path,
-    outputs: &[PathBuf],
-    color: Option<&Path>,
-    max_disp: usize,
-    progress: Option<&mut dyn FnMut(f64)>,
-) -> Result<()> {
-    for o in outputs {
-        disparity::Format::of(o)?;
-    }
+/// A warning when the disparity map presses against its ceiling: the pair likely has larger
+/// disparities than `max_disp` (a wide image, a near object), which the model cannot represent.
+fn saturation_warning(disp: &Tensor<f32>, max_disp: usize) -> Option<String> {
+    let ceiling = 0.97 * max_disp as f32;
+    let at = disp.data().iter().filter(|&&d| d >= ceiling).count() as f64 / disp.numel().max(1) as f64;
+    (at > 0.01).then(|| {
+        format!(
+            "warning: {:.1} % of the pixels are at the maximum disparity {max_disp}; if the pair has larger \
+             disparities, run again with a larger --max-disp",
+            100.0 * at
+        )
+    })
+}
+
+/// Both images of a pair, which must be the same size.
+fn read_pair(left: &Path, right: &Path) -> Result<(RgbImage, RgbImage)> {
     let (l, r) = (images::read_rgb(left)?, images::read_rgb(right)?);
     if (l.width, l.height) != (r.width, r.height) {
         return Err(Error::Invalid(format!(
@@ -150,17 +193,31 @@ fn infer_one(
             r.height
         )));
     }
-    let disp = match progress {
-        Some(p) => engine.infer_with_progress(&l, &r, p)?,
-        None => engine.infer(&l, &r)?,
-    };
+    Ok((l, r))
+}
+
+/// Writes `disp` to every output, and its picture to `color`.
+fn write_outputs(disp: &Tensor<f32>, outputs: &[PathBuf], color: Option<&Path>, max_disp: usize) -> Result<()> {
     for o in outputs {
-        disparity::write(o, &disp)?;
+        disparity::write(o, disp)?;
     }
     if let Some(c) = color {
-        colormap::write_png(c, &disp, max_disp as f32)?;
+        colormap::write_png(c, disp, max_disp as f32)?;
     }
     Ok(())
+}
+
+/// The pairs decoded on a thread of their own, in order, at most two ahead of the model.
+fn read_ahead(pairs: Vec<(PathBuf, PathBuf)>) -> std::sync::mpsc::Receiver<Result<(RgbImage, RgbImage)>> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(2);
+    std::thread::spawn(move || {
+        for (l, r) in pairs {
+            if tx.send(read_pair(&l, &r)).is_err() {
+                break;
+            }
+        }
+    });
+    rx
 }
 
 fn infer(args: InferArgs) -> Result<()> {
@@ -182,7 +239,7 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let (mut engine, max_disp, note) = engine(&args)?;
+    let Setup { mut engine, max_disp, model, note } = engine(&args)?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -196,18 +253,28 @@ fn infer(args: InferArgs) -> Result<()> {
     );
     let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
     let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
-    infer_one(&mut engine, left, right, &args.output, args.color.as_deref(), max_disp, progress)?;
+    let (l, r) = read_pair(left, right)?;
+    let disp = match progress {
+        Some(p) => engine.infer_with_progress(&l, &r, p)?,
+        None => engine.infer(&l, &r)?,
+    };
+    write_outputs(&disp, &args.output, args.color.as_deref(), max_disp)?;
     bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
     let peak = engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
-        "{} written in {:.2} s on {}{}{}",
+        "{} written in {:.2} s by {model} on {}{}",
         written.join(", "),
         started.elapsed().as_secs_f64(),
         engine.device_name(),
         peak.unwrap_or_default(),
-        note.map(|n| format!(" ({n})")).unwrap_or_default()
     );
+    if let Some(n) = note {
+        eprintln!("note: {n}");
+    }
+    if let Some(w) = saturation_warning(&disp, max_disp) {
+        eprintln!("{w}");
+    }
     Ok(())
 }
 
@@ -231,7 +298,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         let fields: Vec<&str> = line.split_whitespace().collect();
         match fields.as_slice() {
             [] => continue,
-            [l, r] => pairs.push((base.join(l), base.join(r))),
+            [l, r] => pairs.push((n + 1, base.join(l), base.join(r))),
             _ => return Err(Error::file(list, format!("line {}: expected \"LEFT RIGHT\", got {line:?}", n + 1))),
         }
     }
@@ -241,33 +308,91 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
     let outputs: Vec<PathBuf> = mine
         .iter()
-        .map(|(l, _)| out_dir.join(format!("{}.{}", l.file_stem().unwrap_or_default().to_string_lossy(), args.format)))
+        .map(|(_, l, _)| {
+            out_dir.join(format!("{}.{}", l.file_stem().unwrap_or_default().to_string_lossy(), args.format))
+        })
         .collect();
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let (mut engine, max_disp, _) = engine(args)?;
+    let Setup { mut engine, max_disp, model, .. } = engine(args)?;
+    let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
+    let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
+    let started = std::time::Instant::now();
     let bar = indicatif::ProgressBar::new(mine.len() as u64).with_style(
         indicatif::ProgressStyle::with_template(
             "{bar:40} {pos}/{len} pairs, {elapsed} elapsed, about {eta} left  {msg}",
         )
         .expect("valid template"),
     );
+    // Without a terminal (a batch job's log) the bar is hidden: errors and a progress line now and
+    // then go to stderr as plain lines.
+    let mut log = PlainProgress::new(todo.len(), bar.is_hidden());
+    bar.inc((mine.len() - todo.len()) as u64);
     let mut failed = Vec::new();
-    for ((l, r), out) in mine.iter().zip(&outputs) {
+    for (&k, pair) in todo.iter().zip(decoded) {
+        let (line, l, _) = &mine[k];
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
-        if !(args.skip_existing && out.exists()) {
-            if let Err(e) = infer_one(&mut engine, l, r, std::slice::from_ref(out), None, max_disp, None) {
-                bar.println(format!("error: {e}"));
-                failed.push(e);
+        let done = pair
+            .and_then(|(l, r)| engine.infer(&l, &r))
+            .and_then(|d| write_outputs(&d, std::slice::from_ref(&outputs[k]), None, max_disp));
+        if let Err(e) = done {
+            let message = format!("error: {} line {line}: {e}", list.display());
+            if bar.is_hidden() {
+                eprintln!("{message}");
+            } else {
+                bar.println(message);
             }
+            failed.push(e);
         }
         bar.inc(1);
+        log.done(failed.len());
     }
-    bar.finish_with_message("done");
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let computed = todo.len() - failed.len();
+    eprintln!(
+        "{computed} of {} pairs computed in {seconds:.1} s ({:.2} pairs/s) by {model} on {}",
+        todo.len(),
+        computed as f64 / seconds.max(1e-9),
+        engine.device_name()
+    );
     match failed.len() {
         0 => Ok(()),
         k => Err(Error::Invalid(format!("{k} of {} pairs failed (see above); the others were written", mine.len()))),
+    }
+}
+
+/// "120/400 pairs done, 2 failed, 3.1 pairs/s, about 1m 30s left" on stderr every 30 s and at the
+/// end, when no progress bar shows.
+struct PlainProgress {
+    total: usize,
+    done: usize,
+    started: std::time::Instant,
+    last: std::time::Instant,
+    enabled: bool,
+}
+
+impl PlainProgress {
+    fn new(total: usize, enabled: bool) -> PlainProgress {
+        let now = std::time::Instant::now();
+        PlainProgress { total, done: 0, started: now, last: now, enabled }
+    }
+
+    fn done(&mut self, failed: usize) {
+        self.done += 1;
+        if !self.enabled || (self.last.elapsed().as_secs() < 30 && self.done < self.total) {
+            return;
+        }
+        self.last = std::time::Instant::now();
+        let rate = self.done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+        let left = std::time::Duration::from_secs_f64((self.total - self.done) as f64 / rate);
+        eprintln!(
+            "{}/{} pairs done, {failed} failed, {rate:.2} pairs/s, about {:#} left",
+            self.done,
+            self.total,
+            indicatif::HumanDuration(left)
+        );
     }
 }
 
@@ -340,16 +465,34 @@ fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize
     Ok(())
 }
 
+fn colorize(disp: &Path, output: &Path, max_disp: Option<f32>, gt: Option<&Path>, threshold: f32) -> Result<()> {
+    let d = disparity::read(disp)?;
+    match gt {
+        Some(gt) => colormap::write_error_png(output, &d, &disparity::read(gt)?, threshold),
+        None => {
+            let largest = d.data().iter().filter(|v| v.is_finite()).fold(0.0f32, |m, &v| m.max(v));
+            colormap::write_png(output, &d, max_disp.unwrap_or(largest).max(f32::MIN_POSITIVE))
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let model = default_model::name().unwrap_or_else(|e| e.to_string());
+    let version = format!("{} (built-in model: {model})", env!("CARGO_PKG_VERSION"));
+    let cli = Cli::command().version(version.leak() as &str).get_matches();
+    let cli = Cli::from_arg_matches(&cli).unwrap_or_else(|e| e.exit());
     let runtime_dir = private_runtime_dir();
     let result = match cli.command {
         Command::Infer(args) => infer(args),
         Command::Devices => devices(),
+        Command::Bench(args) => bench::run(args),
         Command::Train(args) => training::run(args),
         Command::Synth(args) => training::synth_cmd(args),
         Command::Eval(args) => evaluate::run(args),
         Command::Convert { checkpoint, output, arch, max_disp } => convert(&checkpoint, &output, arch, max_disp),
+        Command::Colorize { disparity, output, max_disp, gt, threshold } => {
+            colorize(&disparity, &output, max_disp, gt.as_deref(), threshold)
+        }
     };
     if let Some(dir) = runtime_dir {
         let _ = std::fs::remove_dir_all(dir);

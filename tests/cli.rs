@@ -175,6 +175,47 @@ fn cli_batch_mode_shards_the_list() {
     assert!(out.join("left.pfm").exists() && out.join("second.pfm").exists());
 }
 
+/// A batch job's log (stderr, no terminal) names each failed pair by its line, shows progress as
+/// plain lines, and the other pairs are written.
+#[test]
+fn cli_batch_mode_logs_failures_without_a_terminal() {
+    let dir = scratch("batch-log");
+    let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
+    std::fs::copy(&left, dir.join("second.png")).unwrap();
+    std::fs::write(dir.join("unreadable.png"), b"not a png").unwrap();
+    let list = dir.join("pairs.txt");
+    let pairs = format!("{l} {r}\nsecond.png {r}\nunreadable.png {r}\nmissing.png {r}\n", l = s(&left), r = s(&right));
+    std::fs::write(&list, pairs).unwrap();
+    let out = dir.join("out");
+    let o = gastereo(&["infer", "--list", s(&list), "--out-dir", s(&out), "--model", s(&model)]);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    for needle in
+        ["pairs.txt line 3: ", "unreadable.png", "pairs.txt line 4: ", "missing.png", "4/4 pairs done, 2 failed"]
+    {
+        assert!(err.contains(needle), "the log does not say {needle:?}: {err}");
+    }
+    assert!(err.trim_end().ends_with("error: 2 of 4 pairs failed (see above); the others were written"), "{err}");
+    assert!(out.join("left.exr").exists() && out.join("second.exr").exists());
+}
+
+/// Without --model, `infer` runs the built-in model and names it.
+#[test]
+fn cli_infers_with_the_built_in_model() {
+    let dir = scratch("built-in");
+    let (left, right) = (crop("left.jpg", &dir, 72, 40), crop("right.jpg", &dir, 72, 40));
+    let out = dir.join("d.pfm");
+    let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let name = gastereo::default_model::name().unwrap();
+    assert!(stderr(&o).contains(&format!("by the built-in {name} (ganet-1, max disparity 192)")), "{}", stderr(&o));
+    let d = disparity::read(&out).unwrap();
+    assert_eq!(d.shape(), &[40, 72]);
+    assert!(d.data().iter().all(|v| v.is_finite()));
+    let version = gastereo(&["--version"]);
+    assert!(String::from_utf8_lossy(&version.stdout).contains(&name));
+}
+
 /// Every bad input exits non-zero with one line naming the problem, and never panics.
 fn fails_with(args: &[&str], needle: &str) {
     let o = gastereo(args);
@@ -192,7 +233,6 @@ fn cli_errors_are_one_line_and_name_the_problem() {
     let out = dir.join("d.exr");
     let (l, r, o, m) = (s(&left), s(&right), s(&out), s(&model));
     fails_with(&["infer", "nope.png", r, "-o", o, "--model", m], "nope.png: no such file");
-    fails_with(&["infer", l, r, "-o", o], "--model");
     fails_with(&["infer", l, r, "-o", s(&dir.join("d.txt")), "--model", m], "unknown disparity format");
     let small = dir.join("small.png");
     image::RgbImage::new(20, 30).save(&small).unwrap();
@@ -255,4 +295,58 @@ fn cli_accepts_gray_rgba_and_16_bit_images() {
             assert!(max_diff(&got, &base) <= 1e-3, "{name}: {}", max_diff(&got, &base));
         }
     }
+}
+
+/// `colorize` draws a map in the KITTI colours (white at its maximum, black at 0) and its errors
+/// in the devkit's bins (here of 2 px), black where the ground truth is unknown.
+#[test]
+fn cli_colorize_draws_maps_and_errors() {
+    let dir = scratch("colorize");
+    let (d, gt) = (dir.join("d.pfm"), dir.join("gt.pfm"));
+    disparity::write(&d, &Tensor::from_vec(&[2, 3], vec![0.0, 10.0, 20.0, 5.0, 5.0, 5.0])).unwrap();
+    disparity::write(&gt, &Tensor::from_vec(&[2, 3], vec![0.0, 10.0, 25.0, 5.5, 0.0, 4.0])).unwrap();
+    let (map, errors) = (dir.join("map.png"), dir.join("errors.png"));
+    assert!(gastereo(&["colorize", s(&d), "-o", s(&map)]).status.success());
+    assert!(gastereo(&["colorize", s(&d), "--gt", s(&gt), "-o", s(&errors)]).status.success());
+    let map = image::open(&map).unwrap().to_rgb8();
+    assert_eq!((map.width(), map.height()), (3, 2));
+    assert_eq!(map.get_pixel(0, 0).0, [0, 0, 0]);
+    assert_eq!(map.get_pixel(2, 0).0, [255, 255, 255]);
+    let errors = image::open(&errors).unwrap().to_rgb8();
+    let want = [[0, 0, 0], [49, 54, 149], [253, 174, 97], [171, 217, 233], [0, 0, 0], [224, 243, 248]];
+    for (i, w) in want.iter().enumerate() {
+        assert_eq!(&errors.get_pixel(i as u32 % 3, i as u32 / 3).0, w, "pixel {i}");
+    }
+    fails_with(&["colorize", "nope.pfm", "-o", s(&dir.join("x.png"))], "nope.pfm");
+}
+
+/// `gastereo bench --quick` on the default adapter: the JSON names the adapter, its ceilings and
+/// every kernel family forward and backward, each with a positive time and share of its ceiling.
+#[test]
+fn cli_bench_reports_every_kernel_against_the_ceilings() {
+    let dir = scratch("bench");
+    let json = dir.join("bench.json");
+    let o = gastereo(&["bench", "--quick", "--samples", "1", "--json", s(&json)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(doc["adapter"].as_str().is_some_and(|a| !a.is_empty()));
+    assert!(
+        doc["ceilings"]["matmul_gflops"].as_f64().unwrap() > 0.0
+            && doc["ceilings"]["copy_gbps"].as_f64().unwrap() > 0.0
+    );
+    let kernels = doc["kernels"].as_array().unwrap();
+    let names: Vec<&str> = kernels.iter().map(|k| k["name"].as_str().unwrap()).collect();
+    for family in ["conv3d", "conv_transpose3d", "sga", "lga", "cost_volume", "resize_trilinear", "softmin_regression"]
+    {
+        for pass in ["forward", "backward"] {
+            let found =
+                names.iter().any(|n| n.strip_prefix(family).is_some_and(|r| r.starts_with(&format!("_{pass}"))));
+            assert!(found, "no {family} {pass} in {names:?}");
+        }
+    }
+    for k in kernels {
+        let (t, share) = (k["seconds"].as_f64().unwrap(), k["share_of_ceiling"].as_f64().unwrap());
+        assert!(t > 0.0 && share > 0.0 && share.is_finite(), "{k}");
+    }
+    assert_eq!(doc["models"][0]["arch"], "ganet-1");
 }

@@ -38,11 +38,51 @@ pub fn color(d: f32, max_disp: f32) -> [u8; 3] {
 /// Writes a colorized PNG of `disp` (H × W).
 pub fn write_png(path: &Path, disp: &Tensor<f32>, max_disp: f32) -> Result<()> {
     let [h, w] = *disp.shape() else { panic!("a disparity map is H × W") };
+    save(path, h, w, |i| color(disp.data()[i], max_disp))
+}
+
+/// The KITTI devkit's error colours (`disp_error_image`): upper bounds of each bin, in units of
+/// the threshold, and their colours. Blues lie within the threshold, reds beyond it.
+const ERROR_BINS: [(f32, [u8; 3]); 10] = [
+    (0.0625, [49, 54, 149]),
+    (0.125, [69, 117, 180]),
+    (0.25, [116, 173, 209]),
+    (0.5, [171, 217, 233]),
+    (1.0, [224, 243, 248]),
+    (2.0, [254, 224, 144]),
+    (4.0, [253, 174, 97]),
+    (8.0, [244, 109, 67]),
+    (16.0, [215, 48, 39]),
+    (f32::INFINITY, [165, 0, 38]),
+];
+
+/// The colour of the error |d − gt| in units of `threshold` pixels; unknown ground truth (0,
+/// +inf, NaN) is black.
+pub fn error_color(d: f32, gt: f32, threshold: f32) -> [u8; 3] {
+    if !(gt > 0.0 && gt.is_finite()) {
+        return [0, 0, 0];
+    }
+    let e = (d - gt).abs() / threshold;
+    ERROR_BINS.iter().find(|(bound, _)| e < *bound).map_or([165, 0, 38], |(_, c)| *c)
+}
+
+/// Writes `pixel(i)` for every pixel of an `h × w` picture as a PNG.
+fn save(path: &Path, h: usize, w: usize, pixel: impl Fn(usize) -> [u8; 3]) -> Result<()> {
     let mut img = image::RgbImage::new(w as u32, h as u32);
     for (i, px) in img.pixels_mut().enumerate() {
-        *px = image::Rgb(color(disp.data()[i], max_disp));
+        *px = image::Rgb(pixel(i));
     }
     crate::disparity::atomically(path, |tmp| {
         img.save_with_format(tmp, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
     })
+}
+
+/// Writes a PNG of the errors of `disp` against `gt` (both H × W), colour-coded by
+/// [`error_color`].
+pub fn write_error_png(path: &Path, disp: &Tensor<f32>, gt: &Tensor<f32>, threshold: f32) -> Result<()> {
+    let [h, w] = *disp.shape() else { panic!("a disparity map is H × W") };
+    if gt.shape() != disp.shape() {
+        return Err(Error::Invalid(format!("the disparity map is {w}×{h} but its ground truth is {:?}", gt.shape())));
+    }
+    save(path, h, w, |i| error_color(disp.data()[i], gt.data()[i], threshold))
 }

@@ -40,9 +40,14 @@ fn floats(dtype: Dtype, bytes: &[u8]) -> Option<Vec<f32>> {
 /// (an integer counter the official code never increments) is dropped.
 pub fn load_safetensors(path: &Path) -> Result<Checkpoint> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
-    let st = SafeTensors::deserialize(&bytes)
+    parse_safetensors(&bytes, path)
+}
+
+/// [`load_safetensors`] of bytes already in memory (an embedded model); `path` names them in errors.
+pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint> {
+    let st = SafeTensors::deserialize(bytes)
         .map_err(|e| Error::file(path, format!("not a valid safetensors file ({e})")))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| Error::file(path, e))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| Error::file(path, e))?;
     let meta = header.metadata().clone().unwrap_or_default();
     let mut tensors = BTreeMap::new();
     for (name, view) in st.tensors() {

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The README's Aloe figures: the built-in model (`gastereo eval`) and OpenCV's SGBM on the
+# half-resolution Aloe pair, scored alike, and the picture of both (assets/readme/aloe.jpg).
+#
+#     pip install opencv-python-headless numpy pillow   # for the SGBM baseline and the picture
+#     bash scripts/aloe_report.sh [OUT_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out="${1:-aloe-report}"
+half=assets/middlebury2006-aloe/half
+mkdir -p "$out"
+cargo build --release -q
+gastereo=target/release/gastereo
+"$gastereo" eval --data "$half/list.txt" --json "$out/gastereo.json" --save "$out"
+python3 scripts/sgbm_aloe.py --out "$out/sgbm.pfm" | tee "$out/sgbm.txt"
+white=$(python3 -c "from PIL import Image; import numpy as np; print(np.array(Image.open('$half/disp.png')).max() / 256)")
+"$gastereo" colorize "$half/disp.png" -o "$out/gt.png" --max-disp "$white"
+"$gastereo" colorize "$out/sgbm.pfm" -o "$out/sgbm.png" --max-disp "$white"
+"$gastereo" colorize "$out/sgbm.pfm" --gt "$half/disp.png" -o "$out/sgbm-errors.png"
+python3 scripts/aloe_picture.py "$out" assets/readme/aloe.jpg

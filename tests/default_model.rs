@@ -1,0 +1,84 @@
+//! The built-in model: what its metadata says, that it beats a trivial guess on held-out
+//! synthetic scenes (seeds no training run uses), and that it behaves on awkward inputs.
+
+use gastereo::default_model;
+use gastereo::engine::Engine;
+use gastereo_cpu::CpuExecutor;
+use gastereo_data::dataset::Synthetic;
+use gastereo_data::{Dataset, Sample};
+use gastereo_io::images::RgbImage;
+use gastereo_models::Arch;
+use gastereo_train::metrics::sums;
+
+fn engine(max_disp: usize) -> Engine {
+    let ckpt = default_model::load().unwrap();
+    Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0))).unwrap()
+}
+
+fn images(s: &Sample) -> (RgbImage, RgbImage) {
+    let rgb = |planes: &[f32]| RgbImage { width: s.width, height: s.height, planes: planes.to_vec() };
+    (rgb(&s.left), rgb(&s.right))
+}
+
+#[test]
+fn built_in_model_says_what_it_is() {
+    let ckpt = default_model::load().unwrap();
+    assert_eq!(ckpt.arch, Some(Arch::Ganet1));
+    assert_eq!(ckpt.max_disp, Some(192));
+    assert!(default_model::name().unwrap().starts_with("gastereo-ganet1-synthetic-"));
+    for key in ["trained", "train.step", "train.seed", "train.crop"] {
+        assert!(ckpt.meta.get(key).is_some_and(|v| !v.is_empty()), "no {key} in the metadata");
+    }
+}
+
+/// Odd sizes a little under the training crop (padded inside the engine), disparities up to 128 as
+/// in training.
+#[test]
+fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
+    let mut engine = engine(128);
+    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 317, max_disp: 128.0 };
+    let (mut model, mut median) = (0.0, 0.0);
+    for i in 0..3 {
+        let s = scenes.get(i).unwrap();
+        let (l, r) = images(&s);
+        let disp = engine.infer(&l, &r).unwrap();
+        let mut gt: Vec<f32> = s.disp.iter().copied().filter(|d| *d > 0.0).collect();
+        gt.sort_by(f32::total_cmp);
+        let guess = vec![gt[gt.len() / 2]; s.disp.len()];
+        model += sums(disp.data(), &s.disp).metrics().epe;
+        median += sums(&guess, &s.disp).metrics().epe;
+    }
+    eprintln!("DEFAULTMODEL held-out EPE {:.2} px, the median guess {:.2} px", model / 3.0, median / 3.0);
+    assert!(model < 0.75 * median, "EPE {model} against the median guess's {median}");
+}
+
+/// A dark pair, a nearly flat pair and a tiny pair: finite disparities in [0, max], and a map that
+/// follows the scene where there is one.
+#[test]
+fn built_in_model_behaves_on_awkward_pairs() {
+    let mut engine = engine(192);
+    let s = Synthetic { seed: 7_000_002, height: 75, width: 131, max_disp: 60.0 }.get(0).unwrap();
+    let dark = |p: &[f32]| p.iter().map(|v| v * 0.02).collect::<Vec<_>>();
+    let flat = |p: &[f32]| p.iter().map(|v| 0.5 + 0.003 * v).collect::<Vec<_>>();
+    let cases = [
+        ("dark", Sample { left: dark(&s.left), right: dark(&s.right), ..s.clone() }, true),
+        ("flat", Sample { left: flat(&s.left), right: flat(&s.right), ..s.clone() }, false),
+        (
+            "tiny",
+            Sample { height: 5, width: 7, left: vec![0.3; 105], right: vec![0.6; 105], disp: vec![0.0; 35] },
+            false,
+        ),
+    ];
+    for (what, sample, textured) in cases {
+        let (l, r) = images(&sample);
+        let disp = engine.infer(&l, &r).unwrap();
+        assert_eq!(disp.numel(), sample.height * sample.width, "{what}");
+        assert!(disp.data().iter().all(|d| d.is_finite() && (0.0..=192.0).contains(d)), "{what}");
+        if textured {
+            let (lo, hi) = disp.data().iter().fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
+            assert!(hi - lo > 5.0, "{what}: a constant map ({lo}…{hi})");
+            let epe = sums(disp.data(), &sample.disp).metrics().epe;
+            eprintln!("DEFAULTMODEL {what}: EPE {epe:.2} px");
+        }
+    }
+}
