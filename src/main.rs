@@ -505,3 +505,18 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saturation_warns_when_over_a_percent_of_pixels_reach_the_maximum() {
+        let map = |at_max: usize| {
+            Tensor::from_vec(&[10, 100], (0..1000).map(|i| if i < at_max { 191.0 } else { 40.0 }).collect())
+        };
+        assert!(saturation_warning(&map(20), 192).is_some_and(|w| w.contains("2.0 %") && w.contains("--max-disp")));
+        assert!(saturation_warning(&map(5), 192).is_none());
+        assert!(saturation_warning(&map(20), 256).is_none());
+    }
+}
