@@ -1,7 +1,7 @@
 // Semi-global guided aggregation, one direction per dispatch (see gastereo_ref::sga for the
 // semantics). One workgroup per (channel, path); its invocations share the disparities, keep the
 // previous pixel's D values in workgroup memory and reduce their max every step; the whole scan
-// along the path runs inside the shader.
+// along the path runs inside the shader. sga_forward_lines is the variant without workgroups.
 
 struct Sga {
     c_len: u32,   // channels in this dispatch's windows
@@ -130,6 +130,57 @@ fn scan(wg: vec3<u32>, nwg: vec3<u32>, li: u32, store: bool) {
 fn sga_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) li: u32) {
     scan(wg, nwg, li, false);
+}
+
+// The forward scan with one invocation per (channel, path), the path's D values in its own
+// private array: no workgroup memory and no barriers, for adapters that run invocations on CPU
+// cores (lavapipe), where the per-step reduction's barriers cost more than the step. The same
+// arithmetic as `scan`.
+@compute @workgroup_size(WG)
+fn sga_forward_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                     @builtin(local_invocation_index) li: u32) {
+    let id = (wg.x + wg.y * nwg.x) * WG + li;
+    let lines = select(s.h, s.w, s.dir < 2u);
+    if id >= s.c_len * lines { return; }
+    let c = id / lines;
+    let line = id % lines;
+    let len = select(s.w, s.h, s.dir < 2u);
+    let hw = s.h * s.w;
+    var row: array<f32, MAX_D>;
+    var prev_max = 0.0;
+    for (var t = 0u; t < len; t++) {
+        let p = pixel(line, t);
+        let w0 = weight(c, 0u, p);
+        let w1 = weight(c, 1u, p);
+        let w2 = weight(c, 2u, p);
+        let w3 = weight(c, 3u, p);
+        let w4 = weight(c, 4u, p);
+        var m = -3.4e38;
+        // The previous pixel's A at d − 1, before this step overwrites it.
+        var below = 0.0;
+        for (var d = 0u; d < s.d; d++) {
+            let at = (c * s.d + d) * hw + p;
+            let cst = cost[s.base_cost + at];
+            var a: f32;
+            if t == 0u {
+                a = cst * (w0 + w1 + w2 + w3 + w4);
+            } else {
+                let here = row[d];
+                let lower = select(cst, below, d >= 1u);
+                let upper = select(cst, row[min(d + 1u, s.d - 1u)], d + 1u < s.d);
+                a = w0 * cst + w1 * here + w2 * lower + w3 * upper + w4 * prev_max;
+                below = here;
+            }
+            row[d] = a;
+            m = max(m, a);
+            // Strictly greater: ties keep the earlier direction.
+            if s.dir == 0u || out[s.base_agg + at] < a {
+                out[s.base_agg + at] = a;
+                mask[s.base_mask + at] = f32(s.dir);
+            }
+        }
+        prev_max = m;
+    }
 }
 
 @compute @workgroup_size(WG)

@@ -87,9 +87,12 @@ mod gpu {
         let (gc, gg) = r::sga_backward(&cost, &guid, &mask, &gy).unwrap();
         let mask_f = gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
         let name = format!("sga {shape:?}");
-        for gpu in gpus() {
+        for (gpu, variant) in
+            gpus().into_iter().flat_map(|g| [g::SgaVariant::Workgroup, g::SgaVariant::Lines].map(|v| (g, v)))
+        {
+            let name = format!("{name} ({variant:?})");
             let (cd, gd, gyd) = (gpu.upload(&cost).unwrap(), gpu.upload(&guid).unwrap(), gpu.upload(&gy).unwrap());
-            let (od, md) = g::sga(gpu, &cd, &gd).unwrap();
+            let (od, md) = g::sga_with(gpu, &cd, &gd, variant).unwrap();
             assert_close(&format!("{name} forward"), gpu, &gpu.download(&od).unwrap(), &out, 1e-5, 1e-5);
             assert_close(&format!("{name} mask"), gpu, &gpu.download(&md).unwrap(), &mask_f, 0.0, 0.0);
             let (gcd, ggd) = g::sga_backward(gpu, &cd, &gd, &md, &gyd).unwrap();

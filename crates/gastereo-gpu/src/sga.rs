@@ -1,5 +1,6 @@
 //! Semi-global guided aggregation (see `gastereo_ref::sga`): one dispatch per direction and
-//! channel chunk, one workgroup per (channel, path), the scan inside the shader.
+//! channel chunk, the scan inside the shader; the forward by a workgroup or by one invocation per
+//! (channel, path) ([`SgaVariant`]), the backward by a workgroup.
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
 use crate::shader;
@@ -62,9 +63,46 @@ fn params(dims: &Dims, channels: usize, dir: usize, accumulate: bool, bases: &[u
     p
 }
 
-/// Forward: the aggregated cost and the winning direction of each element (as f32 0..3).
+/// How the forward scan is spread over the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SgaVariant {
+    /// A workgroup per (channel, path), its invocations sharing the disparities and reducing their
+    /// max every step: parallel enough for a discrete GPU.
+    Workgroup,
+    /// An invocation per (channel, path) holding all its disparities: no barriers, for adapters
+    /// that emulate a GPU on the CPU (lavapipe, GA-Net-1 at 1000×300: 6.3 → 0.56 s).
+    Lines,
+}
+
+impl SgaVariant {
+    /// The variant for `gpu`'s kind of adapter.
+    pub fn for_adapter(gpu: &Gpu) -> SgaVariant {
+        if gpu.emulated() {
+            SgaVariant::Lines
+        } else {
+            SgaVariant::Workgroup
+        }
+    }
+}
+
+/// Forward: the aggregated cost and the winning direction of each element (as f32 0..3), by the
+/// adapter's variant.
 pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
+    sga_with(gpu, cost, guidance, SgaVariant::for_adapter(gpu))
+}
+
+/// [`sga`] by a given variant (the tests force each).
+pub fn sga_with(
+    gpu: &Gpu,
+    cost: &GpuTensor,
+    guidance: &GpuTensor,
+    variant: SgaVariant,
+) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
+    let (entry, lines) = match variant {
+        SgaVariant::Workgroup => ("sga_forward", false),
+        SgaVariant::Lines => ("sga_forward_lines", true),
+    };
     let out = gpu.empty(cost.shape())?;
     let mask = gpu.empty(cost.shape())?;
     let per = dims.per_chunk(gpu)?;
@@ -77,11 +115,13 @@ pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTens
             for dir in 0..SGA_DIRECTIONS {
                 let (g0, gl) = dims.guidance_range(n, dir, chunk);
                 let (wg, bg) = guidance.window(gpu, g0, gl)?;
+                let paths = chunk.1 * if dir < 2 { dims.w } else { dims.h };
+                let groups = if lines { grid(paths.div_ceil(64)) } else { dims.groups(chunk.1, dir) };
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "sga_forward" },
+                    Kernel { shader: &SHADER, entry },
                     &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
                     &[wc, wg, wo, wm],
-                    dims.groups(chunk.1, dir),
+                    groups,
                 );
             }
         }
