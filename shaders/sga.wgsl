@@ -1,7 +1,7 @@
 // Semi-global guided aggregation, one direction per dispatch (see gastereo_ref::sga for the
 // semantics). One workgroup per (channel, path); its invocations share the disparities, keep the
 // previous pixel's D values in workgroup memory and reduce their max every step; the whole scan
-// along the path runs inside the shader. sga_forward_lines is the variant without workgroups.
+// along the path runs inside the shader. The *_lines entries are the variant without workgroups.
 
 struct Sga {
     c_len: u32,   // channels in this dispatch's windows
@@ -132,24 +132,31 @@ fn sga_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     scan(wg, nwg, li, false);
 }
 
-// The forward scan with one invocation per (channel, path), the path's D values in its own
-// private array: no workgroup memory and no barriers, for adapters that run invocations on CPU
-// cores (lavapipe), where the per-step reduction's barriers cost more than the step. The same
-// arithmetic as `scan`.
-@compute @workgroup_size(WG)
-fn sga_forward_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-                     @builtin(local_invocation_index) li: u32) {
+// The variant without workgroups: one invocation per (channel, path), the path's D values in its
+// own private array; no workgroup memory and no barriers, for adapters that run invocations on CPU
+// cores (lavapipe), where the per-step reductions' barriers cost more than the step. The same
+// arithmetic as `scan` and `sga_backward`, the sums over D taken in order.
+struct Path {
+    c: u32,
+    line: u32,
+    len: u32,
+    valid: bool,
+}
+
+fn path_of(wg: vec3<u32>, nwg: vec3<u32>, li: u32) -> Path {
     let id = (wg.x + wg.y * nwg.x) * WG + li;
     let lines = select(s.h, s.w, s.dir < 2u);
-    if id >= s.c_len * lines { return; }
-    let c = id / lines;
-    let line = id % lines;
-    let len = select(s.w, s.h, s.dir < 2u);
+    return Path(id / lines, id % lines, select(s.w, s.h, s.dir < 2u), id < s.c_len * lines);
+}
+
+fn scan_path(l: Path, store: bool) {
+    if !l.valid { return; }
+    let c = l.c;
     let hw = s.h * s.w;
     var row: array<f32, MAX_D>;
     var prev_max = 0.0;
-    for (var t = 0u; t < len; t++) {
-        let p = pixel(line, t);
+    for (var t = 0u; t < l.len; t++) {
+        let p = pixel(l.line, t);
         let w0 = weight(c, 0u, p);
         let w1 = weight(c, 1u, p);
         let w2 = weight(c, 2u, p);
@@ -173,14 +180,28 @@ fn sga_forward_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
             }
             row[d] = a;
             m = max(m, a);
-            // Strictly greater: ties keep the earlier direction.
-            if s.dir == 0u || out[s.base_agg + at] < a {
+            if store {
+                out[s.base_agg + at] = a;
+            } else if s.dir == 0u || out[s.base_agg + at] < a {
+                // Strictly greater: ties keep the earlier direction.
                 out[s.base_agg + at] = a;
                 mask[s.base_mask + at] = f32(s.dir);
             }
         }
         prev_max = m;
     }
+}
+
+@compute @workgroup_size(WG)
+fn sga_forward_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                     @builtin(local_invocation_index) li: u32) {
+    scan_path(path_of(wg, nwg, li), false);
+}
+
+@compute @workgroup_size(WG)
+fn sga_aggregate_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                       @builtin(local_invocation_index) li: u32) {
+    scan_path(path_of(wg, nwg, li), true);
 }
 
 @compute @workgroup_size(WG)
@@ -320,5 +341,94 @@ fn sga_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         }
         to_max = w4 * r.sums.x;
         kstar_p = r.best_at;
+    }
+}
+
+// sga_backward with one invocation per path (see scan_path).
+@compute @workgroup_size(WG)
+fn sga_backward_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                      @builtin(local_invocation_index) li: u32) {
+    let l = path_of(wg, nwg, li);
+    if !l.valid { return; }
+    let hw = s.h * s.w;
+    let c = l.c;
+    // T of the successor, overwritten in place by this pixel's.
+    var tnext: array<f32, MAX_D>;
+    // k* of the last pixel, the first one visited.
+    var kstar_p = 0u;
+    {
+        let p = pixel(l.line, l.len - 1u);
+        var bv = -3.4e38;
+        for (var d = 0u; d < s.d; d++) {
+            let a = agg[s.base_agg + (c * s.d + d) * hw + p];
+            if a > bv { bv = a; kstar_p = d; }
+        }
+    }
+    var to_max = 0.0;
+    for (var step = 0u; step < l.len; step++) {
+        let t = l.len - 1u - step;
+        let p = pixel(l.line, t);
+        let first = t == 0u;
+        let has_succ = step > 0u;
+        var w_succ = vec3<f32>(0.0);
+        if has_succ {
+            let sp = pixel(l.line, t + 1u);
+            w_succ = vec3<f32>(weight(c, 1u, sp), weight(c, 2u, sp), weight(c, 3u, sp));
+        }
+        var q = 0u;
+        if !first { q = pixel(l.line, t - 1u); }
+        let w0 = weight(c, 0u, p);
+        let w1 = weight(c, 1u, p);
+        let w2 = weight(c, 2u, p);
+        let w3 = weight(c, 3u, p);
+        let w4 = weight(c, 4u, p);
+        var sums = vec4<f32>(0.0);
+        var sum5 = 0.0;
+        var bv = -3.4e38;
+        var bi = 0u;
+        // The successor's T at d − 1, before this pixel's overwrote it.
+        var below = 0.0;
+        for (var d = 0u; d < s.d; d++) {
+            let at = (c * s.d + d) * hw + p;
+            var tval = select(0.0, gy[s.base_gy + at], u32(mask_in[s.base_mask + at]) == s.dir);
+            let here = tnext[d];
+            if has_succ {
+                tval += w_succ.x * here;
+                if d + 1u < s.d { tval += w_succ.y * tnext[d + 1u]; }
+                if d >= 1u { tval += w_succ.z * below; }
+                if d == kstar_p { tval += to_max; }
+            }
+            below = here;
+            tnext[d] = tval;
+            let cst = cost[s.base_cost + at];
+            var dc = w0 + w1 + w2 + w3 + w4;
+            if !first {
+                dc = w0 + select(0.0, w2, d == 0u) + select(0.0, w3, d + 1u == s.d);
+                let row = s.base_agg + c * s.d * hw + q;
+                let aq = agg[row + d * hw];
+                let lower = select(cst, agg[row + (max(d, 1u) - 1u) * hw], d >= 1u);
+                let upper = select(cst, agg[row + min(d + 1u, s.d - 1u) * hw], d + 1u < s.d);
+                sums.z += tval * aq;
+                sums.w += tval * lower;
+                sum5 += tval * upper;
+                if aq > bv { bv = aq; bi = d; }
+            }
+            sums.x += tval;
+            sums.y += tval * cst;
+            let gi = s.base_gcost + at;
+            gcost[gi] = tval * dc + select(0.0, gcost[gi], s.accumulate != 0u);
+        }
+        let g = s.base_gguid + c * 5u * hw + p;
+        if first {
+            for (var k = 0u; k < 5u; k++) { gguid[g + k * hw] = sums.y; }
+        } else {
+            gguid[g] = sums.y;
+            gguid[g + hw] = sums.z;
+            gguid[g + 2u * hw] = sums.w;
+            gguid[g + 3u * hw] = sum5;
+            gguid[g + 4u * hw] = bv * sums.x;
+        }
+        to_max = w4 * sums.x;
+        kstar_p = bi;
     }
 }

@@ -95,7 +95,7 @@ mod gpu {
             let (od, md) = g::sga_with(gpu, &cd, &gd, variant).unwrap();
             assert_close(&format!("{name} forward"), gpu, &gpu.download(&od).unwrap(), &out, 1e-5, 1e-5);
             assert_close(&format!("{name} mask"), gpu, &gpu.download(&md).unwrap(), &mask_f, 0.0, 0.0);
-            let (gcd, ggd) = g::sga_backward(gpu, &cd, &gd, &md, &gyd).unwrap();
+            let (gcd, ggd) = g::sga_backward_with(gpu, (&cd, &gd, &md, &gyd), variant).unwrap();
             assert_close(&format!("{name} cost grad"), gpu, &gpu.download(&gcd).unwrap(), &gc, 1e-4, 1e-4);
             assert_close(&format!("{name} guidance grad"), gpu, &gpu.download(&ggd).unwrap(), &gg, 1e-4, 1e-4);
         }

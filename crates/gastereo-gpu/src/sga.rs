@@ -1,6 +1,6 @@
 //! Semi-global guided aggregation (see `gastereo_ref::sga`): one dispatch per direction and
-//! channel chunk, the scan inside the shader; the forward by a workgroup or by one invocation per
-//! (channel, path) ([`SgaVariant`]), the backward by a workgroup.
+//! channel chunk, the scan inside the shader, by a workgroup or by one invocation per (channel,
+//! path) ([`SgaVariant`]).
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
 use crate::shader;
@@ -44,9 +44,13 @@ impl Dims {
             .min(gpu.units_per_window(SGA_WEIGHTS * self.hw(), "sga guidance")?))
     }
 
-    /// Workgroups of one dispatch: one per (channel, path).
-    fn groups(&self, channels: usize, dir: usize) -> [u32; 3] {
-        grid(channels * if dir < 2 { self.w } else { self.h })
+    /// Workgroups of one dispatch: one per (channel, path), or one per 64 of them.
+    fn groups(&self, channels: usize, dir: usize, variant: SgaVariant) -> [u32; 3] {
+        let paths = channels * if dir < 2 { self.w } else { self.h };
+        grid(match variant {
+            SgaVariant::Workgroup => paths,
+            SgaVariant::Lines => paths.div_ceil(64),
+        })
     }
 
     /// Element range of direction `dir`'s weights for channels `c0..c0+len` of sample `n`.
@@ -70,11 +74,21 @@ pub enum SgaVariant {
     /// max every step: parallel enough for a discrete GPU.
     Workgroup,
     /// An invocation per (channel, path) holding all its disparities: no barriers, for adapters
-    /// that emulate a GPU on the CPU (lavapipe, GA-Net-1 at 1000×300: 6.3 → 0.56 s).
+    /// that emulate a GPU on the CPU (lavapipe, the forward at GA-Net-1's 1000×300: 6.3 → 0.56 s).
     Lines,
 }
 
 impl SgaVariant {
+    /// The kernel of `entry` in this variant.
+    fn entry(self, entry: &'static str) -> &'static str {
+        match (self, entry) {
+            (SgaVariant::Workgroup, e) => e,
+            (SgaVariant::Lines, "sga_forward") => "sga_forward_lines",
+            (SgaVariant::Lines, "sga_aggregate") => "sga_aggregate_lines",
+            (SgaVariant::Lines, _) => "sga_backward_lines",
+        }
+    }
+
     /// The variant for `gpu`'s kind of adapter.
     pub fn for_adapter(gpu: &Gpu) -> SgaVariant {
         if gpu.emulated() {
@@ -99,10 +113,7 @@ pub fn sga_with(
     variant: SgaVariant,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
-    let (entry, lines) = match variant {
-        SgaVariant::Workgroup => ("sga_forward", false),
-        SgaVariant::Lines => ("sga_forward_lines", true),
-    };
+    let entry = variant.entry("sga_forward");
     let out = gpu.empty(cost.shape())?;
     let mask = gpu.empty(cost.shape())?;
     let per = dims.per_chunk(gpu)?;
@@ -115,13 +126,11 @@ pub fn sga_with(
             for dir in 0..SGA_DIRECTIONS {
                 let (g0, gl) = dims.guidance_range(n, dir, chunk);
                 let (wg, bg) = guidance.window(gpu, g0, gl)?;
-                let paths = chunk.1 * if dir < 2 { dims.w } else { dims.h };
-                let groups = if lines { grid(paths.div_ceil(64)) } else { dims.groups(chunk.1, dir) };
                 gpu.dispatch(
                     Kernel { shader: &SHADER, entry },
                     &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
                     &[wc, wg, wo, wm],
-                    groups,
+                    dims.groups(chunk.1, dir, variant),
                 );
             }
         }
@@ -129,14 +138,23 @@ pub fn sga_with(
     Ok((out, mask))
 }
 
-/// Exact gradients of [`sga`] for the cost and the guidance. Each direction's A is recomputed into
-/// a chunk-sized scratch tensor, then walked backwards.
+/// Exact gradients of [`sga`] for the cost and the guidance, by the adapter's variant. Each
+/// direction's A is recomputed into a chunk-sized scratch tensor, then walked backwards.
 pub fn sga_backward(
     gpu: &Gpu,
     cost: &GpuTensor,
     guidance: &GpuTensor,
     mask: &GpuTensor,
     gy: &GpuTensor,
+) -> Result<(GpuTensor, GpuTensor)> {
+    sga_backward_with(gpu, (cost, guidance, mask, gy), SgaVariant::for_adapter(gpu))
+}
+
+/// [`sga_backward`] by a given variant.
+pub fn sga_backward_with(
+    gpu: &Gpu,
+    (cost, guidance, mask, gy): (&GpuTensor, &GpuTensor, &GpuTensor, &GpuTensor),
+    variant: SgaVariant,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
     for (what, t) in [("mask", mask), ("output gradient", gy)] {
@@ -163,17 +181,17 @@ pub fn sga_backward(
                 // The scan shares its code with sga_forward, so the layout has the mask binding too;
                 // in this mode the shader never writes it.
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "sga_aggregate" },
+                    Kernel { shader: &SHADER, entry: variant.entry("sga_aggregate") },
                     &params(&dims, chunk.1, dir, false, &[bc, bg, ba, bm]),
                     &[wc, wg, wa, wm],
-                    dims.groups(chunk.1, dir),
+                    dims.groups(chunk.1, dir, variant),
                 );
                 let windows: [Window; 7] = [wc, wg, wa, wm, wy, wgc, wgg];
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "sga_backward" },
+                    Kernel { shader: &SHADER, entry: variant.entry("sga_backward") },
                     &params(&dims, chunk.1, dir, dir > 0, &[bc, bg, ba, bm, by, bgc, bgg]),
                     &windows,
-                    dims.groups(chunk.1, dir),
+                    dims.groups(chunk.1, dir, variant),
                 );
             }
         }
