@@ -162,13 +162,29 @@ pub fn run(args: TrainArgs) -> Result<()> {
     .map_err(|e| Error::Invalid(format!("cannot catch Ctrl-C: {e}")))?;
     let bar = indicatif::ProgressBar::new(args.steps);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} step {pos}/{len}  {msg}  {per_sec} eta {eta}")
+        indicatif::ProgressStyle::with_template("{bar:30} step {pos}/{len}  {msg}  eta {eta}")
             .expect("a valid template"),
     );
     bar.set_position(done);
+    // Without a terminal (a job's log) the bar is hidden: a plain line every minute instead.
+    let (started, mut last_line) = (std::time::Instant::now(), std::time::Instant::now());
     let mut on_step = |l: &gastereo_train::run::StepLog| {
-        bar.set_message(format!("loss {:.3}  EPE {:.2} px  {:.1} s/step", l.loss, l.epe, l.seconds));
+        let rate = format!("{:.2} steps/s ({:.1} s/step)", 1.0 / l.seconds.max(1e-9), l.seconds);
+        bar.set_message(format!("loss {:.3}  EPE {:.2} px  {rate}", l.loss, l.epe));
         bar.set_position(l.step);
+        if bar.is_hidden() && (last_line.elapsed().as_secs() >= 60 || l.step == args.steps) {
+            last_line = std::time::Instant::now();
+            let per_step = started.elapsed().as_secs_f64() / (l.step - done).max(1) as f64;
+            let left = std::time::Duration::from_secs_f64(per_step * (args.steps - l.step) as f64);
+            eprintln!(
+                "step {}/{}: loss {:.3}, EPE {:.2} px, {rate}, about {:#} left",
+                l.step,
+                args.steps,
+                l.loss,
+                l.epe,
+                indicatif::HumanDuration(left)
+            );
+        }
     };
     let curves = dir.join("curves.png");
     let log = dir.join("log.jsonl");

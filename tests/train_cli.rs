@@ -54,6 +54,8 @@ fn cli_train_writes_a_run_that_resumes_and_evaluates() {
     resume.extend(common);
     let said = ok(&resume);
     assert!(said.contains("steps 3..3"), "{said}");
+    // No terminal here: the progress comes as plain lines, the last at the final step.
+    assert!(said.contains("step 3/3: loss ") && said.contains("steps/s"), "{said}");
     let log = std::fs::read_to_string(run.join("log.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 3, "{log}");
     assert!(log.lines().all(|l| l.contains("\"loss\":") && l.contains("\"epe\":")), "{log}");
