@@ -32,6 +32,12 @@ pub struct BenchArgs {
     /// Also whole models: GA-Net-1 at 1000×300, GA-Net11 and GA-Net-deep at --size (inference).
     #[arg(long)]
     models: bool,
+    /// Also streaming: the built-in GA-Net-1 through the engine over `--frames` pairs of 1000×300
+    /// (320×240 with --quick), against its kernel time per frame.
+    #[arg(long)]
+    stream: bool,
+    #[arg(long, default_value_t = 10)]
+    frames: usize,
     /// The adapter whose name contains this (see `gastereo devices`); by default the best one.
     #[arg(long)]
     adapter: Option<String>,
@@ -301,6 +307,29 @@ fn model(gpu: &Gpu, arch: Arch, (h, w): (usize, usize), max_disp: usize) -> Resu
     Ok((wall, kernels))
 }
 
+/// Frames per second of the built-in model through an engine on the GPU (preprocessing, upload,
+/// the graph, pipelines and buffers reused, download) over `frames` random pairs of one size,
+/// after one frame of warm-up.
+fn stream(adapter: Option<String>, (h, w): (usize, usize), frames: usize) -> Result<f64> {
+    let gpu = Gpu::new(&GpuOptions { adapter, max_binding_bytes: None })?;
+    let ckpt = gastereo::default_model::load()?;
+    let executor = Box::new(gastereo_gpu::GpuExecutor::new(gpu));
+    let mut engine = gastereo::engine::Engine::new(&ckpt, Arch::Ganet1, 192, executor)?;
+    let mut rng = SeededRng::new(3);
+    let mut image = || gastereo_io::images::RgbImage {
+        width: w,
+        height: h,
+        planes: rng.uniform(&[3 * h * w], 0.0, 1.0).into_data(),
+    };
+    let pairs: Vec<_> = (0..=frames.max(1)).map(|_| (image(), image())).collect();
+    engine.infer(&pairs[0].0, &pairs[0].1)?;
+    let started = Instant::now();
+    for (l, r) in &pairs[1..] {
+        engine.infer(l, r)?;
+    }
+    Ok((pairs.len() - 1) as f64 / started.elapsed().as_secs_f64())
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
     let gpu = Gpu::new(&GpuOptions { adapter: args.adapter.clone(), max_binding_bytes: None })?;
     let (size, max_disp) = if args.quick { ((48, 96), 48) } else { (parse_size(&args.size)?, args.max_disp) };
@@ -361,6 +390,22 @@ pub fn run(args: BenchArgs) -> Result<()> {
             models.push((arch, (h, w), wall, kernels));
         }
     }
+    let mut streaming = serde_json::Value::Null;
+    if args.stream {
+        let (h, w) = if args.quick { (240, 320) } else { (300, 1000) };
+        progress(&format!("streaming ganet-1 {w}×{h}…"));
+        let fps = stream(args.adapter.clone(), (h, w), args.frames)?;
+        let (_, kernels) = model(&gpu, Arch::Ganet1, (h.next_multiple_of(16), w.next_multiple_of(16)), 192)?;
+        progress("");
+        let added = 1.0 / fps / kernels - 1.0;
+        println!(
+            "streaming ganet-1 {w}×{h}: {fps:.2} frames/s, {:.3} s a frame against {kernels:.3} s in kernels (+{:.1} %)",
+            1.0 / fps,
+            100.0 * added
+        );
+        streaming = serde_json::json!({"arch": "ganet-1", "height": h, "width": w, "frames_per_second": fps,
+            "kernel_seconds_per_frame": kernels, "added_share": added});
+    }
     println!("peak device memory {:.2} GiB", gpu.peak_bytes() as f64 / (1u64 << 30) as f64);
     if let Some(path) = &args.json {
         let kernels: Vec<serde_json::Value> = b.rows[CEILING_ROWS..]
@@ -380,6 +425,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "ceilings": {"copy_gbps": c.gbps, "matmul_gflops": c.gflops},
             "kernels": kernels,
             "models": models,
+            "stream": streaming,
             "peak_device_bytes": gpu.peak_bytes(),
         });
         std::fs::write(path, serde_json::to_string_pretty(&doc).expect("JSON") + "\n")

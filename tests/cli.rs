@@ -320,13 +320,14 @@ fn cli_colorize_draws_maps_and_errors() {
     fails_with(&["colorize", "nope.pfm", "-o", s(&dir.join("x.png"))], "nope.pfm");
 }
 
-/// `gastereo bench --quick` on the default adapter: the JSON names the adapter, its ceilings and
-/// every kernel family forward and backward, each with a positive time and share of its ceiling.
+/// `gastereo bench --quick --stream` on the default adapter: the JSON names the adapter, its
+/// ceilings and every kernel family forward and backward, each with a positive time and share of
+/// its ceiling, a model and the streaming rate.
 #[test]
 fn cli_bench_reports_every_kernel_against_the_ceilings() {
     let dir = scratch("bench");
     let json = dir.join("bench.json");
-    let o = gastereo(&["bench", "--quick", "--samples", "1", "--json", s(&json)]);
+    let o = gastereo(&["bench", "--quick", "--samples", "1", "--stream", "--frames", "1", "--json", s(&json)]);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert!(doc["adapter"].as_str().is_some_and(|a| !a.is_empty()));
@@ -349,4 +350,5 @@ fn cli_bench_reports_every_kernel_against_the_ceilings() {
         assert!(t > 0.0 && share > 0.0 && share.is_finite(), "{k}");
     }
     assert_eq!(doc["models"][0]["arch"], "ganet-1");
+    assert!(doc["stream"]["frames_per_second"].as_f64().unwrap() > 0.0, "{}", doc["stream"]);
 }
