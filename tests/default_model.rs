@@ -31,12 +31,12 @@ fn built_in_model_says_what_it_is() {
     }
 }
 
-/// Odd sizes a little under the training crop (padded inside the engine), disparities up to 128 as
-/// in training.
+/// Odd sizes a little under the last training crop (padded inside the engine), disparities up to
+/// 192 as there, at the shipped maximum disparity.
 #[test]
 fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
-    let mut engine = engine(128);
-    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 317, max_disp: 128.0 };
+    let mut engine = engine(192);
+    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0 };
     let (mut model, mut median) = (0.0, 0.0);
     for i in 0..3 {
         let s = scenes.get(i).unwrap();
