@@ -230,3 +230,92 @@ fn conv_weight_grad(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroup
         gw[at + kw] = acc[kw] + select(0.0, gw[at + kw], g.accumulate != 0u);
     }
 }
+
+// conv_weight_grad for CPU adapters (lavapipe), kernel widths up to 4: one invocation per
+// (AB channels a, b, kd, kh), four output columns at a time, so that each loaded value feeds four
+// FMAs or more where the per-tap kernel above feeds three with four loads. It has AB times fewer
+// invocations, which a CPU's few SIMD lanes do not miss.
+const AB: u32 = 4u;
+
+// big_in at column `c` of a row, or 0 outside.
+fn big_at(row: u32, c: i32) -> f32 {
+    return select(0.0, big_in[row + u32(clamp(c, 0, i32(g.big_w) - 1))], c >= 0 && c < i32(g.big_w));
+}
+
+// small_in at columns sw..sw + 3 of a row, 0 past its end.
+fn small4(row: u32, sw: u32) -> vec4<f32> {
+    let last = g.small_w - 1u;
+    let v = vec4<f32>(small_in[row + min(sw, last)], small_in[row + min(sw + 1u, last)],
+                      small_in[row + min(sw + 2u, last)], small_in[row + min(sw + 3u, last)]);
+    return select(vec4<f32>(0.0), v, sw + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(g.small_w));
+}
+
+// big_in at columns c, c + s, c + 2s, c + 3s of a row.
+fn big4(row: u32, c: i32) -> vec4<f32> {
+    let s = i32(g.s_w);
+    return vec4<f32>(big_at(row, c), big_at(row, c + s), big_at(row, c + 2 * s), big_at(row, c + 3 * s));
+}
+
+@compute @workgroup_size(WG)
+fn conv_weight_grad_blocked(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                            @builtin(local_invocation_index) li: u32) {
+    let idx = linear(wg, nwg, li);
+    if idx >= g.total { return; }
+    var r = idx;
+    let kh = r % g.k_h; r = r / g.k_h;
+    let kd = r % g.k_d; r = r / g.k_d;
+    let b = r % g.b_len; r = r / g.b_len;
+    let a_first = r * AB;
+    let small_slab = g.small_d * g.small_h * g.small_w;
+    let big_slab = g.big_d * g.big_h * g.big_w;
+    // Rows of the AB channels; past the chunk they repeat the last one, and are not written.
+    let last = g.a_len - 1u;
+    let s0 = g.base_small + min(a_first, last) * small_slab;
+    let s1 = g.base_small + min(a_first + 1u, last) * small_slab;
+    let s2 = g.base_small + min(a_first + 2u, last) * small_slab;
+    let s3 = g.base_small + min(a_first + 3u, last) * small_slab;
+    // e{j}{kw}: channel a_first + j, tap kw.
+    var e00 = 0.0; var e01 = 0.0; var e02 = 0.0; var e03 = 0.0;
+    var e10 = 0.0; var e11 = 0.0; var e12 = 0.0; var e13 = 0.0;
+    var e20 = 0.0; var e21 = 0.0; var e22 = 0.0; var e23 = 0.0;
+    var e30 = 0.0; var e31 = 0.0; var e32 = 0.0; var e33 = 0.0;
+    for (var r = g.row0; r < g.row0 + g.rows; r++) {
+        let bd = src(r / g.small_h, kd, g.s_d, g.p_d, g.big_d);
+        let bh = src(r % g.small_h, kh, g.s_h, g.p_h, g.big_h);
+        if bd < 0 || bh < 0 { continue; }
+        let s_row = r * g.small_w;
+        let b_row = g.base_big + b * big_slab + (u32(bd) * g.big_h + u32(bh)) * g.big_w;
+        for (var sw = 0u; sw < g.small_w; sw += 4u) {
+            let v0 = small4(s0 + s_row, sw);
+            let v1 = small4(s1 + s_row, sw);
+            let v2 = small4(s2 + s_row, sw);
+            let v3 = small4(s3 + s_row, sw);
+            let c = i32(sw * g.s_w) - i32(g.p_w);
+            let x0 = big4(b_row, c);
+            e00 += dot(v0, x0); e10 += dot(v1, x0); e20 += dot(v2, x0); e30 += dot(v3, x0);
+            if g.k_w > 1u {
+                let x1 = big4(b_row, c + 1);
+                e01 += dot(v0, x1); e11 += dot(v1, x1); e21 += dot(v2, x1); e31 += dot(v3, x1);
+            }
+            if g.k_w > 2u {
+                let x2 = big4(b_row, c + 2);
+                e02 += dot(v0, x2); e12 += dot(v1, x2); e22 += dot(v2, x2); e32 += dot(v3, x2);
+            }
+            if g.k_w > 3u {
+                let x3 = big4(b_row, c + 3);
+                e03 += dot(v0, x3); e13 += dot(v1, x3); e23 += dot(v2, x3); e33 += dot(v3, x3);
+            }
+        }
+    }
+    let sums = array<vec4<f32>, 4>(vec4<f32>(e00, e01, e02, e03), vec4<f32>(e10, e11, e12, e13),
+                                   vec4<f32>(e20, e21, e22, e23), vec4<f32>(e30, e31, e32, e33));
+    let kvol = g.k_d * g.k_h * g.k_w;
+    for (var j = 0u; j < AB; j++) {
+        let a = a_first + j;
+        if a >= g.a_len { break; }
+        let at = g.base_w + (a * g.b_total + g.b0 + b) * kvol + (kd * g.k_h + kh) * g.k_w;
+        for (var kw = 0u; kw < g.k_w; kw++) {
+            gw[at + kw] = sums[j][kw] + select(0.0, gw[at + kw], g.accumulate != 0u);
+        }
+    }
+}

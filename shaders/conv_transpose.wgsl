@@ -32,9 +32,10 @@ struct Geometry {
 const WG: u32 = 64u;
 // Register block: OB (1–8) output channels × WB output columns of one phase (q, q + s, q + 2s, …),
 // which share their taps and read WB consecutive input columns. OB is set per pipeline to the
-// channels a dispatch covers when fewer than 8 fit one binding.
+// channels a dispatch covers when fewer than 8 fit one binding. The accumulators are named
+// variables, not an array: LLVM (lavapipe) keeps those in registers, an indexed array in memory.
 override OB: u32 = 8u;
-const WB: u32 = 4u;
+const WB: u32 = 8u;
 
 // First tap of the phase of output coordinate `q` along one axis.
 fn first_tap(q: u32, s: u32, pad: u32) -> u32 {
@@ -70,10 +71,33 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
     let q0 = phase + g.s_w * jb * WB;
     let kvol = g.k_d * g.k_h * g.k_w;
     let in_slab = g.in_d * g.in_h * g.in_w;
-    // Weight columns of the OB output channels; past the chunk they repeat the last one.
-    var wo: array<u32, 8>;
-    for (var oo = 0u; oo < OB; oo++) { wo[oo] = (g.o0 + min(o_first + oo, g.o_len - 1u)) * kvol; }
-    var acc: array<vec4<f32>, 8>;
+    // Weight columns of the OB output channels; past the chunk they repeat the last one, and
+    // their results are dropped.
+    let last = g.o_len - 1u;
+    let w0 = (g.o0 + min(o_first, last)) * kvol;
+    let w1 = (g.o0 + min(o_first + 1u, last)) * kvol;
+    let w2 = (g.o0 + min(o_first + 2u, last)) * kvol;
+    let w3 = (g.o0 + min(o_first + 3u, last)) * kvol;
+    let w4 = (g.o0 + min(o_first + 4u, last)) * kvol;
+    let w5 = (g.o0 + min(o_first + 5u, last)) * kvol;
+    let w6 = (g.o0 + min(o_first + 6u, last)) * kvol;
+    let w7 = (g.o0 + min(o_first + 7u, last)) * kvol;
+    var a0 = vec4<f32>(0.0);
+    var b0 = vec4<f32>(0.0);
+    var a1 = vec4<f32>(0.0);
+    var b1 = vec4<f32>(0.0);
+    var a2 = vec4<f32>(0.0);
+    var b2 = vec4<f32>(0.0);
+    var a3 = vec4<f32>(0.0);
+    var b3 = vec4<f32>(0.0);
+    var a4 = vec4<f32>(0.0);
+    var b4 = vec4<f32>(0.0);
+    var a5 = vec4<f32>(0.0);
+    var b5 = vec4<f32>(0.0);
+    var a6 = vec4<f32>(0.0);
+    var b6 = vec4<f32>(0.0);
+    var a7 = vec4<f32>(0.0);
+    var b7 = vec4<f32>(0.0);
     for (var i = 0u; i < g.i_len; i++) {
         let x_chan = g.base_x + i * in_slab;
         let w_chan = g.base_w + i * g.out_total * kvol;
@@ -88,13 +112,53 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
                     // (q0 + p − kw) is a multiple of s: the input column of the block's first output.
                     let c = (i32(q0 + g.p_w) - i32(kw)) / i32(g.s_w);
                     let xv = vec4<f32>(x_at(row, c), x_at(row, c + 1), x_at(row, c + 2), x_at(row, c + 3));
+                    let xu = vec4<f32>(x_at(row, c + 4), x_at(row, c + 5), x_at(row, c + 6), x_at(row, c + 7));
                     let k = w_chan + (kd * g.k_h + kh) * g.k_w + kw;
-                    for (var oo = 0u; oo < OB; oo++) { acc[oo] += w[k + wo[oo]] * xv; }
+                    let v0 = w[k + w0];
+                    a0 += v0 * xv;
+                    b0 += v0 * xu;
+                    if OB > 1u {
+                        let v1 = w[k + w1];
+                        a1 += v1 * xv;
+                        b1 += v1 * xu;
+                    }
+                    if OB > 2u {
+                        let v2 = w[k + w2];
+                        a2 += v2 * xv;
+                        b2 += v2 * xu;
+                    }
+                    if OB > 3u {
+                        let v3 = w[k + w3];
+                        a3 += v3 * xv;
+                        b3 += v3 * xu;
+                    }
+                    if OB > 4u {
+                        let v4 = w[k + w4];
+                        a4 += v4 * xv;
+                        b4 += v4 * xu;
+                    }
+                    if OB > 5u {
+                        let v5 = w[k + w5];
+                        a5 += v5 * xv;
+                        b5 += v5 * xu;
+                    }
+                    if OB > 6u {
+                        let v6 = w[k + w6];
+                        a6 += v6 * xv;
+                        b6 += v6 * xu;
+                    }
+                    if OB > 7u {
+                        let v7 = w[k + w7];
+                        a7 += v7 * xv;
+                        b7 += v7 * xu;
+                    }
                 }
             }
         }
     }
     let out_slab = g.out_d * g.out_h * g.out_w;
+    let lo = array<vec4<f32>, 8>(a0, a1, a2, a3, a4, a5, a6, a7);
+    let hi = array<vec4<f32>, 8>(b0, b1, b2, b3, b4, b5, b6, b7);
     for (var oo = 0u; oo < OB; oo++) {
         let o = o_first + oo;
         if o >= g.o_len { break; }
@@ -103,7 +167,7 @@ fn conv_transpose_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
         for (var j = 0u; j < WB; j++) {
             let q = q0 + j * g.s_w;
             if q < g.out_w {
-                store(win, row + q, acc[oo][j]);
+                store(win, row + q, select(hi[oo][j % 4u], lo[oo][j % 4u], j < 4u));
             }
         }
     }

@@ -111,3 +111,25 @@ fn conv_gpu_weight_grad_sums_large_maps() {
     let got = gastereo_gpu::conv::conv_backward_weight(gpu, &xd, &wd, &gyd, p).unwrap();
     assert_close("conv2d weight grad 130×128", gpu, &gpu.download(&got).unwrap(), &want, 1e-3, 1e-4);
 }
+
+/// Both weight-gradient variants forced on every case, whatever the adapter would pick. The 5×5
+/// case is wider than the blocked kernel takes, so it checks the fall-back to the per-tap kernel.
+#[test]
+fn conv_gpu_weight_grad_variants_match_ref() {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::conv::WeightGradVariant;
+    for &(name, x, w, p, seed) in CASES_2D.iter().chain(CASES_3D) {
+        let (xh, wh) = (uniform32(seed, x, -1.0, 1.0), uniform32(seed + 1, w, -1.0, 1.0));
+        let y = gastereo_ref::conv::conv(&xh, &wh, p).unwrap();
+        let gy = uniform32(seed + 2, y.shape(), -1.0, 1.0);
+        let want = gastereo_ref::conv::conv_backward_weight(&xh, w, &gy, p).unwrap();
+        for gpu in gpus() {
+            let (xd, wd, gyd) = (gpu.upload(&xh).unwrap(), gpu.upload(&wh).unwrap(), gpu.upload(&gy).unwrap());
+            for variant in [WeightGradVariant::PerTap, WeightGradVariant::Blocked] {
+                let got = gastereo_gpu::conv::conv_backward_weight_with(gpu, &xd, &wd, &gyd, p, variant).unwrap();
+                let label = format!("{name} weight grad {variant:?}");
+                assert_close(&label, gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+            }
+        }
+    }
+}

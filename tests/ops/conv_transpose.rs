@@ -38,6 +38,8 @@ const CASES_3D: &[ConvCase] = &[
     ("conv_transpose3d k(3,4,4) s2 p1", &[1, 4, 3, 4, 5], &[4, 3, 3, 4, 4], ConvParams::conv3d(2, 1), 52),
     ("conv_transpose3d D=1", &[2, 3, 1, 3, 3], &[3, 2, 3, 4, 4], ConvParams::conv3d(2, 1), 53),
     ("conv_transpose3d D=2 W=1", &[1, 3, 2, 4, 1], &[3, 2, 3, 4, 4], ConvParams::conv3d(2, 1), 54),
+    // 9 output channels: a block of 8 and one; 19 columns per phase: two blocks of 8 and 3.
+    ("conv_transpose3d 9 ch W=19", &[1, 3, 1, 2, 19], &[3, 9, 3, 4, 4], ConvParams::conv3d(2, 1), 56),
 ];
 
 #[test]

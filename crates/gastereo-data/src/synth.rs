@@ -1,10 +1,10 @@
 //! Synthetic rectified stereo scenes with exact ground truth, unlimited and deterministic by seed.
 //!
-//! A scene is a textured background surface and foreground objects (ellipses, star-shaped
-//! polygons, thin bars), each on its own smooth surface `d(x, y) = d0 + gx·(x − cx) + gy·(y − cy)
-//! + k·r²` in disparity, with the texture fixed to the surface. The left view shows at each pixel
-//! the layer of largest disparity covering it; the right view finds, for each pixel `xr`, the
-//! left position `x = xr + d(x, y)` of every layer (fixed-point iteration, exact for planes) and
+//! A scene is a textured background surface and foreground objects (ellipses, slender ellipses,
+//! star-shaped polygons, thin bars), each on its own smooth surface `d(x, y) = d0 + gx·(x − cx)
+//! + gy·(y − cy) + k·r²` in disparity, with the texture fixed to the surface. The left view shows at
+//! each pixel the layer of largest disparity covering it; the right view finds, for each pixel `xr`,
+//! the left position `x = xr + d(x, y)` of every layer (fixed-point iteration, exact for planes) and
 //! shows the nearest, so occlusions are correct in both views. Colours are averaged over 2×2
 //! samples; the ground truth is the disparity at the pixel centre. Then photometric changes that
 //! differ between the views: gain, gamma, noise, and sometimes dark scenes and a right-image
@@ -253,9 +253,11 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
         let r = rng.between(0.04, 0.35) * size;
         let angle = rng.between(0.0, std::f32::consts::TAU);
         let (cos, sin) = (angle.cos(), angle.sin());
-        let shape = match rng.usize(0..=5) {
+        let shape = match rng.usize(0..=7) {
             0 | 1 => Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.3, 1.0), cos, sin },
-            2..=4 => {
+            // Slender ellipses: leaves and blades, whose tips the 1/4-resolution volume loses.
+            2 => Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.06, 0.3), cos, sin },
+            3..=5 => {
                 Shape::Polygon { cx, cy, radii: (0..rng.usize(3..=9)).map(|_| r * rng.between(0.4, 1.0)).collect() }
             }
             _ => Shape::Bar { cx, cy, half_len: r * 1.5, half_thick: rng.between(0.5, 3.0), cos, sin },

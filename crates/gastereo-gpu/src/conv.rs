@@ -5,7 +5,7 @@
 //! "big" side through the same taps `big = small·s − p + k`, with a weight laid out (a, b, K…): a
 //! channels on the small side, b on the big side. Three kernels cover both ops, forward and backward:
 //! gather to the small side (`conv_forward`), phase-gather to the big side (`conv_transpose_forward`)
-//! and the weight gradient (`conv_weight_grad`).
+//! and the weight gradient (`conv_weight_grad`, or `conv_weight_grad_blocked` on CPU adapters).
 
 use crate::conv_transpose::to_big;
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
@@ -207,14 +207,51 @@ pub fn conv_of_concat(gpu: &Gpu, parts: &[&GpuTensor], w: &GpuTensor, p: ConvPar
     to_small_from(gpu, &t, Big::Parts(parts), w)
 }
 
-/// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]` (the `conv_weight_grad` kernel).
 /// Output positions one weight-gradient dispatch sums over.
 const ROW_SUM: usize = 4096;
 
+/// How a weight gradient is spread over the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightGradVariant {
+    /// An invocation per (a, b, kd, kh), each summing its row of taps: the most invocations, for
+    /// a discrete GPU.
+    PerTap,
+    /// An invocation per (4 channels a, b, kd, kh), four output columns at a time: more FMAs per
+    /// load and a quarter of the invocations, for adapters that emulate a GPU on the CPU
+    /// (kernel widths up to 4; wider ones run [`WeightGradVariant::PerTap`]).
+    Blocked,
+}
+
+impl WeightGradVariant {
+    /// The variant for `gpu`'s kind of adapter.
+    pub fn for_adapter(gpu: &Gpu) -> WeightGradVariant {
+        if gpu.emulated() {
+            WeightGradVariant::Blocked
+        } else {
+            WeightGradVariant::PerTap
+        }
+    }
+}
+
+/// `gw[a,b,k] = Σ_n Σ_P small[n,a,P] · big[n,b,P·s − p + k]`, by the adapter's variant.
 pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTensor) -> Result<GpuTensor> {
+    weight_grad_with(gpu, t, small, big, WeightGradVariant::for_adapter(gpu))
+}
+
+fn weight_grad_with(
+    gpu: &Gpu,
+    t: &Taps,
+    small: &GpuTensor,
+    big: &GpuTensor,
+    variant: WeightGradVariant,
+) -> Result<GpuTensor> {
     if t.kernel[2] > 8 {
         return Err(Error::shape("conv_backward", format!("kernel width {} > 8", t.kernel[2])));
     }
+    let (entry, block) = match variant {
+        WeightGradVariant::Blocked if t.kernel[2] <= 4 => ("conv_weight_grad_blocked", 4),
+        _ => ("conv_weight_grad", 1),
+    };
     let gw = gpu.empty(&t.weight_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv weight gradient")?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
@@ -224,7 +261,7 @@ pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTenso
             for n in 0..t.batch {
                 let (ws, base_s) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
                 let (wb, base_b) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
-                let invocations = a.1 * b.1 * t.kernel[0] * t.kernel[1];
+                let invocations = a.1.div_ceil(block) * b.1 * t.kernel[0] * t.kernel[1];
                 // Each dispatch sums over at most ROW_SUM output positions: one long sum over
                 // 16384 or more (a 128 × 128 map) left its results unwritten on lavapipe.
                 let rows = t.small[0] * t.small[1];
@@ -234,12 +271,7 @@ pub(crate) fn weight_grad(gpu: &Gpu, t: &Taps, small: &GpuTensor, big: &GpuTenso
                     p.extend([base_b, base_w, base_s, (n > 0 || k > 0) as u32, invocations as u32]);
                     p.extend([0, 0, 0, chunk.0 as u32, chunk.1 as u32]);
                     let windows = [ws, wb, wg];
-                    gpu.dispatch(
-                        Kernel { shader: &SHADER, entry: "conv_weight_grad" },
-                        &p,
-                        &windows,
-                        grid(invocations.div_ceil(WG)),
-                    );
+                    gpu.dispatch(Kernel { shader: &SHADER, entry }, &p, &windows, grid(invocations.div_ceil(WG)));
                 }
             }
         }
@@ -304,5 +336,17 @@ pub fn conv_backward_weight(
     gy: &GpuTensor,
     p: ConvParams,
 ) -> Result<GpuTensor> {
-    weight_grad(gpu, &backward_taps(x.shape(), w, gy, p)?, gy, x)
+    conv_backward_weight_with(gpu, x, w, gy, p, WeightGradVariant::for_adapter(gpu))
+}
+
+/// [`conv_backward_weight`] by a given variant (the tests force each).
+pub fn conv_backward_weight_with(
+    gpu: &Gpu,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    gy: &GpuTensor,
+    p: ConvParams,
+    variant: WeightGradVariant,
+) -> Result<GpuTensor> {
+    weight_grad_with(gpu, &backward_taps(x.shape(), w, gy, p)?, gy, x, variant)
 }

@@ -9,7 +9,7 @@ use gastereo_core::{ConvGeometry, ConvParams, Result};
 shader!("conv_transpose");
 
 const WG: usize = 64;
-const WB: usize = 4;
+const WB: usize = 8;
 
 /// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
 pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
