@@ -3,6 +3,7 @@
 use crate::parallel::{exp_nonpositive, for_blocks, Shared};
 use gastereo_core::shapes::{self, same_shape};
 use gastereo_core::{Result, Tensor};
+use multiversion::multiversion;
 
 pub fn disparity_regression(p: &Tensor) -> Result<Tensor> {
     let [n, d, h, w] = shapes::disparity_regression(p.shape())?;
@@ -52,30 +53,38 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<T
     let dst = Shared::new(disp.data_mut());
     let xd = x.data();
     for_blocks(n, h * w, |b, r| {
-        let len = r.len();
-        // The block's planes, built once (D × 1024 values: in L2), and their minimum.
-        let mut v = vec![0.0f32; planes.len() * len];
-        let mut lowest = vec![f32::INFINITY; len];
-        for (d, row) in v.chunks_exact_mut(len).enumerate() {
-            for &(i, f) in &planes[d] {
-                let src = &xd[(b * d_in + i) * h * w + r.start..][..len];
-                row.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
-            }
-            lowest.iter_mut().zip(&*row).for_each(|(l, &x)| *l = l.min(x));
-        }
-        let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
-        for (d, row) in v.chunks_exact(len).enumerate() {
-            for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(row) {
-                let e = exp_nonpositive(l - x);
-                *t += e;
-                *s += d as f32 * e;
-            }
-        }
         // SAFETY: this block of pixels belongs to this task alone.
-        let out = unsafe { dst.slice(b * h * w + r.start, len) };
-        for ((o, &s), &t) in out.iter_mut().zip(&weighted).zip(&total) {
-            *o = s / t;
-        }
+        let out = unsafe { dst.slice(b * h * w + r.start, r.len()) };
+        soft_argmin_block(&xd[b * d_in * h * w..][..d_in * h * w], h * w, planes, r.start, out);
     });
     Ok(disp)
+}
+
+/// [`soft_argmin`] of the pixels `start..start + out.len()` of one sample `x` (planes of `plane`
+/// values), compiled for AVX2 too and picked at run time: the same operations in the same order
+/// on wider vectors, so the result is identical.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], start: usize, out: &mut [f32]) {
+    let len = out.len();
+    // The block's planes, built once (D × 1024 values: in L2), and their minimum.
+    let mut v = vec![0.0f32; planes.len() * len];
+    let mut lowest = vec![f32::INFINITY; len];
+    for (d, row) in v.chunks_exact_mut(len).enumerate() {
+        for &(i, f) in &planes[d] {
+            let src = &x[i * plane + start..][..len];
+            row.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
+        }
+        lowest.iter_mut().zip(&*row).for_each(|(l, &x)| *l = l.min(x));
+    }
+    let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
+    for (d, row) in v.chunks_exact(len).enumerate() {
+        for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(row) {
+            let e = exp_nonpositive(l - x);
+            *t += e;
+            *s += d as f32 * e;
+        }
+    }
+    for ((o, &s), &t) in out.iter_mut().zip(&weighted).zip(&total) {
+        *o = s / t;
+    }
 }

@@ -16,6 +16,7 @@
 
 use crate::parallel::{reduction_ranges, Shared};
 use gastereo_core::{Error, Result, Tensor};
+use multiversion::multiversion;
 use rayon::prelude::*;
 
 /// The side of an op that is gathered: a tensor, or a value the graph never builds whole.
@@ -296,6 +297,29 @@ fn gather_down(
     }
 }
 
+/// How [`accumulate_taps`] finds tap `kw` of panel row group `j`: at row `j·phases + kw mod
+/// stride`, shifted by `kw div stride`, rows of `len`.
+#[derive(Clone, Copy)]
+struct Taps {
+    kw_n: usize,
+    phases: usize,
+    stride: usize,
+    len: usize,
+}
+
+/// `y += Σ_j Σ_kw w[j·kw_n + kw] · (tap kw of panel rows j)`, compiled for AVX2 too and picked at
+/// run time (the same operations in the same order, so the same result).
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn accumulate_taps(y: &mut [f32], w: &[f32], panel: &[f32], t: Taps) {
+    let cols = y.len();
+    for (j, wj) in w.chunks_exact(t.kw_n).enumerate() {
+        for (kw, &a) in wj.iter().enumerate() {
+            let x = &panel[(j * t.phases + kw % t.stride) * t.len + kw / t.stride..][..cols];
+            y.iter_mut().zip(x).for_each(|(y, &x)| *y += a * x);
+        }
+    }
+}
+
 /// Up to this many output channels, [`down_row`] accumulates rows itself instead of calling gemm.
 const FEW_OUTPUTS: usize = 2;
 
@@ -363,13 +387,8 @@ unsafe fn down_row(
                 if c0 == 0 {
                     y.fill(0.0);
                 }
-                for j in 0..cs * kd_n * kh_n {
-                    for kw in 0..kw_n {
-                        let a = w[o * k + c0 * rel.taps() + j * kw_n + kw];
-                        let x = &panel[(j * phases + kw % s) * len + kw / s..][..cols];
-                        y.iter_mut().zip(x).for_each(|(y, &x)| *y += a * x);
-                    }
-                }
+                let taps = Taps { kw_n, phases, stride: s, len };
+                accumulate_taps(y, &w[o * k + c0 * rel.taps()..][..cs * kd_n * kh_n * kw_n], panel, taps);
             }
             continue;
         }

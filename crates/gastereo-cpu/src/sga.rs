@@ -6,6 +6,7 @@
 use crate::im2col::Epilogue;
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{Result, Tensor, SGA_DIRECTIONS, SGA_WEIGHTS};
+use multiversion::multiversion;
 use rayon::prelude::*;
 
 /// The winning direction (0..4) of every output element, kept for the backward.
@@ -15,12 +16,14 @@ pub type SgaMask = Vec<u8>;
 type Dims = [usize; 5];
 
 /// `src` (planes × rows × cols) transposed to planes × cols × rows.
+#[inline(always)]
 fn transpose(src: &[f32], planes: usize, rows: usize, cols: usize) -> Vec<f32> {
     let mut out = vec![0.0; src.len()];
     for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
     out
 }
 
+#[inline(always)]
 fn transpose_u8(src: &[u8], planes: usize, rows: usize, cols: usize) -> Vec<u8> {
     let mut out = vec![0; src.len()];
     for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
@@ -29,6 +32,7 @@ fn transpose_u8(src: &[u8], planes: usize, rows: usize, cols: usize) -> Vec<u8> 
 
 /// Calls `f(index, transposed index)` for every element of `planes` planes of `rows × cols`, in
 /// 16 × 16 blocks so that both sides stay in cache.
+#[inline(always)]
 fn for_transposed(planes: usize, rows: usize, cols: usize, mut f: impl FnMut(usize, usize)) {
     const B: usize = 16;
     for p in 0..planes {
@@ -91,6 +95,7 @@ impl<'a> Oriented<'a> {
 
     /// Runs the recurrence and hands every line to `emit(line, A of that line (D × width), k*)`;
     /// k* (for the backward) only `with_argmax`, else zeros.
+    #[inline(always)]
     fn scan(&self, with_argmax: bool, mut emit: impl FnMut(usize, &[f32], &[u32])) {
         let (dn, m) = (self.d, self.width);
         let (mut prev, mut cur) = (vec![0.0f32; dn * m], vec![0.0f32; dn * m]);
@@ -154,6 +159,7 @@ fn dims(cost: &Tensor, guidance: &Tensor) -> Result<Dims> {
 
 /// Merges line `a` of direction `dir` into `out` (and `mask`): the first direction sets, a later
 /// one wins only where strictly greater.
+#[inline(always)]
 fn merge(out: &mut [f32], mask: Option<&mut [u8]>, a: &[f32], dir: u8, first: bool) {
     match (first, mask) {
         (true, m) => {
@@ -177,6 +183,8 @@ fn merge(out: &mut [f32], mask: Option<&mut [u8]>, a: &[f32], dir: u8, first: bo
 /// Forward of one slab into `out` (and `mask`). The vertical directions merge into `out` line by
 /// line; the horizontal ones into a transposed buffer, merged at the end: "a later direction wins
 /// only where strictly greater" gives the same result grouped as (down, up), (right, left).
+/// Compiled for AVX2 too, picked at run time (as the other slab functions): the same operations
+/// in the same order on wider vectors, so the results are identical.
 fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mut [f32], mut mask: Option<&mut [u8]>) {
     let [_, _, dn, h, w] = dims;
     let cost_t = transpose(cost, dn, h, w);
@@ -203,6 +211,7 @@ fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mu
 }
 
 /// `out = later` where `later` is strictly greater, with its winning directions.
+#[inline(always)]
 fn merge_pairs(out: &mut [f32], mask: &mut [u8], later: &[f32], later_mask: &[u8]) {
     for (((o, m), &v), &lm) in out.iter_mut().zip(mask.iter_mut()).zip(later).zip(later_mask) {
         if *o < v {
@@ -241,6 +250,7 @@ pub fn sga_inference(cost: &Tensor, guidance: &Tensor, epilogue: Option<&Epilogu
 
 /// The gradients of one direction of one slab, in its orientation: (cost gradient, the five weight
 /// gradients).
+#[inline(always)]
 fn backward_direction(o: &Oriented, g: &[f32]) -> (Vec<f32>, [Vec<f32>; SGA_WEIGHTS]) {
     let (dn, m, l) = (o.d, o.width, o.lines);
     let mut a = vec![0.0f32; dn * l * m];
@@ -355,24 +365,14 @@ pub fn sga_backward(cost: &Tensor, guidance: &Tensor, mask: &SgaMask, gy: &Tenso
     let slabs: Vec<(Vec<f32>, Vec<Vec<f32>>)> = (0..d[0] * c)
         .into_par_iter()
         .map(|nc| {
-            let cs = &cost.data()[nc * slab..][..slab];
-            let cost_t = transpose(cs, dn, h, w);
-            let mut gc = vec![0.0f32; slab];
-            let mut gw = Vec::new();
-            for dir in 0..SGA_DIRECTIONS {
-                let o = Oriented::new(d, cs, &cost_t, guidance, nc, dir);
-                let g: Vec<f32> = (0..slab)
-                    .map(|i| if mask[nc * slab + i] as usize == dir { gy.data()[nc * slab + i] } else { 0.0 })
-                    .collect();
-                let g = if dir < 2 { g } else { transpose(&g, dn, h, w) };
-                let (gco, gwo) = backward_direction(&o, &g);
-                let gco = if dir < 2 { gco } else { transpose(&gco, dn, w, h) };
-                gc.iter_mut().zip(&gco).for_each(|(a, b)| *a += b);
-                for plane in gwo {
-                    gw.push(if dir < 2 { plane } else { transpose(&plane, 1, w, h) });
-                }
-            }
-            (gc, gw)
+            backward_slab(
+                d,
+                &cost.data()[nc * slab..][..slab],
+                guidance,
+                nc,
+                &mask[nc * slab..][..slab],
+                &gy.data()[nc * slab..][..slab],
+            )
         })
         .collect();
     let mut gcost = Tensor::zeros(cost.shape());
@@ -387,4 +387,33 @@ pub fn sga_backward(cost: &Tensor, guidance: &Tensor, mask: &SgaMask, gy: &Tenso
         }
     }
     Ok((gcost, gguid))
+}
+
+/// The cost gradient and the 20 weight-gradient planes of one (sample, channel) slab.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn backward_slab(
+    d: Dims,
+    cs: &[f32],
+    guidance: &Tensor,
+    nc: usize,
+    mask: &[u8],
+    gy: &[f32],
+) -> (Vec<f32>, Vec<Vec<f32>>) {
+    let [_, _, dn, h, w] = d;
+    let slab = cs.len();
+    let cost_t = transpose(cs, dn, h, w);
+    let mut gc = vec![0.0f32; slab];
+    let mut gw = Vec::new();
+    for dir in 0..SGA_DIRECTIONS {
+        let o = Oriented::new(d, cs, &cost_t, guidance, nc, dir);
+        let g: Vec<f32> = (0..slab).map(|i| if mask[i] as usize == dir { gy[i] } else { 0.0 }).collect();
+        let g = if dir < 2 { g } else { transpose(&g, dn, h, w) };
+        let (gco, gwo) = backward_direction(&o, &g);
+        let gco = if dir < 2 { gco } else { transpose(&gco, dn, w, h) };
+        gc.iter_mut().zip(&gco).for_each(|(a, b)| *a += b);
+        for plane in gwo {
+            gw.push(if dir < 2 { plane } else { transpose(&plane, 1, w, h) });
+        }
+    }
+    (gc, gw)
 }
