@@ -38,8 +38,10 @@ mod gpu {
     /// Tolerance 1e-5 abs + 1e-5 rel for 75-tap sums (twice for LGA2).
     #[test]
     fn lga_gpu_matches_ref() {
-        // With an 8 KiB binding the filters of the last two shapes (75 × H × W per sample) take strips of rows.
-        for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1]] {
+        // With an 8 KiB binding the filters of [2, 4, 9, 5], [1, 2, 12, 1] and [1, 11, 7, 4]
+        // (75 × H × W per sample) take strips of rows. The forward runs 8 disparities per
+        // invocation: D = 11 is a block and a partial one, D = 16 two whole blocks.
+        for shape in [[1, 3, 4, 5], [2, 1, 3, 1], [2, 4, 9, 5], [1, 2, 12, 1], [1, 11, 7, 4], [1, 16, 3, 4]] {
             let [n, _, h, w] = shape;
             let x = uniform32(80, &shape, -1.0, 1.0);
             let f = uniform32(81, &[n, 75, h, w], -0.1, 0.1);

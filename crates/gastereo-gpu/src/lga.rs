@@ -8,6 +8,8 @@ use gastereo_core::{shapes, Error, Result, LGA_TAPS};
 shader!("lga");
 
 const WG: usize = 64;
+/// Disparities per invocation of `lga_forward` and `lga_backward_data`.
+const BLOCK: usize = 8;
 /// LGA's window reaches 2 rows up and down.
 const HALO: usize = 2;
 
@@ -74,10 +76,11 @@ fn bound<'a>(packed: &'a Option<GpuTensor>, t: &'a GpuTensor, sample_start: usiz
 }
 
 /// Runs `entry` over every sample (or strip): inputs `a` and `b` with `planes_a`/`planes_b` planes,
-/// output with `planes_out` planes.
+/// output with `planes_out` planes, `block` of them per invocation (the filter gradient: its 3
+/// disparity taps of one spatial tap).
 fn run(
     gpu: &Gpu,
-    entry: &'static str,
+    (entry, block): (&'static str, usize),
     dims4: [usize; 4],
     (a, planes_a): (&GpuTensor, usize),
     (b, planes_b): (&GpuTensor, usize),
@@ -98,7 +101,7 @@ fn run(
             let (wa, ba) = ta.window(gpu, sa, planes_a * rows_h * w)?;
             let (wb, bb) = tb.window(gpu, sb, planes_b * rows_h * w)?;
             let (wo, bo) = to.window(gpu, so, planes_out * rows_h * w)?;
-            let invocations = planes_out * rows_h * w;
+            let invocations = planes_out.div_ceil(block) * rows_h * w;
             gpu.dispatch(
                 Kernel { shader: &SHADER, entry },
                 &[d as u32, rows_h as u32, w as u32, ba, bb, bo],
@@ -118,7 +121,7 @@ fn run(
 pub fn lga(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor) -> Result<GpuTensor> {
     let dims4 = dims(x, filters)?;
     let y = gpu.empty(x.shape())?;
-    run(gpu, "lga_forward", dims4, (x, dims4[1]), (filters, LGA_TAPS), (&y, dims4[1]))?;
+    run(gpu, ("lga_forward", BLOCK), dims4, (x, dims4[1]), (filters, LGA_TAPS), (&y, dims4[1]))?;
     Ok(y)
 }
 
@@ -131,8 +134,8 @@ pub fn lga_backward(gpu: &Gpu, x: &GpuTensor, filters: &GpuTensor, gy: &GpuTenso
     let d = dims4[1];
     let gx = gpu.empty(x.shape())?;
     let gf = gpu.empty(filters.shape())?;
-    run(gpu, "lga_backward_data", dims4, (gy, d), (filters, LGA_TAPS), (&gx, d))?;
-    run(gpu, "lga_backward_filter", dims4, (x, d), (gy, d), (&gf, LGA_TAPS))?;
+    run(gpu, ("lga_backward_data", BLOCK), dims4, (gy, d), (filters, LGA_TAPS), (&gx, d))?;
+    run(gpu, ("lga_backward_filter", 3), dims4, (x, d), (gy, d), (&gf, LGA_TAPS))?;
     Ok((gx, gf))
 }
 
