@@ -18,9 +18,36 @@ fn linear(wg: vec3<u32>, nwg: vec3<u32>, li: u32) -> u32 {
     return (wg.x + wg.y * nwg.x) * WG + li;
 }
 
-// x at plane `d` (< D) and pixel `q` of the bound sample.
+// in1 (x, or gy for lga_backward_data) at plane `d` (< D) and pixel `q` of the bound sample.
 fn x_at(d: u32, q: u32) -> f32 {
     return in1[g.base0 + d * g.h * g.w + q];
+}
+
+// The pixel and the first of the 8 disparities of an invocation of lga_forward or
+// lga_backward_data, and in1 at the pixel on those 8 planes (clamped to the last plane: the
+// outputs past D are not written).
+struct Block {
+    valid: bool,
+    pix: u32,
+    d0: u32,
+    y: i32,
+    x: i32,
+    lo: vec4<f32>,
+    hi: vec4<f32>,
+}
+
+fn block_of(idx: u32) -> Block {
+    let hw = g.h * g.w;
+    let pix = idx % hw;
+    let d0 = (idx / hw) * 8u;
+    let valid = idx < ((g.d + 7u) / 8u) * hw;
+    // Invalid invocations read plane 0 only and return.
+    let last = select(0u, g.d - 1u, valid);
+    let lo = vec4<f32>(x_at(min(d0, last), pix), x_at(min(d0 + 1u, last), pix), x_at(min(d0 + 2u, last), pix),
+                       x_at(min(d0 + 3u, last), pix));
+    let hi = vec4<f32>(x_at(min(d0 + 4u, last), pix), x_at(min(d0 + 5u, last), pix), x_at(min(d0 + 6u, last), pix),
+                       x_at(min(d0 + 7u, last), pix));
+    return Block(valid, pix, select(0u, d0, valid), i32(pix / g.w), i32(pix % g.w), lo, hi);
 }
 
 // lga_forward: an invocation per (pixel, 8 consecutive disparities). The pixel's 75 filter
@@ -31,23 +58,14 @@ fn x_at(d: u32, q: u32) -> f32 {
 @compute @workgroup_size(WG)
 fn lga_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) li: u32) {
-    let idx = linear(wg, nwg, li);
+    let b = block_of(linear(wg, nwg, li));
+    if !b.valid { return; }
     let hw = g.h * g.w;
-    if idx >= ((g.d + 7u) / 8u) * hw { return; }
-    let pix = idx % hw;
-    let d0 = (idx / hw) * 8u;
-    let y = i32(pix / g.w);
-    let x = i32(pix % g.w);
+    let pix = b.pix;
+    let d0 = b.d0;
+    let y = b.y;
+    let x = b.x;
     let last = g.d - 1u;
-    // The centres (planes past D are clamped: their outputs are not written).
-    let c0 = x_at(min(d0 + 0u, last), pix);
-    let c1 = x_at(min(d0 + 1u, last), pix);
-    let c2 = x_at(min(d0 + 2u, last), pix);
-    let c3 = x_at(min(d0 + 3u, last), pix);
-    let c4 = x_at(min(d0 + 4u, last), pix);
-    let c5 = x_at(min(d0 + 5u, last), pix);
-    let c6 = x_at(min(d0 + 6u, last), pix);
-    let c7 = x_at(min(d0 + 7u, last), pix);
     var a0 = 0.0; var a1 = 0.0; var a2 = 0.0; var a3 = 0.0;
     var a4 = 0.0; var a5 = 0.0; var a6 = 0.0; var a7 = 0.0;
     for (var s = 0u; s < 25u; s++) {
@@ -63,24 +81,24 @@ fn lga_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
         // v_i is plane d0 − 1 + i. Past either end of D only one output that is written reads
         // it (v0 as output 0's d − 1 when d0 = 0, v_i as output i − 2's d + 1 when that is the
         // last plane), so it holds that output's centre.
-        let v0 = select(c0, x_at(max(d0, 1u) - 1u, q), d0 > 0u);
+        let v0 = select(b.lo.x, x_at(max(d0, 1u) - 1u, q), d0 > 0u);
         let v1 = x_at(d0, q);
-        let v2 = select(c0, x_at(min(d0 + 1u, last), q), d0 + 1u < g.d);
-        let v3 = select(c1, x_at(min(d0 + 2u, last), q), d0 + 2u < g.d);
-        let v4 = select(c2, x_at(min(d0 + 3u, last), q), d0 + 3u < g.d);
-        let v5 = select(c3, x_at(min(d0 + 4u, last), q), d0 + 4u < g.d);
-        let v6 = select(c4, x_at(min(d0 + 5u, last), q), d0 + 5u < g.d);
-        let v7 = select(c5, x_at(min(d0 + 6u, last), q), d0 + 6u < g.d);
-        let v8 = select(c6, x_at(min(d0 + 7u, last), q), d0 + 7u < g.d);
-        let v9 = select(c7, x_at(min(d0 + 8u, last), q), d0 + 8u < g.d);
-        a0 += select(wm * v0 + w0 * v1 + wp * v2, ws * c0, outside);
-        a1 += select(wm * v1 + w0 * v2 + wp * v3, ws * c1, outside);
-        a2 += select(wm * v2 + w0 * v3 + wp * v4, ws * c2, outside);
-        a3 += select(wm * v3 + w0 * v4 + wp * v5, ws * c3, outside);
-        a4 += select(wm * v4 + w0 * v5 + wp * v6, ws * c4, outside);
-        a5 += select(wm * v5 + w0 * v6 + wp * v7, ws * c5, outside);
-        a6 += select(wm * v6 + w0 * v7 + wp * v8, ws * c6, outside);
-        a7 += select(wm * v7 + w0 * v8 + wp * v9, ws * c7, outside);
+        let v2 = select(b.lo.x, x_at(min(d0 + 1u, last), q), d0 + 1u < g.d);
+        let v3 = select(b.lo.y, x_at(min(d0 + 2u, last), q), d0 + 2u < g.d);
+        let v4 = select(b.lo.z, x_at(min(d0 + 3u, last), q), d0 + 3u < g.d);
+        let v5 = select(b.lo.w, x_at(min(d0 + 4u, last), q), d0 + 4u < g.d);
+        let v6 = select(b.hi.x, x_at(min(d0 + 5u, last), q), d0 + 5u < g.d);
+        let v7 = select(b.hi.y, x_at(min(d0 + 6u, last), q), d0 + 6u < g.d);
+        let v8 = select(b.hi.z, x_at(min(d0 + 7u, last), q), d0 + 7u < g.d);
+        let v9 = select(b.hi.w, x_at(min(d0 + 8u, last), q), d0 + 8u < g.d);
+        a0 += select(wm * v0 + w0 * v1 + wp * v2, ws * b.lo.x, outside);
+        a1 += select(wm * v1 + w0 * v2 + wp * v3, ws * b.lo.y, outside);
+        a2 += select(wm * v2 + w0 * v3 + wp * v4, ws * b.lo.z, outside);
+        a3 += select(wm * v3 + w0 * v4 + wp * v5, ws * b.lo.w, outside);
+        a4 += select(wm * v4 + w0 * v5 + wp * v6, ws * b.hi.x, outside);
+        a5 += select(wm * v5 + w0 * v6 + wp * v7, ws * b.hi.y, outside);
+        a6 += select(wm * v6 + w0 * v7 + wp * v8, ws * b.hi.z, outside);
+        a7 += select(wm * v7 + w0 * v8 + wp * v9, ws * b.hi.w, outside);
     }
     if d0 + 0u < g.d { out3[g.base2 + (d0 + 0u) * hw + pix] = a0; }
     if d0 + 1u < g.d { out3[g.base2 + (d0 + 1u) * hw + pix] = a1; }
@@ -92,11 +110,6 @@ fn lga_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     if d0 + 7u < g.d { out3[g.base2 + (d0 + 7u) * hw + pix] = a7; }
 }
 
-// The output gradient (in1 of lga_backward_data) at plane `d` (< D) and pixel `q`.
-fn gy_at(d: u32, q: u32) -> f32 {
-    return in1[g.base0 + d * g.h * g.w + q];
-}
-
 // gx(p) = Σ_k [p − off_k inside] gy(p − off_k)·W_{p − off_k}[k] + Σ_{k: p + off_k outside} gy(p)·W_p[k]:
 // the gather form of the scatter in the reference (in1 = gy, in2 = filters). As lga_forward, an
 // invocation per (pixel, 8 consecutive disparities): each spatial tap loads its source pixel's
@@ -105,22 +118,14 @@ fn gy_at(d: u32, q: u32) -> f32 {
 @compute @workgroup_size(WG)
 fn lga_backward_data(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                      @builtin(local_invocation_index) li: u32) {
-    let idx = linear(wg, nwg, li);
+    let b = block_of(linear(wg, nwg, li));
+    if !b.valid { return; }
     let hw = g.h * g.w;
-    if idx >= ((g.d + 7u) / 8u) * hw { return; }
-    let pix = idx % hw;
-    let d0 = (idx / hw) * 8u;
-    let y = i32(pix / g.w);
-    let x = i32(pix % g.w);
+    let pix = b.pix;
+    let d0 = b.d0;
+    let y = b.y;
+    let x = b.x;
     let last = g.d - 1u;
-    let g0 = gy_at(min(d0 + 0u, last), pix);
-    let g1 = gy_at(min(d0 + 1u, last), pix);
-    let g2 = gy_at(min(d0 + 2u, last), pix);
-    let g3 = gy_at(min(d0 + 3u, last), pix);
-    let g4 = gy_at(min(d0 + 4u, last), pix);
-    let g5 = gy_at(min(d0 + 5u, last), pix);
-    let g6 = gy_at(min(d0 + 6u, last), pix);
-    let g7 = gy_at(min(d0 + 7u, last), pix);
     var a0 = 0.0; var a1 = 0.0; var a2 = 0.0; var a3 = 0.0;
     var a4 = 0.0; var a5 = 0.0; var a6 = 0.0; var a7 = 0.0;
     // Own filters whose tap leaves the plane (all three disparity taps), and those inside the
@@ -147,16 +152,16 @@ fn lga_backward_data(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
         let f0 = select(0.0, in2[g.base1 + (25u + s) * hw + q], inside);
         let fp = select(0.0, in2[g.base1 + (50u + s) * hw + q], inside);
         // u_i: gy at plane d0 − 1 + i of the source pixel, 0 outside the volume.
-        let u0 = select(0.0, gy_at(max(d0, 1u) - 1u, q), inside && d0 > 0u);
-        let u1 = select(0.0, gy_at(min(d0 + 0u, last), q), inside && d0 + 0u < g.d);
-        let u2 = select(0.0, gy_at(min(d0 + 1u, last), q), inside && d0 + 1u < g.d);
-        let u3 = select(0.0, gy_at(min(d0 + 2u, last), q), inside && d0 + 2u < g.d);
-        let u4 = select(0.0, gy_at(min(d0 + 3u, last), q), inside && d0 + 3u < g.d);
-        let u5 = select(0.0, gy_at(min(d0 + 4u, last), q), inside && d0 + 4u < g.d);
-        let u6 = select(0.0, gy_at(min(d0 + 5u, last), q), inside && d0 + 5u < g.d);
-        let u7 = select(0.0, gy_at(min(d0 + 6u, last), q), inside && d0 + 6u < g.d);
-        let u8 = select(0.0, gy_at(min(d0 + 7u, last), q), inside && d0 + 7u < g.d);
-        let u9 = select(0.0, gy_at(min(d0 + 8u, last), q), inside && d0 + 8u < g.d);
+        let u0 = select(0.0, x_at(max(d0, 1u) - 1u, q), inside && d0 > 0u);
+        let u1 = select(0.0, x_at(min(d0 + 0u, last), q), inside && d0 + 0u < g.d);
+        let u2 = select(0.0, x_at(min(d0 + 1u, last), q), inside && d0 + 1u < g.d);
+        let u3 = select(0.0, x_at(min(d0 + 2u, last), q), inside && d0 + 2u < g.d);
+        let u4 = select(0.0, x_at(min(d0 + 3u, last), q), inside && d0 + 3u < g.d);
+        let u5 = select(0.0, x_at(min(d0 + 4u, last), q), inside && d0 + 4u < g.d);
+        let u6 = select(0.0, x_at(min(d0 + 5u, last), q), inside && d0 + 5u < g.d);
+        let u7 = select(0.0, x_at(min(d0 + 6u, last), q), inside && d0 + 6u < g.d);
+        let u8 = select(0.0, x_at(min(d0 + 7u, last), q), inside && d0 + 7u < g.d);
+        let u9 = select(0.0, x_at(min(d0 + 8u, last), q), inside && d0 + 8u < g.d);
         a0 += fm * u2 + f0 * u1 + fp * u0;
         a1 += fm * u3 + f0 * u2 + fp * u1;
         a2 += fm * u4 + f0 * u3 + fp * u2;
@@ -166,14 +171,14 @@ fn lga_backward_data(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
         a6 += fm * u8 + f0 * u7 + fp * u6;
         a7 += fm * u9 + f0 * u8 + fp * u7;
     }
-    if d0 + 0u < g.d { out3[g.base2 + (d0 + 0u) * hw + pix] = a0 + g0 * (reach_out + select(0.0, low, d0 + 0u == 0u) + select(0.0, high, d0 + 0u == last)); }
-    if d0 + 1u < g.d { out3[g.base2 + (d0 + 1u) * hw + pix] = a1 + g1 * (reach_out + select(0.0, low, d0 + 1u == 0u) + select(0.0, high, d0 + 1u == last)); }
-    if d0 + 2u < g.d { out3[g.base2 + (d0 + 2u) * hw + pix] = a2 + g2 * (reach_out + select(0.0, low, d0 + 2u == 0u) + select(0.0, high, d0 + 2u == last)); }
-    if d0 + 3u < g.d { out3[g.base2 + (d0 + 3u) * hw + pix] = a3 + g3 * (reach_out + select(0.0, low, d0 + 3u == 0u) + select(0.0, high, d0 + 3u == last)); }
-    if d0 + 4u < g.d { out3[g.base2 + (d0 + 4u) * hw + pix] = a4 + g4 * (reach_out + select(0.0, low, d0 + 4u == 0u) + select(0.0, high, d0 + 4u == last)); }
-    if d0 + 5u < g.d { out3[g.base2 + (d0 + 5u) * hw + pix] = a5 + g5 * (reach_out + select(0.0, low, d0 + 5u == 0u) + select(0.0, high, d0 + 5u == last)); }
-    if d0 + 6u < g.d { out3[g.base2 + (d0 + 6u) * hw + pix] = a6 + g6 * (reach_out + select(0.0, low, d0 + 6u == 0u) + select(0.0, high, d0 + 6u == last)); }
-    if d0 + 7u < g.d { out3[g.base2 + (d0 + 7u) * hw + pix] = a7 + g7 * (reach_out + select(0.0, low, d0 + 7u == 0u) + select(0.0, high, d0 + 7u == last)); }
+    if d0 + 0u < g.d { out3[g.base2 + (d0 + 0u) * hw + pix] = a0 + b.lo.x * (reach_out + select(0.0, low, d0 + 0u == 0u) + select(0.0, high, d0 + 0u == last)); }
+    if d0 + 1u < g.d { out3[g.base2 + (d0 + 1u) * hw + pix] = a1 + b.lo.y * (reach_out + select(0.0, low, d0 + 1u == 0u) + select(0.0, high, d0 + 1u == last)); }
+    if d0 + 2u < g.d { out3[g.base2 + (d0 + 2u) * hw + pix] = a2 + b.lo.z * (reach_out + select(0.0, low, d0 + 2u == 0u) + select(0.0, high, d0 + 2u == last)); }
+    if d0 + 3u < g.d { out3[g.base2 + (d0 + 3u) * hw + pix] = a3 + b.lo.w * (reach_out + select(0.0, low, d0 + 3u == 0u) + select(0.0, high, d0 + 3u == last)); }
+    if d0 + 4u < g.d { out3[g.base2 + (d0 + 4u) * hw + pix] = a4 + b.hi.x * (reach_out + select(0.0, low, d0 + 4u == 0u) + select(0.0, high, d0 + 4u == last)); }
+    if d0 + 5u < g.d { out3[g.base2 + (d0 + 5u) * hw + pix] = a5 + b.hi.y * (reach_out + select(0.0, low, d0 + 5u == 0u) + select(0.0, high, d0 + 5u == last)); }
+    if d0 + 6u < g.d { out3[g.base2 + (d0 + 6u) * hw + pix] = a6 + b.hi.z * (reach_out + select(0.0, low, d0 + 6u == 0u) + select(0.0, high, d0 + 6u == last)); }
+    if d0 + 7u < g.d { out3[g.base2 + (d0 + 7u) * hw + pix] = a7 + b.hi.w * (reach_out + select(0.0, low, d0 + 7u == 0u) + select(0.0, high, d0 + 7u == last)); }
 }
 
 // gW[k,y,x] = Σ_d gy(d,y,x)·V(d+dd, y+dy, x+dx) (in1 = x, in2 = gy). An invocation per (spatial

@@ -119,8 +119,16 @@ fn sga_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
     use gastereo_cpu::sga as c;
     use gastereo_ref::sga as r;
-    let shapes =
-        [[1, 2, 4, 3, 5], [2, 3, 7, 5, 9], [1, 1, 1, 4, 3], [1, 2, 3, 1, 6], [1, 2, 2, 5, 1], [1, 1, 70, 2, 3]];
+    // 19 rows: more than one 16-row block of the transposition for the horizontal directions.
+    let shapes = [
+        [1, 2, 4, 3, 5],
+        [2, 3, 7, 5, 9],
+        [1, 1, 1, 4, 3],
+        [1, 2, 3, 1, 6],
+        [1, 2, 2, 5, 1],
+        [1, 1, 70, 2, 3],
+        [1, 2, 5, 19, 7],
+    ];
     for (seed, shape) in (60..).zip(shapes) {
         let [n, ch, _, h, w] = shape;
         let cost = uniform32(seed, &shape, -1.0, 1.0);
