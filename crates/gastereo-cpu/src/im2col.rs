@@ -320,6 +320,49 @@ fn accumulate_taps(y: &mut [f32], w: &[f32], panel: &[f32], t: Taps) {
     }
 }
 
+/// `y[x] += a · row[x + offset]` where `x + offset` is inside the row.
+#[inline(always)]
+fn axpy_shifted(y: &mut [f32], a: f32, row: &[f32], offset: isize) {
+    let lo = ((-offset).max(0) as usize).min(y.len());
+    let hi = ((row.len() as isize - offset).max(0) as usize).min(y.len()).max(lo);
+    if lo < hi {
+        let src = &row[(lo as isize + offset) as usize..][..hi - lo];
+        y[lo..hi].iter_mut().zip(src).for_each(|(y, &x)| *y += a * x);
+    }
+}
+
+/// Output row (n, sd, sh) of every output channel `ys[o]` of a unit-stride (along W) convolution,
+/// each tap a shifted input row: the panel's order of sums without the panel. Compiled for AVX2
+/// too, as [`accumulate_taps`].
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn accumulate_rows(src: &Source, w: &[f32], rel: &Relation, (n, sd, sh): (usize, usize, usize), ys: &mut [&mut [f32]]) {
+    let (_, channels, _) = src.dims();
+    let [kd_n, kh_n, kw_n] = rel.kernel;
+    let k = channels * rel.taps();
+    let mut scratch = Vec::new();
+    for y in ys.iter_mut() {
+        y.fill(0.0);
+    }
+    for c in 0..channels {
+        for kd in 0..kd_n {
+            let bd = (sd * rel.stride[0] + kd) as isize - rel.padding[0] as isize;
+            for kh in 0..kh_n {
+                let bh = (sh * rel.stride[1] + kh) as isize - rel.padding[1] as isize;
+                if !(0..rel.big[0] as isize).contains(&bd) || !(0..rel.big[1] as isize).contains(&bh) {
+                    continue;
+                }
+                let row = src.row(n, c, bd as usize, bh as usize, &mut scratch);
+                for (o, y) in ys.iter_mut().enumerate() {
+                    let taps = &w[o * k + ((c * kd_n + kd) * kh_n + kh) * kw_n..][..kw_n];
+                    for (kw, &a) in taps.iter().enumerate() {
+                        axpy_shifted(y, a, row, kw as isize - rel.padding[2] as isize);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Up to this many output channels, [`down_row`] accumulates rows itself instead of calling gemm.
 const FEW_OUTPUTS: usize = 2;
 
@@ -350,6 +393,14 @@ unsafe fn down_row(
     let s = rel.stride[2];
     let phases = s.min(kw_n);
     let sw = rel.small[2];
+    if out_channels <= FEW_OUTPUTS && s == 1 && !matches!(src, Source::CostVolume { .. }) {
+        // One or two output channels along unit strides: shifted rows of the input straight into
+        // the output row, without a panel.
+        let mut ys: Vec<&mut [f32]> =
+            (0..out_channels).map(|o| std::slice::from_raw_parts_mut(dst.add(o * plane), sw)).collect();
+        accumulate_rows(src, w, rel, (n, sd, sh), &mut ys);
+        return;
+    }
     // gemm copies (packs) a panel whose row is not a whole number of SIMD vectors: such rows are
     // computed 16-aligned into `tile` and copied out.
     let cols = sw.next_multiple_of(16);
