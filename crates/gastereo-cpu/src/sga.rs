@@ -183,8 +183,7 @@ fn merge(out: &mut [f32], mask: Option<&mut [u8]>, a: &[f32], dir: u8, first: bo
 /// Forward of one slab into `out` (and `mask`). The vertical directions merge into `out` line by
 /// line; the horizontal ones into a transposed buffer, merged at the end: "a later direction wins
 /// only where strictly greater" gives the same result grouped as (down, up), (right, left).
-/// Compiled for AVX2 too, picked at run time (as the other slab functions): the same operations
-/// in the same order on wider vectors, so the results are identical.
+/// Baseline x86-64 only: it is bound by memory, and an AVX2 build of it measured 10–20 % slower.
 fn forward_slab(dims: Dims, cost: &[f32], guidance: &Tensor, nc: usize, out: &mut [f32], mut mask: Option<&mut [u8]>) {
     let [_, _, dn, h, w] = dims;
     let cost_t = transpose(cost, dn, h, w);
@@ -389,7 +388,9 @@ pub fn sga_backward(cost: &Tensor, guidance: &Tensor, mask: &SgaMask, gy: &Tenso
     Ok((gcost, gguid))
 }
 
-/// The cost gradient and the 20 weight-gradient planes of one (sample, channel) slab.
+/// The cost gradient and the 20 weight-gradient planes of one (sample, channel) slab. Compiled
+/// for AVX2 too and picked at run time: the same operations in the same order on wider vectors,
+/// so the results are identical.
 #[multiversion(targets("x86_64+avx2+fma"))]
 fn backward_slab(
     d: Dims,
