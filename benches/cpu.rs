@@ -1,8 +1,9 @@
 //! The native CPU backend against the machine's own ceiling: the chosen GEMM (gemm, AVX-512 where
 //! the CPU has it) on 1024³, measured in the same run; every op at GA-Net-deep's KITTI shapes
 //! (384×1248, max disparity 192: 1/3-scale volumes of 32 × 65 × 128 × 416), forward and backward,
-//! with its time, GFLOP/s and share of that ceiling; whole models with frames per second and peak
-//! resident memory (each in a process of its own, so that the peak is its own).
+//! with its time, GFLOP/s and share of that ceiling (sampled around each of its runs, and the best
+//! of the whole run); whole models with frames per second and peak resident memory (each in a
+//! process of its own, so that the peak is its own).
 //!
 //!     cargo bench --bench cpu                    # everything, on all cores
 //!     cargo bench --bench cpu -- ops             # the ops only
@@ -35,10 +36,10 @@ fn time<R>(reps: usize, mut f: impl FnMut() -> R) -> f64 {
     t[reps / 2]
 }
 
-/// GFLOP/s of gemm on 1024³ products on all the pool's threads, the better of two ways: gemm
-/// threading one product itself, and one single-threaded product per thread at once (as the ops
-/// run their GEMMs). The ceiling the ops are held to.
-fn gemm_ceiling(pool: &Cpu) -> f64 {
+/// GFLOP/s of gemm on 1024³ products on all the pool's threads (median of `reps`), the better of
+/// two ways: gemm threading one product itself, and one single-threaded product per thread at once
+/// (as the ops run their GEMMs). The ceiling the ops are held to.
+fn gemm_ceiling(pool: &Cpu, reps: usize) -> f64 {
     let n = 1024;
     let (a, b) = (vec![0.5f32; n * n], vec![0.25f32; n * n]);
     let product = |c: &mut [f32], par: gemm::Parallelism| unsafe {
@@ -67,9 +68,9 @@ fn gemm_ceiling(pool: &Cpu) -> f64 {
     let threads = pool.threads();
     let flops = 2.0 * (n * n * n) as f64;
     let mut c = vec![0.0f32; n * n];
-    let threaded = flops / pool.install(|| time(20, || product(&mut c, gemm::Parallelism::Rayon(threads)))) / 1e9;
+    let threaded = flops / pool.install(|| time(reps, || product(&mut c, gemm::Parallelism::Rayon(threads)))) / 1e9;
     let mut cs = vec![vec![0.0f32; n * n]; threads];
-    let each = pool.install(|| time(10, || cs.par_iter_mut().for_each(|c| product(c, gemm::Parallelism::None))));
+    let each = pool.install(|| time(reps, || cs.par_iter_mut().for_each(|c| product(c, gemm::Parallelism::None))));
     threaded.max(threads as f64 * flops / each / 1e9)
 }
 
@@ -81,23 +82,59 @@ struct Table<'a> {
     pool: &'a Cpu,
     /// Only the ops whose name contains this.
     only: Option<String>,
-    /// (name, FLOPs, seconds) of every op timed.
-    rows: Vec<(String, f64, f64)>,
+    rows: Vec<Row>,
+}
+
+/// One op's figures.
+struct Row {
+    name: String,
+    flops: f64,
+    /// Median of the timed runs.
+    seconds: f64,
+    /// Median over the runs of the op's rate over the ceiling measured just before and after it.
+    share: f64,
+    /// Median of those ceilings, GFLOP/s.
+    ceiling: f64,
 }
 
 impl Table<'_> {
-    /// Times `f` (median of `reps`) on the pool's threads.
+    /// Times `f` on the pool's threads: one untimed run, then `reps` timed ones, each between two
+    /// samples of the ceiling. The machine's speed drifts (a VM sharing its host, by up to 2× within
+    /// a minute), so each run is held to the ceiling of its own moment.
     fn row<R: Send>(&mut self, name: &str, flops: f64, reps: usize, f: impl Fn() -> R + Sync + Send) {
         if self.only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
             return;
         }
-        let seconds = self.pool.install(|| time(reps, f));
-        self.rows.push((name.to_string(), flops, seconds));
+        let pool = self.pool;
+        pool.install(|| std::hint::black_box(f()));
+        let mut ceiling = gemm_ceiling(pool, 1);
+        let (mut seconds, mut shares, mut ceilings) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..reps {
+            let s = Instant::now();
+            pool.install(|| std::hint::black_box(f()));
+            let t = s.elapsed().as_secs_f64();
+            let next = gemm_ceiling(pool, 1);
+            seconds.push(t);
+            ceilings.push(0.5 * (ceiling + next));
+            shares.push(flops / t / 1e9 / ceilings.last().unwrap());
+            ceiling = next;
+        }
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        self.rows.push(Row {
+            name: name.to_string(),
+            flops,
+            seconds: median(seconds),
+            share: median(shares),
+            ceiling: median(ceilings),
+        });
     }
 }
 
-/// Times every op (those whose name contains `only`, if given): (name, FLOPs, seconds).
-fn ops(pool: &Cpu, only: Option<String>) -> Vec<(String, f64, f64)> {
+/// Times every op (those whose name contains `only`, if given).
+fn ops(pool: &Cpu, only: Option<String>) -> Vec<Row> {
     let mut t = Table { pool, only, rows: Vec::new() };
     let mut rng = SeededRng::new(5);
     let mut r = |shape: &[usize]| rng.uniform(shape, -1.0, 1.0);
@@ -223,9 +260,7 @@ fn main() {
         return;
     }
     let pool = Cpu::new(threads);
-    // The machine's speed drifts (a VM sharing its host): the ceiling is measured before and
-    // after the ops, and the higher figure is the one they are held to.
-    let before = gemm_ceiling(&pool);
+    let before = gemm_ceiling(&pool, 20);
     let cpu_name = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -238,14 +273,26 @@ fn main() {
     let all = args.is_empty();
     if all || args[0] == "ops" {
         let rows = ops(&pool, args.get(1).cloned());
-        let after = gemm_ceiling(&pool);
-        let ceiling = before.max(after);
-        println!("{:<58} {:>12} {:>16} {:>8}", "op (GA-Net-deep, KITTI 384×1248)", "time", "rate", "ceiling");
-        for (name, flops, seconds) in rows {
+        let after = gemm_ceiling(&pool, 20);
+        println!(
+            "{:<58} {:>12} {:>16} {:>8} {:>9} {:>8}",
+            "op (GA-Net-deep, KITTI 384×1248)", "time", "rate", "share", "ceiling", "of best"
+        );
+        let best = before.max(after);
+        for Row { name, flops, seconds, share, ceiling } in rows {
             let rate = flops / seconds / 1e9;
-            println!("{name:<58} {:>9.1} ms {rate:>8.1} GFLOP/s {:>6.1} %", seconds * 1e3, 100.0 * rate / ceiling);
+            println!(
+                "{name:<58} {:>9.1} ms {rate:>8.1} GFLOP/s {:>6.1} % {ceiling:>9.1} {:>6.1} %",
+                seconds * 1e3,
+                100.0 * share,
+                100.0 * rate / best
+            );
         }
-        println!("ceiling: gemm 1024³ at {before:.1} GFLOP/s before the ops, {after:.1} after; shares of {ceiling:.1}");
+        println!(
+            "ceiling: gemm 1024³ at {before:.1} GFLOP/s before the ops, {after:.1} after. share: the median over \
+             an op's runs of its rate over the ceiling sampled just before and after that run (their median \
+             in GFLOP/s: ceiling); of best: its median rate over {best:.1}"
+        );
     }
     if all || args[0] == "models" {
         let me = std::env::current_exe().expect("this benchmark's path");

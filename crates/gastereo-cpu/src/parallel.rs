@@ -65,13 +65,17 @@ pub(crate) fn exp_nonpositive(x: f32) -> f32 {
     // Round to nearest by adding and removing 1.5·2^23 (`round` is a library call without SSE4.1).
     const ROUND: f32 = 12_582_912.0;
     let xc = x.max(-87.0);
-    let n = (xc * LOG2E + ROUND) - ROUND;
+    let shifted = xc * LOG2E + ROUND;
+    let n = shifted - ROUND;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    // n, an integer in [−126, 0], sits in the low bits of `shifted` (whose ulp is 1): integer
+    // arithmetic on the bits, which vectorizes, where `n as i32` (saturating) would not.
+    let n_bits = shifted.to_bits().wrapping_sub(ROUND.to_bits());
+    let scale = f32::from_bits(n_bits.wrapping_add(127) << 23);
     // NaN stays NaN (a broken input must reach the loss, not vanish in the clamp).
     if x.is_nan() {
         x
