@@ -178,6 +178,91 @@ fn conv_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     }
 }
 
+// conv_forward as a workgroup-tiled implicit GEMM, for discrete GPUs: a workgroup computes TM
+// output channels × TN output positions (flattened over d, h, w), stepping through the reduction
+// (input channel, tap) TK at a time; each step stages the TM × TK weights and the TK × TN gathered
+// inputs in workgroup memory, so that every value loaded from memory feeds TM or TN FMAs. An
+// invocation holds 4 channels × 8 positions, strided by 8 so that neighbours read neighbouring
+// words. `total` counts invocations: 64 per tile.
+const TM: u32 = 32u;
+const TN: u32 = 64u;
+const TK: u32 = 8u;
+var<workgroup> w_tile: array<f32, 256>;  // [TK][TM]
+var<workgroup> x_tile: array<f32, 512>;  // [TK][TN]
+
+@compute @workgroup_size(WG)
+fn conv_forward_tiled(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                      @builtin(local_invocation_index) li: u32) {
+    // The whole workgroup leaves or stays (the barriers below need all of it).
+    let tile = wg.x + wg.y * nwg.x;
+    if tile * WG >= g.total { return; }
+    let small_slab = g.small_d * g.small_h * g.small_w;
+    let n_tiles = (small_slab + TN - 1u) / TN;
+    let m0 = (tile / n_tiles) * TM;
+    let n0 = (tile % n_tiles) * TN;
+    let kvol = g.k_d * g.k_h * g.k_w;
+    let big_slab = g.big_d * g.big_h * g.big_w;
+    let depth = g.b_len * kvol;
+    // The position this invocation gathers for every step: column li of the input tile.
+    let p = n0 + li;
+    let p_in = p < small_slab;
+    let ow = p % g.small_w;
+    let oh = (p / g.small_w) % g.small_h;
+    let od = p / (g.small_w * g.small_h);
+    let tm = li / 8u;
+    let tn = li % 8u;
+    var acc: array<vec4<f32>, 8>;
+    for (var k0 = 0u; k0 < depth; k0 += TK) {
+        // Weights: element e = li + 64·q of the tile is channel e / TK, reduction index e % TK.
+        for (var q = 0u; q < 4u; q++) {
+            let e = li + WG * q;
+            let m = m0 + e / TK;
+            let kk = k0 + e % TK;
+            var v = 0.0;
+            if m < g.a_len && kk < depth {
+                let i = kk / kvol;
+                v = w[g.base_w + m * g.b_total * kvol + (g.b0 + i) * kvol + kk % kvol];
+            }
+            w_tile[(e % TK) * TM + e / TK] = v;
+        }
+        for (var q = 0u; q < TK; q++) {
+            let kk = k0 + q;
+            var v = 0.0;
+            if p_in && kk < depth {
+                let i = kk / kvol;
+                let tap = kk % kvol;
+                let id = src(od, tap / (g.k_h * g.k_w), g.s_d, g.p_d, g.big_d);
+                let ih = src(oh, (tap / g.k_w) % g.k_h, g.s_h, g.p_h, g.big_h);
+                let iw = src(ow, tap % g.k_w, g.s_w, g.p_w, g.big_w);
+                if id >= 0 && ih >= 0 && iw >= 0 {
+                    v = big[g.base_big + i * big_slab + (u32(id) * g.big_h + u32(ih)) * g.big_w + u32(iw)];
+                }
+            }
+            x_tile[q * TN + li] = v;
+        }
+        workgroupBarrier();
+        for (var q = 0u; q < TK; q++) {
+            let wv = vec4<f32>(w_tile[q * TM + tm], w_tile[q * TM + tm + 8u], w_tile[q * TM + tm + 16u],
+                               w_tile[q * TM + tm + 24u]);
+            for (var j = 0u; j < 8u; j++) {
+                acc[j] += wv * x_tile[q * TN + tn + 8u * j];
+            }
+        }
+        workgroupBarrier();
+    }
+    for (var c = 0u; c < 4u; c++) {
+        let o = m0 + tm + 8u * c;
+        if o >= g.a_len { break; }
+        let win = o / g.a_win;
+        for (var j = 0u; j < 8u; j++) {
+            let pos = n0 + tn + 8u * j;
+            if pos < small_slab {
+                store(win, (o - win * g.a_win) * small_slab + pos, acc[j][c]);
+            }
+        }
+    }
+}
+
 // Writes (or, when accumulating, adds) `v` at element `at` of output window `win`.
 fn store(win: u32, at: u32, v: f32) {
     let keep = g.accumulate != 0u;

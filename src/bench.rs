@@ -154,7 +154,7 @@ impl Bench<'_> {
 }
 
 /// Rows of [`kernels`].
-const KERNEL_ROWS: usize = 18;
+const KERNEL_ROWS: usize = 20;
 
 /// The kernel families at GA-Net-deep's shapes for an `h × w` pair and `max_disp`.
 fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()> {
@@ -166,11 +166,24 @@ fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()>
     let p = ConvParams::conv3d(1, 1);
     let conv_bytes = 4.0 * (2.0 * numel(&vol) + 32.0 * 32.0 * 27.0);
     b.run("conv3d_forward", &vol, (conv_flops, conv_bytes), Bound::Compute, |g| conv::conv(g, &x, &wt, p).map(drop))?;
+    // The variant this adapter does not pick, forced, so that the table shows the choice.
+    let (other, name) = match conv::ForwardVariant::for_adapter(b.gpu) {
+        conv::ForwardVariant::Blocked => (conv::ForwardVariant::Tiled, "conv3d_forward_tiled"),
+        conv::ForwardVariant::Tiled => (conv::ForwardVariant::Blocked, "conv3d_forward_blocked"),
+    };
+    b.run(name, &vol, (conv_flops, conv_bytes), Bound::Compute, |g| conv::conv_with(g, &x, &wt, p, other).map(drop))?;
     b.run("conv3d_backward_input", &vol, (conv_flops, conv_bytes), Bound::Compute, |g| {
         conv::conv_backward_input(g, x.shape(), &wt, &x, p).map(drop)
     })?;
     b.run("conv3d_backward_weight", &vol, (conv_flops, conv_bytes), Bound::Compute, |g| {
         conv::conv_backward_weight(g, &x, &wt, &x, p).map(drop)
+    })?;
+    let (other, name) = match conv::WeightGradVariant::for_adapter(b.gpu) {
+        conv::WeightGradVariant::Blocked => (conv::WeightGradVariant::PerTap, "conv3d_backward_weight_per_tap"),
+        conv::WeightGradVariant::PerTap => (conv::WeightGradVariant::Blocked, "conv3d_backward_weight_blocked"),
+    };
+    b.run(name, &vol, (conv_flops, conv_bytes), Bound::Compute, |g| {
+        conv::conv_backward_weight_with(g, &x, &wt, &x, p, other).map(drop)
     })?;
 
     // GA-Net's up-sampling: 48 → 32 channels, kernel (3, 4, 4), stride 2, to the volume's size.

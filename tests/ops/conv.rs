@@ -133,3 +133,26 @@ fn conv_gpu_weight_grad_variants_match_ref() {
         }
     }
 }
+
+/// Both forward variants forced on every case, whatever the adapter would pick; the last case
+/// spans two channel tiles (40 > 32) and three position tiles (130 > 2 × 64) of the tiled kernel,
+/// with a reduction depth (81) that is not a whole number of its steps.
+#[test]
+fn conv_gpu_forward_variants_match_ref() {
+    use crate::common::{assert_close, gpus, uniform32};
+    use gastereo_gpu::conv::ForwardVariant;
+    let tiles: &[ConvCase] =
+        &[("conv3d 40 ch 130 positions", &[1, 3, 2, 5, 13], &[40, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 50)];
+    for &(name, x, w, p, seed) in CASES_2D.iter().chain(CASES_3D).chain(tiles) {
+        let (xh, wh) = (uniform32(seed, x, -1.0, 1.0), uniform32(seed + 1, w, -1.0, 1.0));
+        let want = gastereo_ref::conv::conv(&xh, &wh, p).unwrap();
+        for gpu in gpus() {
+            let (xd, wd) = (gpu.upload(&xh).unwrap(), gpu.upload(&wh).unwrap());
+            for variant in [ForwardVariant::Blocked, ForwardVariant::Tiled] {
+                let got = gastereo_gpu::conv::conv_with(gpu, &xd, &wd, p, variant).unwrap();
+                let label = format!("{name} forward {variant:?}");
+                assert_close(&label, gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
+            }
+        }
+    }
+}

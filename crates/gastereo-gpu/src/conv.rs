@@ -4,8 +4,9 @@
 //! A convolution and a transposed one relate a "small" side (conv output, transposed input) to a
 //! "big" side through the same taps `big = small·s − p + k`, with a weight laid out (a, b, K…): a
 //! channels on the small side, b on the big side. Three kernels cover both ops, forward and backward:
-//! gather to the small side (`conv_forward`), phase-gather to the big side (`conv_transpose_forward`)
-//! and the weight gradient (`conv_weight_grad`, or `conv_weight_grad_blocked` on CPU adapters).
+//! gather to the small side (`conv_forward`, or `conv_forward_tiled` on GPUs), phase-gather to the
+//! big side (`conv_transpose_forward`) and the weight gradient (`conv_weight_grad`, or
+//! `conv_weight_grad_blocked` on CPU adapters).
 
 use crate::conv_transpose::to_big;
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
@@ -18,6 +19,9 @@ const WG: usize = 64;
 /// Output channels per invocation at most (the shaders' `OB` override, see [`block_override`]).
 pub(crate) const OB: usize = 8;
 const WB: usize = 8;
+/// Output channels and positions per workgroup of `conv_forward_tiled`.
+const TM: usize = 32;
+const TN: usize = 64;
 
 /// Channels per chunk rounded down to whole register blocks where a chunk holds more than one.
 pub(crate) fn whole_blocks(per_chunk: usize) -> usize {
@@ -118,9 +122,32 @@ pub(crate) enum Big<'a> {
     Produced(&'a dyn Fn(usize, (usize, usize)) -> Result<GpuTensor>),
 }
 
-/// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernel).
+/// How the gather to the small side (a convolution's forward) is spread over the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForwardVariant {
+    /// An invocation per (8 output channels, 8 output columns) accumulating in registers, no
+    /// workgroup memory or barriers: for adapters that emulate a GPU on the CPU, where barriers
+    /// cost more than the loads they save.
+    Blocked,
+    /// A workgroup-tiled implicit GEMM (`conv_forward_tiled`: 32 channels × 64 positions per
+    /// workgroup, inputs and weights staged in workgroup memory): for discrete and integrated GPUs.
+    Tiled,
+}
+
+impl ForwardVariant {
+    /// The variant for `gpu`'s kind of adapter.
+    pub fn for_adapter(gpu: &Gpu) -> ForwardVariant {
+        if gpu.emulated() {
+            ForwardVariant::Blocked
+        } else {
+            ForwardVariant::Tiled
+        }
+    }
+}
+
+/// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernels).
 pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
-    to_small_from(gpu, t, Big::Tensor(big), w)
+    to_small_from(gpu, t, Big::Tensor(big), w, ForwardVariant::for_adapter(gpu))
 }
 
 /// Output windows one `conv_forward` or `conv_transpose_forward` dispatch writes through.
@@ -146,7 +173,13 @@ pub(crate) fn out_windows<'a>(
     Ok(windows)
 }
 
-pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Result<GpuTensor> {
+pub(crate) fn to_small_from(
+    gpu: &Gpu,
+    t: &Taps,
+    big: Big,
+    w: &GpuTensor,
+    variant: ForwardVariant,
+) -> Result<GpuTensor> {
     let out = gpu.empty(&t.small_shape())?;
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
     // Output channels per window, and per dispatch (up to OUT_WINDOWS windows, one weight window).
@@ -178,12 +211,17 @@ pub(crate) fn to_small_from(gpu: &Gpu, t: &Taps, big: Big, w: &GpuTensor) -> Res
                     (None, None) => unreachable!("produced above"),
                 };
                 let (ob, overrides) = block_override(a.1);
-                let invocations = a.1.div_ceil(ob) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB);
+                let (entry, invocations) = match variant {
+                    ForwardVariant::Blocked => {
+                        ("conv_forward", a.1.div_ceil(ob) * t.small[0] * t.small[1] * t.small[2].div_ceil(WB))
+                    }
+                    ForwardVariant::Tiled => ("conv_forward_tiled", a.1.div_ceil(TM) * ss.div_ceil(TN) * WG),
+                };
                 let mut p = t.words(a, (offset + b0, len));
                 p.extend([base_x, base_w, wy[0].1, (j > 0) as u32, invocations as u32]);
                 p.extend([a_win as u32, wy[1].1, wy[2].1]);
                 let windows = [wx, ww, wy[0].0, wy[1].0, wy[2].0];
-                let kernel = Kernel { shader: &SHADER, entry: "conv_forward" };
+                let kernel = Kernel { shader: &SHADER, entry };
                 gpu.dispatch_with(kernel, &overrides, &p, &windows, grid(invocations.div_ceil(WG)));
             }
         }
@@ -204,7 +242,7 @@ pub fn conv_of_concat(gpu: &Gpu, parts: &[&GpuTensor], w: &GpuTensor, p: ConvPar
         }
     }
     let t = conv_taps(&shape, w, p)?;
-    to_small_from(gpu, &t, Big::Parts(parts), w)
+    to_small_from(gpu, &t, Big::Parts(parts), w, ForwardVariant::for_adapter(gpu))
 }
 
 /// Output positions one weight-gradient dispatch sums over.
@@ -296,8 +334,13 @@ pub(crate) fn conv_taps(x: &[usize], w: &GpuTensor, p: ConvParams) -> Result<Tap
 
 /// `Conv2d` / `Conv3d` without bias; weight (Co, Ci, k…).
 pub fn conv(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams) -> Result<GpuTensor> {
+    conv_with(gpu, x, w, p, ForwardVariant::for_adapter(gpu))
+}
+
+/// [`conv`] by a given variant (the tests force each).
+pub fn conv_with(gpu: &Gpu, x: &GpuTensor, w: &GpuTensor, p: ConvParams, variant: ForwardVariant) -> Result<GpuTensor> {
     let t = conv_taps(x.shape(), w, p)?;
-    to_small(gpu, &t, x, w)
+    to_small_from(gpu, &t, Big::Tensor(x), w, variant)
 }
 
 /// Gradients of [`conv`] for its input and its weight.

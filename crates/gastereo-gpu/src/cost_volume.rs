@@ -125,7 +125,13 @@ pub fn cost_volume_conv(
         return conv3x3x3(gpu, (left, right), planes, w);
     }
     let make = |sample: usize, chunk: (usize, usize)| cost_volume_slice(gpu, (left, right), planes, sample, chunk);
-    crate::conv::to_small_from(gpu, &t, crate::conv::Big::Produced(&make), w)
+    crate::conv::to_small_from(
+        gpu,
+        &t,
+        crate::conv::Big::Produced(&make),
+        w,
+        crate::conv::ForwardVariant::for_adapter(gpu),
+    )
 }
 
 /// The 3×3×3 convolution (stride 1, padding 1) of the volume as in `gastereo_cpu::cost_volume_conv`:
