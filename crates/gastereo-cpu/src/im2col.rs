@@ -251,14 +251,24 @@ fn gather_strided(dst: &mut [f32], row: &[f32], stride: usize, offset: isize) {
     let (lo, hi) = (lo.min(dst.len() as isize) as usize, hi.max(lo) as usize);
     dst[..lo].fill(0.0);
     dst[hi..].fill(0.0);
-    if stride == 1 {
-        let start = (lo as isize + offset) as usize;
-        dst[lo..hi].copy_from_slice(&row[start..start + hi - lo]);
-    } else {
-        for (j, v) in dst[lo..hi].iter_mut().enumerate() {
-            *v = row[((lo + j) as isize * s + offset) as usize];
-        }
+    if hi == lo {
+        return;
     }
+    let start = (lo as isize * s + offset) as usize;
+    match stride {
+        1 => dst[lo..hi].copy_from_slice(&row[start..start + hi - lo]),
+        2 => deinterleave(&mut dst[lo..hi], &row[start..]),
+        _ => dst[lo..hi].iter_mut().zip(row[start..].iter().step_by(stride)).for_each(|(v, &x)| *v = x),
+    }
+}
+
+/// `dst[j] = src[2j]`: the even elements, in pairs that the compiler turns into shuffles (AVX2 too,
+/// picked at run time); `src` holds at least `2·dst.len() − 1` values.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn deinterleave(dst: &mut [f32], src: &[f32]) {
+    let n = dst.len() - 1;
+    dst[..n].iter_mut().zip(src[..2 * n].chunks_exact(2)).for_each(|(v, pair)| *v = pair[0]);
+    dst[n] = src[2 * n];
 }
 
 /// The full im2col panel of one tile of [`weight_grad`]: rows (c, kd, kh, kw), columns (small h,
@@ -331,6 +341,35 @@ fn axpy_shifted(y: &mut [f32], a: f32, row: &[f32], offset: isize) {
     }
 }
 
+/// `y[x] += Σ_kw a[kw] · row[x + offset + kw]`, the taps added in order (the same sums as one
+/// [`axpy_shifted`] per tap), where every tap is inside the row in one pass that loads and stores
+/// `y` once for all taps; tap by tap at the ends.
+#[inline(always)]
+fn axpy_taps_shifted(y: &mut [f32], a: &[f32], row: &[f32], offset: isize) {
+    let span = a.len() as isize - 1;
+    let lo = ((-offset).max(0) as usize).min(y.len());
+    let hi = ((row.len() as isize - offset - span).max(0) as usize).min(y.len()).max(lo);
+    if a.len() != 3 || hi - lo < 8 {
+        for (kw, &t) in a.iter().enumerate() {
+            axpy_shifted(y, t, row, offset + kw as isize);
+        }
+        return;
+    }
+    for (kw, &t) in a.iter().enumerate() {
+        axpy_shifted(&mut y[..lo], t, row, offset + kw as isize);
+    }
+    let start = (lo as isize + offset) as usize;
+    let (a0, a1, a2) = (a[0], a[1], a[2]);
+    let (r0, r1, r2) = (&row[start..][..hi - lo], &row[start + 1..][..hi - lo], &row[start + 2..][..hi - lo]);
+    for (((y, &x0), &x1), &x2) in y[lo..hi].iter_mut().zip(r0).zip(r1).zip(r2) {
+        *y = ((*y + a0 * x0) + a1 * x1) + a2 * x2;
+    }
+    let tail = &mut y[hi..];
+    for (kw, &t) in a.iter().enumerate() {
+        axpy_shifted(tail, t, row, offset + kw as isize + hi as isize);
+    }
+}
+
 /// Output row (n, sd, sh) of every output channel `ys[o]` of a unit-stride (along W) convolution,
 /// each tap a shifted input row: the panel's order of sums without the panel. Compiled for AVX2
 /// too, as [`accumulate_taps`].
@@ -354,9 +393,7 @@ fn accumulate_rows(src: &Source, w: &[f32], rel: &Relation, (n, sd, sh): (usize,
                 let row = src.row(n, c, bd as usize, bh as usize, &mut scratch);
                 for (o, y) in ys.iter_mut().enumerate() {
                     let taps = &w[o * k + ((c * kd_n + kd) * kh_n + kh) * kw_n..][..kw_n];
-                    for (kw, &a) in taps.iter().enumerate() {
-                        axpy_shifted(y, a, row, kw as isize - rel.padding[2] as isize);
-                    }
+                    axpy_taps_shifted(y, taps, row, -(rel.padding[2] as isize));
                 }
             }
         }

@@ -18,35 +18,51 @@ type Dims = [usize; 5];
 /// `src` (planes × rows × cols) transposed to planes × cols × rows.
 #[inline(always)]
 fn transpose(src: &[f32], planes: usize, rows: usize, cols: usize) -> Vec<f32> {
-    let mut out = vec![0.0; src.len()];
-    for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
-    out
+    transposed(src, planes, rows, cols, 0.0)
 }
 
 #[inline(always)]
 fn transpose_u8(src: &[u8], planes: usize, rows: usize, cols: usize) -> Vec<u8> {
-    let mut out = vec![0; src.len()];
-    for_transposed(planes, rows, cols, |i, t| out[t] = src[i]);
-    out
+    transposed(src, planes, rows, cols, 0)
 }
 
-/// Calls `f(index, transposed index)` for every element of `planes` planes of `rows × cols`, in
-/// 16 × 16 blocks so that both sides stay in cache.
-#[inline(always)]
-fn for_transposed(planes: usize, rows: usize, cols: usize, mut f: impl FnMut(usize, usize)) {
-    const B: usize = 16;
-    for p in 0..planes {
-        let base = p * rows * cols;
-        for r0 in (0..rows).step_by(B) {
-            for c0 in (0..cols).step_by(B) {
-                for r in r0..(r0 + B).min(rows) {
-                    for c in c0..(c0 + B).min(cols) {
-                        f(base + r * cols + c, base + c * rows + r);
+/// Side of the tiles [`transposed`] moves whole.
+const T: usize = 8;
+
+/// [`transpose`] for any element: T × T tiles through a fixed-size array (rows read and written
+/// T elements at a time, no bounds checks inside a tile, which the compiler turns into vector
+/// moves and shuffles), element by element at the ragged edges.
+fn transposed<E: Copy>(src: &[E], planes: usize, rows: usize, cols: usize, zero: E) -> Vec<E> {
+    debug_assert_eq!(src.len(), planes * rows * cols);
+    let mut out = vec![zero; src.len()];
+    if src.is_empty() {
+        return out;
+    }
+    for (s, o) in src.chunks_exact(rows * cols).zip(out.chunks_exact_mut(rows * cols)) {
+        let (r_full, c_full) = (rows / T * T, cols / T * T);
+        for r0 in (0..r_full).step_by(T) {
+            for c0 in (0..c_full).step_by(T) {
+                let mut tile = [[zero; T]; T];
+                for (r, t) in tile.iter_mut().enumerate() {
+                    t.copy_from_slice(&s[(r0 + r) * cols + c0..][..T]);
+                }
+                for c in 0..T {
+                    let dst: &mut [E; T] = (&mut o[(c0 + c) * rows + r0..][..T]).try_into().expect("T values");
+                    for r in 0..T {
+                        dst[r] = tile[r][c];
                     }
                 }
             }
         }
+        // The ragged edges: the last columns of every row, the last rows of the tiled columns.
+        for r in 0..rows {
+            let from = if r < r_full { c_full } else { 0 };
+            for c in from..cols {
+                o[c * rows + r] = s[r * cols + c];
+            }
+        }
     }
+    out
 }
 
 /// One direction of one slab, oriented so that its paths run down the rows of `lines × width`
