@@ -154,7 +154,7 @@ impl Bench<'_> {
 }
 
 /// Rows of [`kernels`].
-const KERNEL_ROWS: usize = 20;
+const KERNEL_ROWS: usize = 21;
 
 /// The kernel families at GA-Net-deep's shapes for an `h × w` pair and `max_disp`.
 fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()> {
@@ -233,6 +233,14 @@ fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()>
     let sga_flops = 4.0 * 10.0 * numel(&vol);
     let sga_bytes = 4.0 * (3.0 * numel(&vol) + numel(&guidance));
     b.run("sga_forward", &vol, (sga_flops, sga_bytes), Bound::Memory, |g| sga::sga(g, &x, &gd).map(drop))?;
+    // Another variant beside the adapter's: by subgroups where it has them and picks otherwise.
+    let (other, name) = match (sga::SgaVariant::for_adapter(b.gpu), b.gpu.subgroup_sizes()) {
+        (sga::SgaVariant::Subgroup, _) => (sga::SgaVariant::Workgroup, "sga_forward_workgroup"),
+        (_, Some(_)) => (sga::SgaVariant::Subgroup, "sga_forward_subgroup"),
+        (sga::SgaVariant::Lines, None) => (sga::SgaVariant::Workgroup, "sga_forward_workgroup"),
+        (sga::SgaVariant::Workgroup, None) => (sga::SgaVariant::Lines, "sga_forward_lines"),
+    };
+    b.run(name, &vol, (sga_flops, sga_bytes), Bound::Memory, |g| sga::sga_with(g, &x, &gd, other).map(drop))?;
     let (_, mask) = sga::sga(b.gpu, &x, &gd)?;
     b.run("sga_backward", &vol, (2.0 * sga_flops, 2.0 * sga_bytes), Bound::Memory, |g| {
         sga::sga_backward(g, &x, &gd, &mask, &x).map(drop)

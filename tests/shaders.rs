@@ -28,6 +28,25 @@ fn shaders_validate_with_naga() {
         }
         println!("validated {name}");
     }
+    // The subgroup kernels, as the GPU backend builds them: after the file of their op, validated
+    // with the subgroup capability.
+    for entry in std::fs::read_dir(dir.join("subgroups")).unwrap() {
+        let path = entry.unwrap().path();
+        let name = format!("subgroups/{}", path.file_name().unwrap().to_string_lossy());
+        let base = std::fs::read_to_string(dir.join(path.file_name().unwrap())).unwrap();
+        let source = format!("{base}{}", std::fs::read_to_string(&path).unwrap());
+        let caps = naga::valid::Capabilities::SUBGROUP;
+        let checked = naga::front::wgsl::parse_str(&source)
+            .map_err(|e| e.emit_to_string_with_path(&source, &name))
+            .and_then(|m| {
+                let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
+                v.validate(&m).map(drop).map_err(|e| e.emit_to_string_with_path(&source, &name))
+            });
+        match checked {
+            Ok(()) => println!("validated {name}"),
+            Err(e) => failures.push(e),
+        }
+    }
     assert!(failures.is_empty(), "{} shader(s) failed:\n{}", failures.len(), failures.join("\n"));
 }
 
@@ -38,7 +57,9 @@ fn every_shader_has_its_reference_gpu_module_and_tests() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut names: Vec<String> = std::fs::read_dir(root.join("shaders"))
         .unwrap()
-        .filter_map(|e| e.unwrap().path().file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "wgsl"))
+        .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
         .collect();
     names.sort();
     for name in &names {

@@ -87,9 +87,11 @@ mod gpu {
         let (gc, gg) = r::sga_backward(&cost, &guid, &mask, &gy).unwrap();
         let mask_f = gastereo_core::Tensor::from_vec(&shape, mask.iter().map(|&m| m as f32).collect());
         let name = format!("sga {shape:?}");
-        for (gpu, variant) in
-            gpus().into_iter().flat_map(|g| [g::SgaVariant::Workgroup, g::SgaVariant::Lines].map(|v| (g, v)))
-        {
+        let variants = [g::SgaVariant::Workgroup, g::SgaVariant::Lines, g::SgaVariant::Subgroup];
+        for (gpu, variant) in gpus().into_iter().flat_map(|g| variants.map(|v| (g, v))) {
+            // Without subgroups the variant would run as Workgroup, and its kernels go untested.
+            let has = gpu.subgroup_sizes().is_some();
+            assert!(variant != g::SgaVariant::Subgroup || has, "{} reports no subgroups", gpu.name());
             let name = format!("{name} ({variant:?})");
             let (cd, gd, gyd) = (gpu.upload(&cost).unwrap(), gpu.upload(&guid).unwrap(), gpu.upload(&gy).unwrap());
             let (od, md) = g::sga_with(gpu, &cd, &gd, variant).unwrap();
@@ -109,6 +111,9 @@ mod gpu {
         check([1, 2, 3, 1, 6], 63);
         check([1, 2, 2, 5, 1], 64);
         check([1, 1, 70, 2, 3], 65);
+        // In lavapipe's 8-wide subgroups: 3 disparities per lane, the 7th lane's block partial and
+        // the 8th empty (D = 70 above: 9 per lane, the last partial).
+        check([1, 2, 20, 3, 5], 66);
     }
 }
 

@@ -1,12 +1,28 @@
 //! Semi-global guided aggregation (see `gastereo_ref::sga`): one dispatch per direction and
 //! channel chunk, the scan inside the shader, by a workgroup or by one invocation per (channel,
-//! path) ([`SgaVariant`]).
+//! path) or by a subgroup ([`SgaVariant`]).
 
-use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
+use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Shader, Window};
 use crate::shader;
 use gastereo_core::{shapes, Error, Result, SGA_DIRECTIONS, SGA_WEIGHTS};
 
 shader!("sga");
+
+/// `sga.wgsl` with the entries of `subgroups/sga.wgsl`, a module of its own because it validates
+/// only on devices with the subgroup feature: built only where [`SgaVariant::Subgroup`] runs.
+/// (naga 30 takes subgroup operations without WGSL's `enable subgroups;`, and rejects it.)
+static SUBGROUP_SHADER: Shader = Shader {
+    name: "sga_subgroups",
+    source: concat!(
+        include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/sga.wgsl")),
+        include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/subgroups/sga.wgsl")),
+    ),
+};
+
+/// Workgroup size of every SGA kernel.
+const WG: usize = 64;
+/// Disparities per lane at most in the subgroup kernels (their `SG_PER`).
+const SG_PER: usize = 32;
 
 /// Disparities one workgroup handles (64 invocations × 4).
 const MAX_D: usize = 256;
@@ -45,12 +61,10 @@ impl Dims {
     }
 
     /// Workgroups of one dispatch: one per (channel, path), or one per 64 of them.
-    fn groups(&self, channels: usize, dir: usize, variant: SgaVariant) -> [u32; 3] {
+    /// Workgroups for `channels` × the paths of direction `dir`, `per_group` paths each.
+    fn groups(&self, channels: usize, dir: usize, per_group: usize) -> [u32; 3] {
         let paths = channels * if dir < 2 { self.w } else { self.h };
-        grid(match variant {
-            SgaVariant::Workgroup => paths,
-            SgaVariant::Lines => paths.div_ceil(64),
-        })
+        grid(paths.div_ceil(per_group))
     }
 
     /// Element range of direction `dir`'s weights for channels `c0..c0+len` of sample `n`.
@@ -76,16 +90,29 @@ pub enum SgaVariant {
     /// An invocation per (channel, path) holding all its disparities: no barriers, for adapters
     /// that emulate a GPU on the CPU (lavapipe, the forward at GA-Net-1's 1000×300: 6.3 → 0.56 s).
     Lines,
+    /// A subgroup per (channel, path), each lane a block of its disparities, the per-step max by
+    /// `subgroupMax` and the neighbours across blocks by shuffles: no workgroup memory or barriers
+    /// on GPUs that have subgroups (the forward scans; the backward runs as [`SgaVariant::Workgroup`]).
+    /// Where the adapter has no subgroups, or D exceeds 32 per lane, it runs as `Workgroup`.
+    Subgroup,
 }
 
 impl SgaVariant {
-    /// The kernel of `entry` in this variant.
-    fn entry(self, entry: &'static str) -> &'static str {
+    /// The kernel of `entry` in this variant, and how many paths each of its workgroups takes.
+    fn kernel(self, gpu: &Gpu, entry: &'static str, d: usize) -> (Kernel, usize) {
+        let plain = |entry| (Kernel { shader: &SHADER, entry }, 1);
         match (self, entry) {
-            (SgaVariant::Workgroup, e) => e,
-            (SgaVariant::Lines, "sga_forward") => "sga_forward_lines",
-            (SgaVariant::Lines, "sga_aggregate") => "sga_aggregate_lines",
-            (SgaVariant::Lines, _) => "sga_backward_lines",
+            (SgaVariant::Lines, "sga_forward") => (Kernel { shader: &SHADER, entry: "sga_forward_lines" }, WG),
+            (SgaVariant::Lines, "sga_aggregate") => (Kernel { shader: &SHADER, entry: "sga_aggregate_lines" }, WG),
+            (SgaVariant::Lines, _) => (Kernel { shader: &SHADER, entry: "sga_backward_lines" }, WG),
+            (SgaVariant::Subgroup, "sga_forward" | "sga_aggregate") => match gpu.subgroup_sizes() {
+                Some((min, max)) if (max as usize) <= WG && d <= SG_PER * min as usize => {
+                    let entry = if entry == "sga_forward" { "sga_forward_subgroup" } else { "sga_aggregate_subgroup" };
+                    (Kernel { shader: &SUBGROUP_SHADER, entry }, WG / max as usize)
+                }
+                _ => plain(entry),
+            },
+            (_, e) => plain(e),
         }
     }
 
@@ -93,6 +120,8 @@ impl SgaVariant {
     pub fn for_adapter(gpu: &Gpu) -> SgaVariant {
         if gpu.emulated() {
             SgaVariant::Lines
+        } else if gpu.subgroup_sizes().is_some() {
+            SgaVariant::Subgroup
         } else {
             SgaVariant::Workgroup
         }
@@ -113,7 +142,7 @@ pub fn sga_with(
     variant: SgaVariant,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
-    let entry = variant.entry("sga_forward");
+    let (kernel, per_group) = variant.kernel(gpu, "sga_forward", dims.d);
     let out = gpu.empty(cost.shape())?;
     let mask = gpu.empty(cost.shape())?;
     let per = dims.per_chunk(gpu)?;
@@ -127,10 +156,10 @@ pub fn sga_with(
                 let (g0, gl) = dims.guidance_range(n, dir, chunk);
                 let (wg, bg) = guidance.window(gpu, g0, gl)?;
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry },
+                    kernel,
                     &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
                     &[wc, wg, wo, wm],
-                    dims.groups(chunk.1, dir, variant),
+                    dims.groups(chunk.1, dir, per_group),
                 );
             }
         }
@@ -164,6 +193,8 @@ pub fn sga_backward_with(
     }
     let gcost = gpu.empty(cost.shape())?;
     let gguid = gpu.empty(guidance.shape())?;
+    let (aggregate, aggregate_group) = variant.kernel(gpu, "sga_aggregate", dims.d);
+    let (backward, backward_group) = variant.kernel(gpu, "sga_backward", dims.d);
     let per = dims.per_chunk(gpu)?;
     for n in 0..dims.n {
         for chunk in pieces(dims.c, per) {
@@ -181,17 +212,17 @@ pub fn sga_backward_with(
                 // The scan shares its code with sga_forward, so the layout has the mask binding too;
                 // in this mode the shader never writes it.
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: variant.entry("sga_aggregate") },
+                    aggregate,
                     &params(&dims, chunk.1, dir, false, &[bc, bg, ba, bm]),
                     &[wc, wg, wa, wm],
-                    dims.groups(chunk.1, dir, variant),
+                    dims.groups(chunk.1, dir, aggregate_group),
                 );
                 let windows: [Window; 7] = [wc, wg, wa, wm, wy, wgc, wgg];
                 gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: variant.entry("sga_backward") },
+                    backward,
                     &params(&dims, chunk.1, dir, dir > 0, &[bc, bg, ba, bm, by, bgc, bgg]),
                     &windows,
-                    dims.groups(chunk.1, dir, variant),
+                    dims.groups(chunk.1, dir, backward_group),
                 );
             }
         }

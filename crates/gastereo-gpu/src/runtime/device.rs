@@ -28,6 +28,7 @@ pub struct Gpu {
     pub(crate) encoder: Mutex<Option<wgpu::CommandEncoder>>,
     pub(crate) timing: Mutex<Option<Timing>>,
     timestamps: bool,
+    subgroups: bool,
 }
 
 fn instance() -> wgpu::Instance {
@@ -71,7 +72,10 @@ impl Gpu {
         })?;
         let supported = adapter.features();
         let timestamps = supported.contains(wgpu::Features::TIMESTAMP_QUERY);
-        let features = if timestamps { wgpu::Features::TIMESTAMP_QUERY } else { wgpu::Features::empty() };
+        let subgroups = supported.contains(wgpu::Features::SUBGROUP);
+        let mut features = wgpu::Features::empty();
+        features.set(wgpu::Features::TIMESTAMP_QUERY, timestamps);
+        features.set(wgpu::Features::SUBGROUP, subgroups);
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gastereo"),
@@ -94,6 +98,7 @@ impl Gpu {
             encoder: Mutex::new(None),
             timing: Mutex::new(None),
             timestamps,
+            subgroups,
         })
     }
 
@@ -123,6 +128,12 @@ impl Gpu {
 
     pub fn has_timestamps(&self) -> bool {
         self.timestamps
+    }
+
+    /// The subgroup sizes the adapter may use, (min, max), where its shaders can have subgroup
+    /// operations.
+    pub fn subgroup_sizes(&self) -> Option<(u32, u32)> {
+        self.subgroups.then_some((self.info.subgroup_min_size, self.info.subgroup_max_size))
     }
 
     /// The largest number of f32 elements a binding window can hold, whatever its start.
