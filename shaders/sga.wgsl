@@ -82,6 +82,17 @@ fn aggregate(c: u32, p: u32, d: u32, first: bool, prev_max: f32, before: u32) ->
     return w0 * cst + w1 * rows[before + d] + w2 * lower + w3 * upper + w4 * prev_max;
 }
 
+// Writes A at element `at`: this direction's A (`store`), or into the running max over
+// directions with its winner, strictly greater only, so that ties keep the earlier direction.
+fn put(at: u32, a: f32, store: bool) {
+    if store {
+        out[s.base_agg + at] = a;
+    } else if s.dir == 0u || out[s.base_agg + at] < a {
+        out[s.base_agg + at] = a;
+        mask[s.base_mask + at] = f32(s.dir);
+    }
+}
+
 // Max over the workgroup in half `now` of `maxes`; the other half may still be read.
 fn reduce_max(li: u32, v: f32, now: u32) -> f32 {
     let r = now * WG;
@@ -114,13 +125,7 @@ fn scan(wg: vec3<u32>, nwg: vec3<u32>, li: u32, store: bool) {
             rows[now * MAX_D + d] = a;
             m = max(m, a);
             let at = (l.c * s.d + d) * hw + p;
-            if store {
-                out[s.base_agg + at] = a;
-            } else if s.dir == 0u || out[s.base_agg + at] < a {
-                // Strictly greater: ties keep the earlier direction.
-                out[s.base_agg + at] = a;
-                mask[s.base_mask + at] = f32(s.dir);
-            }
+            put(at, a, store);
         }
         prev_max = reduce_max(li, m, now);
     }
@@ -180,13 +185,7 @@ fn scan_path(l: Path, store: bool) {
             }
             row[d] = a;
             m = max(m, a);
-            if store {
-                out[s.base_agg + at] = a;
-            } else if s.dir == 0u || out[s.base_agg + at] < a {
-                // Strictly greater: ties keep the earlier direction.
-                out[s.base_agg + at] = a;
-                mask[s.base_mask + at] = f32(s.dir);
-            }
+            put(at, a, store);
         }
         prev_max = m;
     }

@@ -51,13 +51,7 @@ fn scan_subgroup(wg: vec3<u32>, nwg: vec3<u32>, li: u32, lane: u32, size: u32, s
             }
             row[j] = a;
             m = max(m, a);
-            if store {
-                out[s.base_agg + at] = a;
-            } else if s.dir == 0u || out[s.base_agg + at] < a {
-                // Strictly greater: ties keep the earlier direction.
-                out[s.base_agg + at] = a;
-                mask[s.base_mask + at] = f32(s.dir);
-            }
+            put(at, a, store);
         }
         prev_max = subgroupMax(m);
     }
