@@ -1,14 +1,16 @@
 //! Synthetic rectified stereo scenes with exact ground truth, unlimited and deterministic by seed.
 //!
-//! A scene is a textured background surface and foreground objects (ellipses, slender ellipses,
-//! star-shaped polygons, thin bars), each on its own smooth surface `d(x, y) = d0 + gx·(x − cx)
-//! + gy·(y − cy) + k·r²` in disparity, with the texture fixed to the surface. The left view shows at
-//! each pixel the layer of largest disparity covering it; the right view finds, for each pixel `xr`,
-//! the left position `x = xr + d(x, y)` of every layer (fixed-point iteration, exact for planes) and
-//! shows the nearest, so occlusions are correct in both views. Colours are averaged over 2×2
-//! samples; the ground truth is the disparity at the pixel centre. Then photometric changes that
-//! differ between the views: gain, gamma, noise, and sometimes dark scenes and a right-image
-//! eraser (what `reference/synthetic-stereo.md` found to carry synthetic training to real pairs).
+//! A scene is a textured background surface, sometimes a floor, and 6–24 foreground objects
+//! (ellipses, slender ellipses, star-shaped polygons, thin bars), each on its own smooth surface
+//! `d(x, y) = d0 + gx·(x − cx) + gy·(y − cy) + k·r²` in disparity, with the texture fixed to the
+//! surface; each scene draws its own largest disparity, between a quarter and all of the range.
+//! The left view shows at each pixel the layer of largest disparity covering it; the right view
+//! finds, for each pixel `xr`, the left positions `x = xr + d(x, y)` of every layer (a quadratic,
+//! solved exactly) and shows the nearest, so occlusions are correct in both views. Colours are
+//! averaged over 2×2 samples; the ground truth is the disparity at the pixel centre. Then
+//! photometric changes that differ between the views: gain, gamma, noise, and sometimes dark
+//! scenes and a right-image eraser (what `reference/synthetic-stereo.md` found to carry synthetic
+//! training to real pairs).
 
 use crate::sample::Sample;
 use crate::textures::{images, Image};
@@ -17,6 +19,10 @@ use gastereo_core::SeededRng;
 #[derive(Clone, Debug)]
 enum Shape {
     Everywhere,
+    /// Everything below a row: a floor or a table top meeting the background.
+    Below {
+        y0: f32,
+    },
     Ellipse {
         cx: f32,
         cy: f32,
@@ -47,6 +53,7 @@ impl Shape {
         let around = |cx: f32, cy: f32, r: f32| (cx - r, cy - r, cx + r, cy + r);
         match self {
             Shape::Everywhere => (f32::NEG_INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::INFINITY),
+            Shape::Below { y0 } => (f32::NEG_INFINITY, *y0, f32::INFINITY, f32::INFINITY),
             Shape::Ellipse { cx, cy, rx, ry, .. } => around(*cx, *cy, rx.max(*ry)),
             Shape::Polygon { cx, cy, radii } => around(*cx, *cy, radii.iter().fold(0.0, |m, &r| m.max(r))),
             Shape::Bar { cx, cy, half_len, half_thick, .. } => around(*cx, *cy, half_len + half_thick),
@@ -56,6 +63,7 @@ impl Shape {
     fn contains(&self, x: f32, y: f32) -> bool {
         match self {
             Shape::Everywhere => true,
+            Shape::Below { y0 } => y >= *y0,
             Shape::Ellipse { cx, cy, rx, ry, cos, sin } => {
                 let (u, v) = rotate(x - cx, y - cy, *cos, *sin);
                 (u / rx).powi(2) + (v / ry).powi(2) <= 1.0
@@ -94,7 +102,46 @@ struct Surface {
 impl Surface {
     fn at(&self, x: f32, y: f32) -> f32 {
         let (dx, dy) = (x - self.cx, y - self.cy);
-        (self.d0 + self.gx * dx + self.gy * dy + self.curve * (dx * dx + dy * dy)).clamp(0.0, self.max)
+        self.unclamped(dx, dy).clamp(0.0, self.max)
+    }
+
+    fn unclamped(&self, dx: f32, dy: f32) -> f32 {
+        self.d0 + self.gx * dx + self.gy * dy + self.curve * (dx * dx + dy * dy)
+    }
+
+    /// Every left position x on row y that the right view's column xr sees on this surface:
+    /// x − xr = d(x, y), solved exactly (a quadratic in x), and where the disparity is clamped,
+    /// x = xr (at 0) and x = xr + max.
+    fn seen_from(&self, xr: f32, y: f32) -> [f32; 4] {
+        let dy = y - self.cy;
+        // With u = x − cx: k·u² + (gx − 1)·u + (d(cx, y) + xr − cx) = 0.
+        let (a, b, c) = (self.curve, self.gx - 1.0, self.unclamped(0.0, dy) + xr - self.cx);
+        let roots = if a.abs() < 1e-9 {
+            [-c / b, f32::NAN]
+        } else {
+            let disc = b * b - 4.0 * a * c;
+            let r = disc.max(0.0).sqrt();
+            let q = -0.5 * (b + b.signum() * r);
+            if disc < 0.0 {
+                [f32::NAN; 2]
+            } else {
+                [q / a, c / q]
+            }
+        };
+        let on = |x: f32, lo: f32, hi: f32| {
+            let d = self.unclamped(x - self.cx, dy);
+            if (lo..=hi).contains(&d) {
+                x
+            } else {
+                f32::NAN
+            }
+        };
+        [
+            on(roots[0] + self.cx, 0.0, self.max),
+            on(roots[1] + self.cx, 0.0, self.max),
+            on(xr, f32::NEG_INFINITY, 0.0),
+            on(xr + self.max, self.max, f32::INFINITY),
+        ]
     }
 }
 
@@ -241,16 +288,49 @@ fn random_surface(
     Surface { d0, gx: rng.between(-tilt, tilt), gy: rng.between(-tilt, tilt), curve, cx, cy, max }
 }
 
+/// What backgrounds and floors wear: a photograph or fine multi-octave noise, never a flat,
+/// striped or checked surface. Those cover most of a scene, and a scene that cannot be matched
+/// teaches nothing (`reference/synthetic-stereo.md`: too-ambiguous samples hurt).
+fn random_background_texture(rng: &mut SeededRng, size: f32) -> Texture {
+    loop {
+        let t = random_texture(rng, size);
+        match t.pattern {
+            Pattern::Image { .. } => return t,
+            Pattern::Noise { freq, octaves, seed } if freq >= 0.08 => {
+                return Texture { pattern: Pattern::Noise { freq, octaves: octaves.max(3), seed }, ..t }
+            }
+            _ => {}
+        }
+    }
+}
+
 fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32) -> Vec<Layer> {
     let (h, w) = (height as f32, width as f32);
     let size = h.min(w);
-    let (d0, curved) = (rng.between(0.0, 0.4) * max_disp, rng.chance(0.3));
-    let surface = random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, max_disp, curved);
-    let background = Layer::new(Shape::Everywhere, surface, random_texture(rng, size));
-    let mut layers = vec![background];
-    for _ in 0..rng.usize(3..=14) {
+    // The scene's own range, as a random baseline and focal length give: real pairs mostly use a
+    // part of the volume, and every part of it must be seen in training.
+    let top = max_disp * rng.between(0.25, 1.0);
+    let (d0, curved) = (rng.between(0.0, 0.4) * top, rng.chance(0.3));
+    let surface = random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, top, curved);
+    let mut layers = vec![Layer::new(Shape::Everywhere, surface, random_background_texture(rng, size))];
+    if rng.chance(0.4) {
+        // A floor: nearer row by row below where it meets the background.
+        let y0 = rng.between(0.3, 0.8) * h;
+        let behind = layers[0].surface.at(w / 2.0, y0);
+        let floor = Surface {
+            d0: behind,
+            gx: rng.between(-0.05, 0.05),
+            gy: rng.between(0.05, 0.4),
+            curve: 0.0,
+            cx: w / 2.0,
+            cy: y0,
+            max: top,
+        };
+        layers.push(Layer::new(Shape::Below { y0 }, floor, random_background_texture(rng, size)));
+    }
+    for _ in 0..rng.usize(6..=24) {
         let (cx, cy) = (rng.between(-0.1, 1.1) * w, rng.between(-0.1, 1.1) * h);
-        let r = rng.between(0.04, 0.35) * size;
+        let r = rng.between(0.03, 0.3) * size;
         let angle = rng.between(0.0, std::f32::consts::TAU);
         let (cos, sin) = (angle.cos(), angle.sin());
         let shape = match rng.usize(0..=7) {
@@ -262,11 +342,11 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
             }
             _ => Shape::Bar { cx, cy, half_len: r * 1.5, half_thick: rng.between(0.5, 3.0), cos, sin },
         };
-        // In front of the background where it stands, anywhere up to the maximum disparity.
-        let behind = layers[0].surface.at(cx.clamp(0.0, w), cy.clamp(0.0, h));
-        let d0 = behind + rng.between(0.0, 1.0).powf(0.7) * (0.97 * max_disp - behind).max(0.0);
+        // In front of whatever it stands before, anywhere up to the scene's maximum.
+        let behind = visible_left(&layers, cx.clamp(0.0, w), cy.clamp(0.0, h)).1;
+        let d0 = behind + rng.between(0.0, 1.0) * (0.97 * top - behind).max(0.0);
         let curved = rng.chance(0.3);
-        let surface = random_surface(rng, d0, (cx, cy), 0.3, r, max_disp, curved);
+        let surface = random_surface(rng, d0, (cx, cy), 0.3, r, top, curved);
         layers.push(Layer::new(shape, surface, random_texture(rng, r)));
     }
     layers
@@ -290,13 +370,11 @@ fn visible_left(layers: &[Layer], x: f32, y: f32) -> (usize, f32) {
 fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
     let mut best = (0, f32::NEG_INFINITY, xr);
     for (i, l) in layers.iter().enumerate().filter(|(_, l)| l.may_cover_right(xr, y)) {
-        let mut x = xr + l.surface.at(xr, y);
-        for _ in 0..6 {
-            x = xr + l.surface.at(x, y);
-        }
-        let d = l.surface.at(x, y);
-        if (x - xr - d).abs() < 0.05 && l.shape.contains(x, y) && d > best.1 {
-            best = (i, d, x);
+        for x in l.surface.seen_from(xr, y) {
+            let d = l.surface.at(x, y);
+            if (x - xr - d).abs() < 0.05 && l.shape.contains(x, y) && d > best.1 {
+                best = (i, d, x);
+            }
         }
     }
     (best.0, best.2)
@@ -335,7 +413,7 @@ pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
         }
     }
     let mut s = Sample { height, width, left, right, disp };
-    let dark = rng.chance(0.2).then(|| rng.between(0.15, 0.5));
+    let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
     views_apart(&mut s, dark, &mut rng);
     s
 }
@@ -383,5 +461,44 @@ fn erase(img: &mut [f32], height: usize, width: usize, rng: &mut SeededRng) {
         for y in y0..y0 + eh {
             plane[y * width + x0..y * width + x0 + ew].fill(mean);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each surface point the left view sees is, in the right view, either shown or hidden by
+    /// something nearer: the right view's inversion of every surface (slanted, curved, floors)
+    /// finds it.
+    #[test]
+    fn the_right_view_never_shows_what_lies_behind_a_visible_point() {
+        let (h, w) = (48, 112);
+        let (mut seen, mut hidden) = (0, 0);
+        for seed in 0..50 {
+            let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0);
+            for y in 0..h {
+                for x in 0..w {
+                    let (sx, sy) = (x as f32 + 0.5, y as f32 + 0.5);
+                    let (i, d) = visible_left(&layers, sx, sy);
+                    let xr = sx - d;
+                    let (j, lx) = visible_right(&layers, xr, sy);
+                    let shown = lx - xr;
+                    assert!(
+                        shown >= d - 0.05,
+                        "seed {seed} ({x}, {y}): layer {i} at {d}, the right view shows {j} at {shown} {:?} {:?}",
+                        layers[i].surface,
+                        layers[i].shape
+                    );
+                    if j == i && (lx - sx).abs() < 0.05 {
+                        seen += 1;
+                    } else {
+                        hidden += 1;
+                    }
+                }
+            }
+        }
+        // Most points are seen by both views; occlusions exist too.
+        assert!(seen > 4 * hidden && hidden > 0, "seen {seen}, hidden {hidden}");
     }
 }
