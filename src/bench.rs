@@ -44,6 +44,9 @@ pub struct BenchArgs {
     /// Writes the figures as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Only the kernels whose name contains this (the ceilings are always measured).
+    #[arg(long)]
+    only: Option<String>,
 }
 
 /// What bounds a kernel, and so which ceiling it is held to.
@@ -81,6 +84,15 @@ impl Row {
             Bound::Compute => self.gflops() / c.gflops,
             Bound::Memory => self.gbps() / c.gbps,
         }
+    }
+
+    /// The roofline: the time the kernel's bytes take at the copy rate or its flops at the matmul
+    /// rate, whichever is longer, over its time; and which of the two that was. A kernel such as
+    /// LGA (150 flops per 8 bytes) is bound by arithmetic on a device whose flops are few.
+    fn roofline(&self, c: &Ceilings) -> (f64, &'static str) {
+        let (memory, compute) = (self.bytes / (c.gbps * 1e9), self.flops / (c.gflops * 1e9));
+        let (bound, name) = if memory >= compute { (memory, "copy") } else { (compute, "matmul") };
+        (bound / self.seconds, name)
     }
 }
 
@@ -128,6 +140,7 @@ struct Bench<'a> {
     samples: usize,
     rows: Vec<Row>,
     total: usize,
+    only: Option<String>,
 }
 
 impl Bench<'_> {
@@ -144,6 +157,9 @@ impl Bench<'_> {
         bound: Bound,
         mut work: impl FnMut(&Gpu) -> Result<()>,
     ) -> Result<()> {
+        if self.rows.len() >= CEILING_ROWS && self.only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+            return Ok(());
+        }
         progress(&format!("[{}/{}] {name} {shape:?}", self.rows.len() + 1, self.total));
         let gpu = self.gpu;
         let seconds = time(gpu, self.samples, &mut || work(gpu))?;
@@ -368,6 +384,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         samples: args.samples,
         rows: Vec::new(),
         total: CEILING_ROWS + KERNEL_ROWS,
+        only: args.only.clone(),
     };
     let c = ceilings(&mut b)?;
     kernels(&mut b, size, max_disp)?;
@@ -383,17 +400,23 @@ pub fn run(args: BenchArgs) -> Result<()> {
     for r in &b.rows[..CEILING_ROWS] {
         println!("  {:<32} {:>8.3} ms {:>10.1} GFLOP/s {:>9.1} GB/s", r.name, r.seconds * 1e3, r.gflops(), r.gbps());
     }
-    println!("{:<34} {:<24} {:>11} {:>10} {:>9} {:>8}", "kernel", "shape", "time", "GFLOP/s", "GB/s", "ceiling");
+    println!(
+        "{:<34} {:<24} {:>11} {:>10} {:>9} {:>16} {:>16}",
+        "kernel", "shape", "time", "GFLOP/s", "GB/s", "ceiling", "roofline"
+    );
     for r in &b.rows[CEILING_ROWS..] {
+        let (roof, by) = r.roofline(&c);
         println!(
-            "{:<34} {:<24} {:>8.3} ms {:>10.1} {:>9.1} {:>7.1}% of {}",
+            "{:<34} {:<24} {:>8.3} ms {:>10.1} {:>9.1} {:>6.1}% of {:<6} {:>6.1}% ({})",
             r.name,
             r.shape,
             r.seconds * 1e3,
             r.gflops(),
             r.gbps(),
             100.0 * r.share(&c),
-            if r.bound == Bound::Compute { "matmul" } else { "copy" }
+            if r.bound == Bound::Compute { "matmul" } else { "copy" },
+            100.0 * roof,
+            by
         );
     }
     let mut models = Vec::new();
@@ -432,9 +455,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let kernels: Vec<serde_json::Value> = b.rows[CEILING_ROWS..]
             .iter()
             .map(|r| {
+                let (roof, by) = r.roofline(&c);
                 serde_json::json!({"name": r.name, "shape": r.shape, "seconds": r.seconds, "gflops": r.gflops(),
                     "gbps": r.gbps(), "share_of_ceiling": r.share(&c),
-                    "ceiling": if r.bound == Bound::Compute { "matmul" } else { "copy" }})
+                    "ceiling": if r.bound == Bound::Compute { "matmul" } else { "copy" },
+                    "share_of_roofline": roof, "roofline_bound": by})
             })
             .collect();
         let models: Vec<serde_json::Value> = models

@@ -348,7 +348,26 @@ fn cli_bench_reports_every_kernel_against_the_ceilings() {
     for k in kernels {
         let (t, share) = (k["seconds"].as_f64().unwrap(), k["share_of_ceiling"].as_f64().unwrap());
         assert!(t > 0.0 && share > 0.0 && share.is_finite(), "{k}");
+        // The roofline takes the longer of the copy and matmul times, so it is never below the share.
+        let roof = k["share_of_roofline"].as_f64().unwrap();
+        assert!(
+            roof >= share * (1.0 - 1e-9) && ["copy", "matmul"].contains(&k["roofline_bound"].as_str().unwrap()),
+            "{k}"
+        );
     }
     assert_eq!(doc["models"][0]["arch"], "ganet-1");
     assert!(doc["stream"]["frames_per_second"].as_f64().unwrap() > 0.0, "{}", doc["stream"]);
+}
+
+/// `--only` keeps the kernels whose name has it, and still measures the ceilings.
+#[test]
+fn cli_bench_only_times_the_kernels_named() {
+    let dir = scratch("bench_only");
+    let json = dir.join("bench.json");
+    let o = gastereo(&["bench", "--quick", "--samples", "1", "--only", "softmin", "--json", s(&json)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let names: Vec<&str> = doc["kernels"].as_array().unwrap().iter().map(|k| k["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["softmin_regression_forward", "softmin_regression_backward"]);
+    assert!(doc["ceilings"]["copy_gbps"].as_f64().unwrap() > 0.0);
 }
