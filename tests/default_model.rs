@@ -32,13 +32,14 @@ fn built_in_model_says_what_it_is() {
 }
 
 /// Odd sizes a little under the last training crop (padded inside the engine), disparities up to
-/// 192 as there, at the shipped maximum disparity.
+/// 192 as there, at the shipped maximum disparity; 8 scenes, since one in three or so has a
+/// background too plain to match, and a mean over three was mostly their luck.
 #[test]
 fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     let mut engine = engine(192);
     let scenes = Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0 };
     let (mut model, mut median) = (0.0, 0.0);
-    for i in 0..3 {
+    for i in 0..8 {
         let s = scenes.get(i).unwrap();
         let (l, r) = images(&s);
         let disp = engine.infer(&l, &r).unwrap();
@@ -48,7 +49,7 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
         model += sums(disp.data(), &s.disp).metrics().epe;
         median += sums(&guess, &s.disp).metrics().epe;
     }
-    eprintln!("DEFAULTMODEL held-out EPE {:.2} px, the median guess {:.2} px", model / 3.0, median / 3.0);
+    eprintln!("DEFAULTMODEL held-out EPE {:.2} px, the median guess {:.2} px", model / 8.0, median / 8.0);
     assert!(model < 0.75 * median, "EPE {model} against the median guess's {median}");
 }
 
