@@ -15,7 +15,7 @@ pub fn load() -> Result<Checkpoint> {
     parse_safetensors(BYTES, Path::new(SOURCE))
 }
 
-/// The model's name from its metadata, such as `gastereo-ganet1-synthetic-1`.
+/// The model's name from its metadata, such as `gastereo-ganet1-synthetic-2`.
 pub fn name() -> Result<String> {
     load()?.meta.get("name").cloned().ok_or_else(|| Error::file(Path::new(SOURCE), "no name in the metadata"))
 }
