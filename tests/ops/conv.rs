@@ -65,8 +65,8 @@ fn conv_cpu_2d_matches_ref() {
 fn conv_cpu_3d_matches_ref() {
     CONV.cpu_check(CASES_3D);
     // Planes larger than the tiny-binding GPU's slab limit, so CPU only: more columns than one
-    // CPU tile (256) with a partial last tile; a row of whole SIMD vectors; 150 input channels of 100-wide rows, gathered in two
-    // chunks of the 512 KiB panel.
+    // CPU tile (256) with a partial last tile; a row of whole SIMD vectors; 150 input channels of
+    // 100-wide rows, gathered in four chunks (38, 38, 38, 36) of the 160 KiB panel.
     CONV.cpu_check(&[
         ("conv3d W=100 tiles", &[1, 2, 2, 7, 100], &[3, 2, 3, 3, 3], ConvParams::conv3d(1, 1), 49),
         // One output channel (as GA-Net's last 3D convolutions): rows accumulated without gemm.

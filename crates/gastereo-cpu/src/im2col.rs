@@ -403,8 +403,10 @@ fn accumulate_rows(src: &Source, w: &[f32], rel: &Relation, (n, sd, sh): (usize,
 /// Up to this many output channels, [`down_row`] accumulates rows itself instead of calling gemm.
 const FEW_OUTPUTS: usize = 2;
 
-/// The size a panel of [`down_row`] is kept under.
-const PANEL_BYTES: usize = 512 << 10;
+/// The size a panel of [`down_row`] is kept under. Every tap's GEMM reads it again, so it must stay
+/// in L2 beside the weights and the output row: on a 512 KiB L2, conv3d 32→32 at GA-Net-deep's
+/// KITTI shapes ran at 67 % of the GEMM ceiling with 512 KiB panels and at 77 % with these.
+const PANEL_BYTES: usize = 160 << 10;
 
 /// One output row of [`down`]. Along W, tap `kw` reads big position `s·x + kw − p`, which is
 /// phase `kw mod s` of the row shifted by `kw div s`: the panel holds every (c, kd, kh) big row
@@ -449,9 +451,8 @@ unsafe fn down_row(
     };
     let len = cols + (kw_n - 1) / s;
     let per_channel = kd_n * kh_n * phases;
-    // Input channels in chunks whose panel stays near a quarter of L2 (64-channel volumes would
-    // need 1 MB), accumulated into the row.
-    let chunk = (PANEL_BYTES / (4 * per_channel * len)).clamp(1, channels);
+    // Input channels in equal chunks whose panel stays under PANEL_BYTES, accumulated into the row.
+    let chunk = channels.div_ceil((4 * channels * per_channel * len).div_ceil(PANEL_BYTES));
     let bd0 = (sd * rel.stride[0]) as isize - rel.padding[0] as isize;
     let bh0 = (sh * rel.stride[1]) as isize - rel.padding[1] as isize;
     let k = channels * rel.taps();
