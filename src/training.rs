@@ -107,9 +107,13 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         None => (fresh_weights(&graph, args.seed), None),
         Some(path) => {
             let ckpt = load_safetensors(path)?;
-            let heads = ["cost_agg.disp0.", "cost_agg.disp1."];
             let what = path.display().to_string();
-            let heads: &[&str] = if args.arch == Arch::Ganet1 { &[] } else { &heads[..] };
+            // What an inference export lacks (the training heads), or GA-Net-1 weights (the refinement).
+            let heads: &[&str] = match args.arch {
+                Arch::GanetDeep | Arch::Ganet11 => &["cost_agg.disp0.", "cost_agg.disp1."],
+                Arch::Ganet1 => &[],
+                Arch::Ganet1Refined => &["refine."],
+            };
             bind_for_training(ckpt.tensors.into_iter().collect(), &graph, heads, args.seed, &what)?
         }
     };

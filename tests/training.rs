@@ -20,7 +20,7 @@ struct Tiny {
 }
 
 fn tiny(arch: Arch, n: usize, h: usize, w: usize) -> Tiny {
-    let max_disp = if arch == Arch::Ganet1 { 8 } else { 12 };
+    let max_disp = if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined) { 8 } else { 12 };
     let graph = ganet::build_training(arch, max_disp, n, h, w).unwrap().graph;
     let weights = synthetic_weights(&graph, 3);
     let mut rng = SeededRng::new(11);
@@ -58,7 +58,7 @@ fn loss_f64(loss_graph: &Graph, weights: &[f64], feeds: &HashMap<String, Tensor<
     out.iter().zip(weights).map(|(l, w)| w * l.data()[0]).sum()
 }
 
-/// The gradients of GA-Net-1 (every tensor) and GA-Net11 (every 12th: all ops, two heads) against
+/// The gradients of GA-Net-1 and GA-Net-1r (every tensor) and GA-Net11 (every 12th: all ops, two heads) against
 /// central differences of the loss at a seeded entry; f64 throughout. Tolerance
 /// 1e-6 + 1e-4 relative, with h = 1e-7: the full-resolution feature layers move so many ReLUs and
 /// SGA argmaxes that larger steps cross kinks (their error grows with h: 1e-3 at 1e-5), and
@@ -116,6 +116,12 @@ fn gradient_check(arch: Arch, h: usize, w: usize, every: usize) {
 #[test]
 fn ganet1_gradient_matches_finite_differences() {
     gradient_check(Arch::Ganet1, 32, 64, 1);
+}
+
+/// Every tensor of the refinement, and those of GA-Net-1 under it, through both heads.
+#[test]
+fn ganet1r_gradient_matches_finite_differences() {
+    gradient_check(Arch::Ganet1Refined, 32, 64, 1);
 }
 
 #[test]

@@ -13,16 +13,20 @@ pub enum Arch {
     /// The paper's real-time GA-Net-1 (gastereo's definition, see `ganet1`): 1/4 resolution, one 3D
     /// convolution, one SGA, no LGA.
     Ganet1,
+    /// GA-Net-1 followed by gastereo's refinement of its disparity at full resolution, guided by the
+    /// left image (see `ganet1`).
+    Ganet1Refined,
 }
 
 impl Arch {
-    pub const ALL: [Arch; 3] = [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1];
+    pub const ALL: [Arch; 4] = [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1, Arch::Ganet1Refined];
 
     pub fn name(self) -> &'static str {
         match self {
             Arch::GanetDeep => "ganet-deep",
             Arch::Ganet11 => "ganet11",
             Arch::Ganet1 => "ganet-1",
+            Arch::Ganet1Refined => "ganet-1r",
         }
     }
 
@@ -31,7 +35,7 @@ impl Arch {
     pub fn multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 48,
-            Arch::Ganet1 => 16,
+            Arch::Ganet1 | Arch::Ganet1Refined => 16,
         }
     }
 
@@ -40,7 +44,7 @@ impl Arch {
     pub fn max_disp_multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 12,
-            Arch::Ganet1 => 4,
+            Arch::Ganet1 | Arch::Ganet1Refined => 4,
         }
     }
 }

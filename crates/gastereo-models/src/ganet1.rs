@@ -19,6 +19,21 @@
 //! intermediate head to help.
 //!
 //! About 0.34 M parameters (the paper: about 0.5 M) and 45 GFLOP at 1000×300 (see `flops`).
+//!
+//! **`ganet-1r`** adds `refine`, a residual correction of that disparity at full resolution guided
+//! by the left image: the 1/4-resolution volume blurs depth edges (foreground spreads a few pixels
+//! over the background beside it), which only full-resolution image evidence can put back.
+//!
+//! | module | layers | output |
+//! |---|---|---|
+//! | `refine.conv_image`, `refine.conv_disp` | 3×3 conv 3→16 of the left image; 3×3 conv 1→16 of the disparity (each its own BN, for their scales) | 32 × H × W |
+//! | `refine.conv1`, `conv2` | 3×3 conv s2 32→32, 32→32 | 32 × H/4 |
+//! | `refine.deconv2`, `deconv1` | 4×4 deconv s2 32→32 + `conv1`; 32→16 + `conv_image` | 16 × H × W |
+//! | `refine.residual` | 3×3 conv 16→1, no BN; added to the disparity | H × W |
+//!
+//! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
+//! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
+//! about 0.04 M parameters and 10 GFLOP at 1000×300.
 
 use crate::builder::{Builder, Kind};
 use gastereo_core::graph::Value;
@@ -31,6 +46,7 @@ pub(crate) fn assemble(
     n: usize,
     height: usize,
     width: usize,
+    refine: bool,
 ) -> Result<Vec<(Value, f64)>> {
     let left = b.graph.input("left", &[n, 3, height, width]);
     let right = b.graph.input("right", &[n, 3, height, width]);
@@ -49,7 +65,32 @@ pub(crate) fn assemble(
         let x = b.sga_block("sga1", x, sg, false)?;
         crate::ganet::disp(b, "disp1", x, 4, max_disp)
     })?;
-    Ok(vec![(disp, 1.0)])
+    if !refine {
+        return Ok(vec![(disp, 1.0)]);
+    }
+    let refined = b.module("refine", |b| refinement(b, left, disp))?;
+    let mut heads = if b.training() { vec![(disp, 0.5)] } else { Vec::new() };
+    heads.push((refined, 1.0));
+    Ok(heads)
+}
+
+/// `ganet-1r`'s `refine`: `disp` (N, H, W) plus a correction computed from it and the left image.
+fn refinement(b: &mut Builder, left: Value, disp: Value) -> Result<Value> {
+    let [n, h, w] = *b.graph.shape(disp) else { unreachable!("a disparity is (N, H, W)") };
+    let k3: &[usize] = &[3, 3];
+    let d = b.graph.reshape(disp, &[n, 1, h, w])?;
+    let image = b.basic_conv("conv_image", left, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let of_disp = b.basic_conv("conv_disp", d, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let x0 = b.graph.concat(&[image, of_disp])?;
+    let x1 = b.basic_conv("conv1", x0, 32, Kind::Conv2d, k3, 2, 1, true)?;
+    let x2 = b.basic_conv("conv2", x1, 32, Kind::Conv2d, k3, 2, 1, true)?;
+    let y1 = b.basic_conv("deconv2", x2, 32, Kind::Deconv2d, &[4, 4], 2, 1, true)?;
+    let y1 = b.graph.add(y1, x1)?;
+    let y0 = b.basic_conv("deconv1", y1, 16, Kind::Deconv2d, &[4, 4], 2, 1, true)?;
+    let y0 = b.graph.add(y0, image)?;
+    let correction = b.module("residual", |b| b.conv(y0, 1, Kind::Conv2d, k3, 1, 1))?;
+    let refined = b.graph.add(d, correction)?;
+    b.graph.reshape(refined, &[n, h, w])
 }
 
 fn feature(b: &mut Builder, x: Value) -> Result<Value> {

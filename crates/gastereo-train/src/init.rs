@@ -7,7 +7,12 @@ use gastereo_core::{Error, Result, SeededRng, Tensor};
 use std::collections::HashMap;
 
 /// A fresh tensor for parameter `name` of `shape`, from `rng`.
+/// A weight named `….residual.weight` (gastereo's refinement, not the official models) starts at
+/// zero, so that its branch starts as the identity.
 pub fn fresh(name: &str, shape: &[usize], rng: &mut SeededRng) -> Tensor {
+    if name.ends_with(".residual.weight") {
+        return Tensor::zeros(shape);
+    }
     let ones = name.ends_with("running_var") || (name.ends_with(".weight") && shape.len() == 1);
     if ones {
         return Tensor::from_vec(shape, vec![1.0; shape[0]]);
@@ -25,9 +30,10 @@ pub fn fresh_weights(graph: &Graph, seed: u64) -> HashMap<String, Tensor> {
     graph.params().into_iter().map(|(n, s)| (n.to_string(), fresh(n, s, &mut rng))).collect()
 }
 
-/// `given` bound strictly to `graph`: every parameter present with its shape. Missing ones that
-/// only training uses (`heads`, such as `cost_agg.disp0.`) are made fresh and named in the
-/// returned note, as an inference export lacks them; tensors the graph does not use are kept.
+/// `given` bound strictly to `graph`: every parameter present with its shape. Missing ones under
+/// `heads` (the training heads such as `cost_agg.disp0.`, which an inference export lacks, or the
+/// refinement that GA-Net-1 weights lack) are made fresh and named in the returned note; tensors
+/// the graph does not use are kept.
 pub fn bind_for_training(
     given: HashMap<String, Tensor>,
     graph: &Graph,
@@ -52,7 +58,13 @@ pub fn bind_for_training(
         }
     }
     let note = (!fresh_heads.is_empty()).then(|| {
-        format!("{what} has no training heads; initialized as the official code does: {}", fresh_heads.join(", "))
+        let under: Vec<String> = heads
+            .iter()
+            .map(|h| (h, fresh_heads.iter().filter(|n| n.starts_with(h)).count()))
+            .filter(|&(_, count)| count > 0)
+            .map(|(h, count)| format!("{h}* ({count} tensors)"))
+            .collect();
+        format!("{what} lacks {}: made fresh, as a new model starts", under.join(", "))
     });
     Ok((weights, note))
 }
