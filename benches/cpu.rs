@@ -234,7 +234,7 @@ fn model(arch: Arch, height: usize, width: usize, threads: usize) {
         feeds.insert(name.to_string(), rng.normal(&[1, 3, h, w], 1.0));
     }
     let pool = Cpu::new(threads);
-    let reps = if arch == Arch::Ganet1 { 5 } else { 1 };
+    let reps = if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined) { 5 } else { 1 };
     let mut times = HashMap::new();
     let s = time(reps, || cpu::executor::run_timed(&pool, &graph, &feeds, &mut |_| {}, &mut times).unwrap());
     let peak = peak_resident().map_or("?".into(), |b| format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64));
@@ -296,7 +296,7 @@ fn main() {
     }
     if all || args[0] == "models" {
         let me = std::env::current_exe().expect("this benchmark's path");
-        for (arch, h, w) in [("ganet-1", 300, 1000), ("ganet11", 240, 624), ("ganet-deep", 384, 1248)] {
+        for (arch, h, w) in [("ganet-1", 300, 1000), ("ganet-1r", 300, 1000), ("ganet11", 240, 624), ("ganet-deep", 384, 1248)] {
             let status = std::process::Command::new(&me)
                 .args(["model", arch, &h.to_string(), &w.to_string()])
                 .status()

@@ -21,8 +21,11 @@ pub struct EvalArgs {
     /// `synthetic` (with --count, --size, --seed).
     #[arg(long)]
     data: String,
+    /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
+    /// weights.
     #[arg(long)]
     arch: Option<Arch>,
+    /// Maximum disparity; by default the one recorded in the weights, else 192.
     #[arg(long)]
     max_disp: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]

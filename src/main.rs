@@ -84,7 +84,8 @@ struct InferArgs {
     /// built-in model (GA-Net-1 trained by gastereo on synthetic scenes; `gastereo --version` names it).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Architecture; by default the one recorded in the weights.
+    /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
+    /// weights.
     #[arg(long)]
     arch: Option<Arch>,
     /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192

@@ -17,6 +17,8 @@ use std::sync::Arc;
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
+    /// ganet-deep, ganet11, ganet-1, or ganet-1r (GA-Net-1 and a full-resolution refinement; from
+    /// GA-Net-1 weights with --init)
     #[arg(long, default_value = "ganet-1")]
     arch: Arch,
     /// `synthetic` (scenes generated on the fly), a list file of `LEFT RIGHT DISP` lines, or a

@@ -33,7 +33,7 @@
 //!
 //! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
 //! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
-//! about 0.04 M parameters and 10 GFLOP at 1000×300.
+//! about 0.04 M parameters and 4 GFLOP at 1000×300 (51 in all).
 
 use crate::builder::{Builder, Kind};
 use gastereo_core::graph::Value;

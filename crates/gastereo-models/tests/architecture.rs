@@ -50,6 +50,9 @@ fn ganet1_is_light_enough_for_real_time() {
         .sum();
     let gflop = g.flops() * 1e-9;
     println!("GA-Net-1: {params} parameters, {gflop:.1} GFLOP at 1000x300");
+    let refined = ganet::build(Arch::Ganet1Refined, 192, 1, 304, 1008).unwrap().flops() * 1e-9;
+    println!("GA-Net-1r: {refined:.1} GFLOP at 1000x300");
+    assert!(refined > gflop && refined <= 1.25 * gflop, "the refinement takes {:.1} GFLOP", refined - gflop);
     assert!((250_000..600_000).contains(&params), "{params} parameters (the paper: about 0.5 M)");
     assert!(gflop <= 50.0, "{gflop} GFLOP");
     let deep = ganet::build(Arch::GanetDeep, 192, 1, 384, 1248).unwrap().flops() * 1e-9;
