@@ -1,5 +1,6 @@
-// ReLU, its backward and elementwise addition over one flat window of each tensor.
-// Every window is an element range; `base*` are the element offsets of the range in its binding.
+// ReLU, its backward, multiplication by a constant and elementwise addition over one flat window of
+// each tensor. Every window is an element range; `base*` are the element offsets of the range in
+// its binding.
 
 struct Params {
     len: u32,
@@ -35,6 +36,15 @@ fn relu_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
     let i = flat(wg, n, li);
     if i >= p.len { return; }
     out2[p.base2 + i] = select(0.0, in1[p.base1 + i], in0[p.base0 + i] > 0.0);
+}
+
+// `scale` has two tensors, so its third parameter slot holds the factor's f32 bits.
+@compute @workgroup_size(WG)
+fn scale(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n: vec3<u32>,
+         @builtin(local_invocation_index) li: u32) {
+    let i = flat(wg, n, li);
+    if i >= p.len { return; }
+    out1[p.base1 + i] = in0[p.base0 + i] * bitcast<f32>(p.base2);
 }
 
 @compute @workgroup_size(WG)

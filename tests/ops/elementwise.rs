@@ -9,6 +9,12 @@ fn elementwise_gradcheck_relu() {
 }
 
 #[test]
+fn elementwise_gradcheck_scale() {
+    let x = uniform(12, &[2, 3, 5], -1.0, 1.0);
+    gradcheck("scale", &[x], |t| scale(&t[0], -0.37), |_, g| vec![scale(g, -0.37)], 1e-8);
+}
+
+#[test]
 fn elementwise_gradcheck_add() {
     let inputs = [uniform(8, &[2, 3, 2, 3, 1], -1.0, 1.0), uniform(9, &[2, 3, 2, 3, 1], -1.0, 1.0)];
     gradcheck("add", &inputs, |t| add(&t[0], &t[1]).unwrap(), |_, g| vec![g.clone(), g.clone()], 1e-8);
@@ -42,6 +48,8 @@ mod gpu {
             assert_close("relu", gpu, &relu, &r::relu(&x), 0.0, 0.0);
             let back = gpu.download(&g::relu_backward(gpu, &xg, &yg).unwrap()).unwrap();
             assert_close("relu_backward", gpu, &back, &r::relu_backward(&x, &y).unwrap(), 0.0, 0.0);
+            let scaled = gpu.download(&g::scale(gpu, &xg, 1.0 / 192.0).unwrap()).unwrap();
+            assert_close("scale", gpu, &scaled, &r::scale(&x, 1.0 / 192.0), 0.0, 0.0);
             let sum = gpu.download(&g::add(gpu, &xg, &yg).unwrap()).unwrap();
             assert_close("add", gpu, &sum, &r::add(&x, &y).unwrap(), 0.0, 0.0);
             // 3044 elements from the second: windows of whole vec4s at unaligned offsets.
@@ -65,7 +73,7 @@ mod gpu {
     }
 }
 
-/// ReLU, add and concatenation (forward and backward) on the native CPU backend: exact.
+/// ReLU, scale, add and concatenation (forward and backward) on the native CPU backend: exact.
 #[test]
 fn elementwise_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
@@ -77,6 +85,8 @@ fn elementwise_cpu_matches_ref() {
     let got = on_cpu("relu_backward", || c::relu_backward(&x, &y).unwrap());
     assert_close_cpu("relu backward", &got, &r::relu_backward(&x, &y).unwrap(), 0.0, 0.0);
     assert_close_cpu("add", &on_cpu("add", || c::add(&x, &y).unwrap()), &r::add(&x, &y).unwrap(), 0.0, 0.0);
+    let scaled = on_cpu("scale", || c::scale(&x, 1.0 / 192.0));
+    assert_close_cpu("scale", &scaled, &r::scale(&x, 1.0 / 192.0), 0.0, 0.0);
     let (a, b) = (uniform32(32, &[2, 3, 4, 5, 6], -1.0, 1.0), uniform32(33, &[2, 1, 4, 5, 6], -1.0, 1.0));
     let cat = r::concat(&[&a, &b]).unwrap();
     assert_close_cpu("concat", &on_cpu("concat", || c::concat(&[&a, &b]).unwrap()), &cat, 0.0, 0.0);

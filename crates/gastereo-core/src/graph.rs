@@ -36,6 +36,8 @@ pub enum Op {
     BatchNorm(BatchNormParams),
     Relu,
     Add,
+    /// Multiplication by a constant (its own gradient's op).
+    Scale(f64),
     /// Along channels.
     Concat,
     /// Bilinear / trilinear to this spatial size.
@@ -113,6 +115,7 @@ impl Op {
             Op::BatchNorm(_) => "batch_norm",
             Op::Relu => "relu",
             Op::Add => "add",
+            Op::Scale(_) => "scale",
             Op::Concat => "concat",
             Op::Resize(_) => "resize",
             Op::CostVolume(_) => "cost_volume",
@@ -346,7 +349,7 @@ impl Graph {
             Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => 8.0 * numel(n.inputs[0]),
             Op::SoftminBackward | Op::L1NormalizeBackward(_) | Op::DisparityRegressionBackward => 4.0 * numel(v),
             Op::ResizeBackward => 16.0 * numel(n.inputs[0]),
-            Op::Relu | Op::Add | Op::ReluBackward => numel(v),
+            Op::Relu | Op::Add | Op::Scale(_) | Op::ReluBackward => numel(v),
             _ => 0.0,
         }
     }
@@ -439,6 +442,11 @@ impl Graph {
     pub fn relu(&mut self, x: Value) -> Value {
         let shape = self.shape(x).to_vec();
         self.push(Op::Relu, &[x], shape)
+    }
+
+    pub fn scale(&mut self, x: Value, factor: f64) -> Value {
+        let shape = self.shape(x).to_vec();
+        self.push(Op::Scale(factor), &[x], shape)
     }
 
     pub fn add(&mut self, a: Value, b: Value) -> Result<Value> {

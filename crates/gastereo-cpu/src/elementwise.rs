@@ -1,4 +1,5 @@
-//! ReLU, elementwise addition and concatenation along channels, as `gastereo-ref/src/elementwise.rs`.
+//! ReLU, multiplication by a constant, elementwise addition and concatenation along channels, as
+//! `gastereo-ref/src/elementwise.rs`.
 
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{Error, Result, Tensor};
@@ -28,6 +29,14 @@ pub fn relu(x: &Tensor) -> Tensor {
 pub fn relu_backward(x: &Tensor, gy: &Tensor) -> Result<Tensor> {
     same_shape("relu_backward", "output gradient", gy.shape(), x.shape())?;
     Ok(zip_map(x, gy, |v, g| if v > 0.0 { g } else { 0.0 }))
+}
+
+/// `factor · x` (the factor rounded to f32, as the reference's f32 run does).
+pub fn scale(x: &Tensor, factor: f64) -> Tensor {
+    let f = factor as f32;
+    let mut y = x.clone();
+    y.data_mut().par_chunks_mut(CHUNK).for_each(|c| c.iter_mut().for_each(|v| *v *= f));
+    y
 }
 
 pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {

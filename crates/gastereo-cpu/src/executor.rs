@@ -386,6 +386,7 @@ fn eval<'a>(
         Op::Relu => one(elementwise::relu(a(0))),
         Op::Add if relu_after => one(elementwise::add_relu(a(0), a(1))?),
         Op::Add => one(elementwise::add(a(0), a(1))?),
+        Op::Scale(f) => one(elementwise::scale(a(0), *f)),
         Op::Concat => one(elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?),
         Op::Resize(size) => one(resize::resize(a(0), size)?),
         Op::CostVolume(planes) => one(cost_volume::cost_volume(a(0), a(1), *planes)?),

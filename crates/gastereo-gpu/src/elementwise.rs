@@ -1,4 +1,5 @@
-//! ReLU, elementwise addition and channel concatenation (see `gastereo_ref::elementwise`).
+//! ReLU, multiplication by a constant, elementwise addition and channel concatenation (see
+//! `gastereo_ref::elementwise`).
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
@@ -15,8 +16,9 @@ fn same_shape(op: &'static str, a: &GpuTensor, b: &GpuTensor) -> Result<()> {
     Ok(())
 }
 
-/// Runs a flat kernel over equal-shaped tensors, window by window.
-fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor]) -> Result<()> {
+/// Runs a flat kernel over equal-shaped tensors, window by window; `extra` follows the windows'
+/// offsets in the parameters.
+fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor], extra: &[u32]) -> Result<()> {
     let total = tensors[0].numel();
     for (start, len) in pieces(total, gpu.max_window_elems()) {
         let mut windows = Vec::new();
@@ -26,6 +28,7 @@ fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor]) -> Result<()> {
             windows.push(w);
             params.push(base);
         }
+        params.extend_from_slice(extra);
         gpu.dispatch(Kernel { shader: &SHADER, entry }, &params, &windows, grid(len.div_ceil(WG)));
     }
     Ok(())
@@ -33,21 +36,28 @@ fn flat(gpu: &Gpu, entry: &'static str, tensors: &[&GpuTensor]) -> Result<()> {
 
 pub fn relu(gpu: &Gpu, x: &GpuTensor) -> Result<GpuTensor> {
     let y = gpu.empty(x.shape())?;
-    flat(gpu, "relu", &[x, &y])?;
+    flat(gpu, "relu", &[x, &y], &[])?;
     Ok(y)
 }
 
 pub fn relu_backward(gpu: &Gpu, x: &GpuTensor, gy: &GpuTensor) -> Result<GpuTensor> {
     same_shape("relu_backward", x, gy)?;
     let gx = gpu.empty(x.shape())?;
-    flat(gpu, "relu_backward", &[x, gy, &gx])?;
+    flat(gpu, "relu_backward", &[x, gy, &gx], &[])?;
     Ok(gx)
+}
+
+/// `factor · x` (the factor rounded to f32).
+pub fn scale(gpu: &Gpu, x: &GpuTensor, factor: f64) -> Result<GpuTensor> {
+    let y = gpu.empty(x.shape())?;
+    flat(gpu, "scale", &[x, &y], &[(factor as f32).to_bits()])?;
+    Ok(y)
 }
 
 pub fn add(gpu: &Gpu, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
     same_shape("add", a, b)?;
     let y = gpu.empty(a.shape())?;
-    flat(gpu, "add", &[a, b, &y])?;
+    flat(gpu, "add", &[a, b, &y], &[])?;
     Ok(y)
 }
 

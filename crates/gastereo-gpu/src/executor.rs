@@ -203,6 +203,7 @@ fn eval(gpu: &Gpu, graph: &Graph, i: usize, a: &[&GpuTensor]) -> Result<Vec<GpuT
         Op::BatchNorm(p) => one(batch_norm_inference(gpu, a[0], &bn(1), *p)?),
         Op::Relu => one(elementwise::relu(gpu, a[0])?),
         Op::Add => one(elementwise::add(gpu, a[0], a[1])?),
+        Op::Scale(f) => one(elementwise::scale(gpu, a[0], *f)?),
         Op::Concat => one(elementwise::concat(gpu, a)?),
         Op::Resize(size) => one(resize::resize(gpu, a[0], size)?),
         Op::CostVolume(planes) => one(cost_volume::cost_volume(gpu, a[0], a[1], *planes)?),

@@ -26,10 +26,17 @@
 //!
 //! | module | layers | output |
 //! |---|---|---|
-//! | `refine.conv_image`, `refine.conv_disp` | 3×3 conv 3→16 of the left image; 3×3 conv 1→16 of the disparity (each its own BN, for their scales) | 32 × H × W |
-//! | `refine.conv1`, `conv2` | 3×3 conv s2 32→32, 32→32 | 32 × H/4 |
-//! | `refine.deconv2`, `deconv1` | 4×4 deconv s2 32→32 + `conv1`; 32→16 + `conv_image` | 16 × H × W |
-//! | `refine.residual` | 3×3 conv 16→1, no BN; added to the disparity | H × W |
+//! | `refine.conv_image` | 3×3 conv 3→16 of the left image, BN, ReLU | 16 × H × W |
+//! | `refine.conv_disp` | 3×3 conv 1→16 of the disparity / max disparity, ReLU | 16 × H × W |
+//! | `refine.conv1`, `conv2` | 3×3 conv s2 32→32, 32→32 of both, ReLU | 32 × H/4 |
+//! | `refine.deconv2`, `deconv1` | 4×4 deconv s2 32→32, ReLU, + `conv1`; 32→16, ReLU, + `conv_image` | 16 × H × W |
+//! | `refine.residual` | 3×3 conv 16→1; added to the disparity | H × W |
+//!
+//! Only the image branch has a batch norm: in training a batch norm centres each batch, and the
+//! features of a disparity move with each batch's range of disparities, so at inference (running
+//! statistics) they would sit where training never saw them. With batch norms throughout, the
+//! refined head was worse than the unrefined one on held-out scenes (bad-2 28.5 % against 25.2 %
+//! after 500 steps) although better on the training batches.
 //!
 //! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
 //! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
@@ -68,25 +75,30 @@ pub(crate) fn assemble(
     if !refine {
         return Ok(vec![(disp, 1.0)]);
     }
-    let refined = b.module("refine", |b| refinement(b, left, disp))?;
+    let refined = b.module("refine", |b| refinement(b, left, disp, max_disp))?;
     let mut heads = if b.training() { vec![(disp, 0.5)] } else { Vec::new() };
     heads.push((refined, 1.0));
     Ok(heads)
 }
 
 /// `ganet-1r`'s `refine`: `disp` (N, H, W) plus a correction computed from it and the left image.
-fn refinement(b: &mut Builder, left: Value, disp: Value) -> Result<Value> {
+fn refinement(b: &mut Builder, left: Value, disp: Value, max_disp: usize) -> Result<Value> {
     let [n, h, w] = *b.graph.shape(disp) else { unreachable!("a disparity is (N, H, W)") };
     let k3: &[usize] = &[3, 3];
+    let conv_relu = |b: &mut Builder, name: &str, x: Value, out: usize, kind: Kind, kernel: &[usize], stride: usize| {
+        let y = b.module(name, |b| b.conv(x, out, kind, kernel, stride, 1))?;
+        Ok::<_, gastereo_core::Error>(b.graph.relu(y))
+    };
     let d = b.graph.reshape(disp, &[n, 1, h, w])?;
     let image = b.basic_conv("conv_image", left, 16, Kind::Conv2d, k3, 1, 1, true)?;
-    let of_disp = b.basic_conv("conv_disp", d, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let unit = b.graph.scale(d, 1.0 / max_disp as f64);
+    let of_disp = conv_relu(b, "conv_disp", unit, 16, Kind::Conv2d, k3, 1)?;
     let x0 = b.graph.concat(&[image, of_disp])?;
-    let x1 = b.basic_conv("conv1", x0, 32, Kind::Conv2d, k3, 2, 1, true)?;
-    let x2 = b.basic_conv("conv2", x1, 32, Kind::Conv2d, k3, 2, 1, true)?;
-    let y1 = b.basic_conv("deconv2", x2, 32, Kind::Deconv2d, &[4, 4], 2, 1, true)?;
+    let x1 = conv_relu(b, "conv1", x0, 32, Kind::Conv2d, k3, 2)?;
+    let x2 = conv_relu(b, "conv2", x1, 32, Kind::Conv2d, k3, 2)?;
+    let y1 = conv_relu(b, "deconv2", x2, 32, Kind::Deconv2d, &[4, 4], 2)?;
     let y1 = b.graph.add(y1, x1)?;
-    let y0 = b.basic_conv("deconv1", y1, 16, Kind::Deconv2d, &[4, 4], 2, 1, true)?;
+    let y0 = conv_relu(b, "deconv1", y1, 16, Kind::Deconv2d, &[4, 4], 2)?;
     let y0 = b.graph.add(y0, image)?;
     let correction = b.module("residual", |b| b.conv(y0, 1, Kind::Conv2d, k3, 1, 1))?;
     let refined = b.graph.add(d, correction)?;

@@ -1,4 +1,4 @@
-//! ReLU, elementwise addition and concatenation along channels.
+//! ReLU, multiplication by a constant, elementwise addition and concatenation along channels.
 
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{Error, Real, Result, Tensor};
@@ -12,6 +12,12 @@ pub fn relu_backward<T: Real>(x: &Tensor<T>, gy: &Tensor<T>) -> Result<Tensor<T>
     same_shape("relu_backward", "output gradient", gy.shape(), x.shape())?;
     let data = x.data().iter().zip(gy.data()).map(|(&v, &g)| if v > T::zero() { g } else { T::zero() }).collect();
     Ok(Tensor::from_vec(x.shape(), data))
+}
+
+/// `factor · x`; also its own gradient.
+pub fn scale<T: Real>(x: &Tensor<T>, factor: f64) -> Tensor<T> {
+    let f = T::of(factor);
+    x.map(|v| v * f)
 }
 
 pub fn add<T: Real>(a: &Tensor<T>, b: &Tensor<T>) -> Result<Tensor<T>> {

@@ -70,6 +70,7 @@ fn eval<T: Real>(graph: &Graph, i: usize, a: &[&Tensor<T>]) -> Result<Vec<Tensor
         Op::BatchNorm(p) => one(batch_norm::batch_norm_inference(a[0], &state(1), *p)?),
         Op::Relu => one(elementwise::relu(a[0])),
         Op::Add => one(elementwise::add(a[0], a[1])?),
+        Op::Scale(f) => one(elementwise::scale(a[0], *f)),
         Op::Concat => one(elementwise::concat(a)?),
         Op::Resize(size) => one(resize::resize(a[0], size)?),
         Op::CostVolume(planes) => one(cost_volume::cost_volume(a[0], a[1], *planes)?),

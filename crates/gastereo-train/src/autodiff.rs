@@ -107,6 +107,7 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
             }
             Op::Relu => vec![(ins[0], g.gradient(Op::ReluBackward, &[ins[0], gy], vec![shape(&g, ins[0])])[0])],
             Op::Add => vec![(ins[0], gy), (ins[1], gy)],
+            Op::Scale(f) => vec![(ins[0], g.gradient(Op::Scale(*f), &[gy], vec![shape(&g, ins[0])])[0])],
             Op::Concat => {
                 let shapes = ins.iter().map(|&u| shape(&g, u)).collect();
                 ins.iter().copied().zip(g.gradient(Op::ConcatBackward, &[gy], shapes)).collect()
