@@ -1,4 +1,4 @@
-//! The built-in model: GA-Net-1 trained by gastereo on its own synthetic scenes (the README's
+//! The built-in model: GA-Net-1r trained by gastereo on its own synthetic scenes (the README's
 //! "The built-in model" says how), embedded so that `infer` and `eval` need no weights file.
 
 use gastereo_core::{Error, Result};
@@ -15,7 +15,7 @@ pub fn load() -> Result<Checkpoint> {
     parse_safetensors(BYTES, Path::new(SOURCE))
 }
 
-/// The model's name from its metadata, such as `gastereo-ganet1-synthetic-2`.
+/// The model's name from its metadata, such as `gastereo-ganet1r-synthetic-3`.
 pub fn name() -> Result<String> {
     load()?.meta.get("name").cloned().ok_or_else(|| Error::file(Path::new(SOURCE), "no name in the metadata"))
 }

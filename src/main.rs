@@ -81,7 +81,7 @@ struct InferArgs {
     #[arg(long)]
     color: Option<PathBuf>,
     /// Weights (safetensors; `gastereo convert` makes them from an official .pth); by default the
-    /// built-in model (GA-Net-1 trained by gastereo on synthetic scenes; `gastereo --version` names it).
+    /// built-in model (GA-Net-1r trained by gastereo on synthetic scenes; `gastereo --version` names it).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
@@ -151,7 +151,7 @@ fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
 struct Setup {
     engine: Engine,
     max_disp: usize,
-    /// "the built-in … (ganet-1, max disparity 192)" or the weights' path.
+    /// "the built-in … (ganet-1r, max disparity 192)" or the weights' path.
     model: String,
     /// Why `auto` passed over an adapter, if it did.
     note: Option<String>,

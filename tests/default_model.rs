@@ -23,9 +23,9 @@ fn images(s: &Sample) -> (RgbImage, RgbImage) {
 #[test]
 fn built_in_model_says_what_it_is() {
     let ckpt = default_model::load().unwrap();
-    assert_eq!(ckpt.arch, Some(Arch::Ganet1));
+    assert_eq!(ckpt.arch, Some(Arch::Ganet1Refined));
     assert_eq!(ckpt.max_disp, Some(192));
-    assert!(default_model::name().unwrap().starts_with("gastereo-ganet1-synthetic-"));
+    assert!(default_model::name().unwrap().starts_with("gastereo-ganet1r-synthetic-"));
     for key in ["trained", "train.step", "train.seed", "train.crop"] {
         assert!(ckpt.meta.get(key).is_some_and(|v| !v.is_empty()), "no {key} in the metadata");
     }
@@ -74,9 +74,9 @@ fn built_in_model_behaves_on_awkward_pairs() {
         let (l, r) = images(&sample);
         let disp = engine.infer(&l, &r).unwrap();
         assert_eq!(disp.numel(), sample.height * sample.width, "{what}");
-        assert!(disp.data().iter().all(|d| d.is_finite() && (0.0..=192.0).contains(d)), "{what}");
+        let (lo, hi) = disp.data().iter().fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
+        assert!(disp.data().iter().all(|d| d.is_finite() && (0.0..=192.0).contains(d)), "{what}: {lo}…{hi}");
         if textured {
-            let (lo, hi) = disp.data().iter().fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
             assert!(hi - lo > 5.0, "{what}: a constant map ({lo}…{hi})");
             let epe = sums(disp.data(), &sample.disp).metrics().epe;
             eprintln!("DEFAULTMODEL {what}: EPE {epe:.2} px");

@@ -30,7 +30,7 @@
 //! | `refine.conv_disp` | 3×3 conv 1→16 of the disparity / max disparity, ReLU | 16 × H × W |
 //! | `refine.conv1`, `conv2` | 3×3 conv s2 32→32, 32→32 of both, ReLU | 32 × H/4 |
 //! | `refine.deconv2`, `deconv1` | 4×4 deconv s2 32→32, ReLU, + `conv1`; 32→16, ReLU, + `conv_image` | 16 × H × W |
-//! | `refine.residual` | 3×3 conv 16→1; added to the disparity | H × W |
+//! | `refine.residual` | 3×3 conv 16→1; added to the disparity, then a ReLU | H × W |
 //!
 //! Only the image branch has a batch norm: in training a batch norm centres each batch, and the
 //! features of a disparity move with each batch's range of disparities, so at inference (running
@@ -101,7 +101,9 @@ fn refinement(b: &mut Builder, left: Value, disp: Value, max_disp: usize) -> Res
     let y0 = conv_relu(b, "deconv1", y1, 16, Kind::Deconv2d, &[4, 4], 2)?;
     let y0 = b.graph.add(y0, image)?;
     let correction = b.module("residual", |b| b.conv(y0, 1, Kind::Conv2d, k3, 1, 1))?;
+    // The ReLU keeps the refined disparity as non-negative as the soft argmin's.
     let refined = b.graph.add(d, correction)?;
+    let refined = b.graph.relu(refined);
     b.graph.reshape(refined, &[n, h, w])
 }
 
