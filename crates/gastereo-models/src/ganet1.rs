@@ -22,7 +22,7 @@
 //!
 //! **`ganet-1r`** adds `refine`, a residual correction of that disparity at full resolution guided
 //! by the left image: the 1/4-resolution volume blurs depth edges (foreground spreads a few pixels
-//! over the background beside it), which only full-resolution image evidence can put back.
+//! over the background beside it), and only full-resolution image evidence can put them back.
 //!
 //! | module | layers | output |
 //! |---|---|---|
@@ -36,7 +36,7 @@
 //! features of a disparity move with each batch's range of disparities, so at inference (running
 //! statistics) they would sit where training never saw them. With batch norms throughout, the
 //! refined head was worse than the unrefined one on held-out scenes (bad-2 28.5 % against 25.2 %
-//! after 500 steps) although better on the training batches.
+//! after 500 steps, README "The built-in model") although better on the training batches.
 //!
 //! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
 //! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
@@ -101,8 +101,8 @@ fn refinement(b: &mut Builder, left: Value, disp: Value, max_disp: usize) -> Res
     let y0 = conv_relu(b, "deconv1", y1, 16, Kind::Deconv2d, &[4, 4], 2)?;
     let y0 = b.graph.add(y0, image)?;
     let correction = b.module("residual", |b| b.conv(y0, 1, Kind::Conv2d, k3, 1, 1))?;
-    // The ReLU keeps the refined disparity as non-negative as the soft argmin's.
     let refined = b.graph.add(d, correction)?;
+    // Non-negative, as the soft argmin's disparity is.
     let refined = b.graph.relu(refined);
     b.graph.reshape(refined, &[n, h, w])
 }
