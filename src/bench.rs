@@ -29,10 +29,11 @@ pub struct BenchArgs {
     /// Timed runs of each kernel (the median is reported), after two untimed ones.
     #[arg(long, default_value_t = 15)]
     samples: usize,
-    /// Also whole models: GA-Net-1 at 1000×300, GA-Net11 and GA-Net-deep at --size (inference).
+    /// Also whole models: GA-Net-1 and GA-Net-1r at 1000×300, GA-Net11 and GA-Net-deep at --size
+    /// (inference).
     #[arg(long)]
     models: bool,
-    /// Also streaming: the built-in GA-Net-1 through the engine over `--frames` pairs of 1000×300
+    /// Also streaming: the built-in model through the engine over `--frames` pairs of 1000×300
     /// (320×240 with --quick), against its kernel time per frame.
     #[arg(long)]
     stream: bool,
@@ -347,11 +348,11 @@ fn model(gpu: &Gpu, arch: Arch, (h, w): (usize, usize), max_disp: usize) -> Resu
 /// Frames per second of the built-in model through an engine on the GPU (preprocessing, upload,
 /// the graph, pipelines and buffers reused, download) over `frames` random pairs of one size,
 /// after one frame of warm-up.
-fn stream(adapter: Option<String>, (h, w): (usize, usize), frames: usize) -> Result<f64> {
+fn stream(adapter: Option<String>, arch: Arch, (h, w): (usize, usize), frames: usize) -> Result<f64> {
     let gpu = Gpu::new(&GpuOptions { adapter, max_binding_bytes: None })?;
     let ckpt = gastereo::default_model::load()?;
     let executor = Box::new(gastereo_gpu::GpuExecutor::new(gpu));
-    let mut engine = gastereo::engine::Engine::new(&ckpt, Arch::Ganet1, 192, executor)?;
+    let mut engine = gastereo::engine::Engine::new(&ckpt, arch, 192, executor)?;
     let mut rng = SeededRng::new(3);
     let mut image = || gastereo_io::images::RgbImage {
         width: w,
@@ -424,7 +425,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let list: Vec<(Arch, (usize, usize), usize)> = if args.quick {
             vec![(Arch::Ganet1, (240, 320), 192)]
         } else {
-            vec![(Arch::Ganet1, (304, 1008), 192), (Arch::Ganet11, size, max_disp), (Arch::GanetDeep, size, max_disp)]
+            let full = (304, 1008);
+            vec![
+                (Arch::Ganet1, full, 192),
+                (Arch::Ganet1Refined, full, 192),
+                (Arch::Ganet11, size, max_disp),
+                (Arch::GanetDeep, size, max_disp),
+            ]
         };
         for (arch, (h, w), md) in list {
             progress(&format!("{arch} {w}×{h}…"));
@@ -437,17 +444,18 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut streaming = serde_json::Value::Null;
     if args.stream {
         let (h, w) = if args.quick { (240, 320) } else { (300, 1000) };
-        progress(&format!("streaming ganet-1 {w}×{h}…"));
-        let fps = stream(args.adapter.clone(), (h, w), args.frames)?;
-        let (_, kernels) = model(&gpu, Arch::Ganet1, (h.next_multiple_of(16), w.next_multiple_of(16)), 192)?;
+        let arch = gastereo::default_model::load()?.arch.unwrap_or(Arch::Ganet1);
+        progress(&format!("streaming {arch} {w}×{h}…"));
+        let fps = stream(args.adapter.clone(), arch, (h, w), args.frames)?;
+        let (_, kernels) = model(&gpu, arch, (h.next_multiple_of(16), w.next_multiple_of(16)), 192)?;
         progress("");
         let added = 1.0 / fps / kernels - 1.0;
         println!(
-            "streaming ganet-1 {w}×{h}: {fps:.2} frames/s, {:.3} s a frame against {kernels:.3} s in kernels (+{:.1} %)",
+            "streaming {arch} {w}×{h}: {fps:.2} frames/s, {:.3} s a frame against {kernels:.3} s in kernels (+{:.1} %)",
             1.0 / fps,
             100.0 * added
         );
-        streaming = serde_json::json!({"arch": "ganet-1", "height": h, "width": w, "frames_per_second": fps,
+        streaming = serde_json::json!({"arch": arch.name(), "height": h, "width": w, "frames_per_second": fps,
             "kernel_seconds_per_frame": kernels, "added_share": added});
     }
     println!("peak device memory {:.2} GiB", gpu.peak_bytes() as f64 / (1u64 << 30) as f64);

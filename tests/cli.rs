@@ -207,8 +207,9 @@ fn cli_infers_with_the_built_in_model() {
     let out = dir.join("d.pfm");
     let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let name = gastereo::default_model::name().unwrap();
-    assert!(stderr(&o).contains(&format!("by the built-in {name} (ganet-1, max disparity 192)")), "{}", stderr(&o));
+    let (name, arch) =
+        (gastereo::default_model::name().unwrap(), gastereo::default_model::load().unwrap().arch.unwrap());
+    assert!(stderr(&o).contains(&format!("by the built-in {name} ({arch}, max disparity 192)")), "{}", stderr(&o));
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
@@ -356,6 +357,8 @@ fn cli_bench_reports_every_kernel_against_the_ceilings() {
         );
     }
     assert_eq!(doc["models"][0]["arch"], "ganet-1");
+    let built_in = gastereo::default_model::load().unwrap().arch.unwrap();
+    assert_eq!(doc["stream"]["arch"], built_in.name());
     assert!(doc["stream"]["frames_per_second"].as_f64().unwrap() > 0.0, "{}", doc["stream"]);
 }
 
