@@ -9,6 +9,7 @@ use gastereo_gpu::{
 };
 use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
 use gastereo_models::synthetic::synthetic_weights;
+use gastereo_models::weights::Checkpoint;
 use gastereo_models::{ganet, Arch};
 use gastereo_train::checkpoint::parse_size;
 use std::collections::HashMap;
@@ -345,14 +346,19 @@ fn model(gpu: &Gpu, arch: Arch, (h, w): (usize, usize), max_disp: usize) -> Resu
     Ok((wall, kernels))
 }
 
-/// Frames per second of the built-in model through an engine on the GPU (preprocessing, upload,
-/// the graph, pipelines and buffers reused, download) over `frames` random pairs of one size,
-/// after one frame of warm-up.
-fn stream(adapter: Option<String>, arch: Arch, (h, w): (usize, usize), frames: usize) -> Result<f64> {
+/// Frames per second of `ckpt` (the built-in model, as `arch`) through an engine on the GPU
+/// (preprocessing, upload, the graph, pipelines and buffers reused, download) over `frames` random
+/// pairs of one size, after one frame of warm-up.
+fn stream(
+    adapter: Option<String>,
+    ckpt: &Checkpoint,
+    arch: Arch,
+    (h, w): (usize, usize),
+    frames: usize,
+) -> Result<f64> {
     let gpu = Gpu::new(&GpuOptions { adapter, max_binding_bytes: None })?;
-    let ckpt = gastereo::default_model::load()?;
     let executor = Box::new(gastereo_gpu::GpuExecutor::new(gpu));
-    let mut engine = gastereo::engine::Engine::new(&ckpt, arch, 192, executor)?;
+    let mut engine = gastereo::engine::Engine::new(ckpt, arch, 192, executor)?;
     let mut rng = SeededRng::new(3);
     let mut image = || gastereo_io::images::RgbImage {
         width: w,
@@ -444,9 +450,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut streaming = serde_json::Value::Null;
     if args.stream {
         let (h, w) = if args.quick { (240, 320) } else { (300, 1000) };
-        let arch = gastereo::default_model::load()?.arch.unwrap_or(Arch::Ganet1);
+        let ckpt = gastereo::default_model::load()?;
+        let arch = ckpt.arch.unwrap_or(Arch::Ganet1);
         progress(&format!("streaming {arch} {w}×{h}…"));
-        let fps = stream(args.adapter.clone(), arch, (h, w), args.frames)?;
+        let fps = stream(args.adapter.clone(), &ckpt, arch, (h, w), args.frames)?;
         let (_, kernels) = model(&gpu, arch, (h.next_multiple_of(16), w.next_multiple_of(16)), 192)?;
         progress("");
         let added = 1.0 / fps / kernels - 1.0;

@@ -6,8 +6,9 @@ use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Result, SeededRng, Tensor};
 use std::collections::HashMap;
 
-/// A fresh tensor for parameter `name` of `shape`, from `rng`. A weight named `….residual.weight` (gastereo's refinement, not the official models) starts at
-/// zero, so that its branch starts as the identity.
+/// A fresh tensor for parameter `name` of `shape`, from `rng`. A weight named `….residual.weight`
+/// (gastereo's refinement, not the official models) starts at zero, so that its branch starts as
+/// the identity.
 pub fn fresh(name: &str, shape: &[usize], rng: &mut SeededRng) -> Tensor {
     if name.ends_with(".residual.weight") {
         return Tensor::zeros(shape);
