@@ -69,13 +69,17 @@ pub struct TrainArgs {
     /// Synthetic scenes always get their own.
     #[arg(long)]
     augment: bool,
+    /// Synthetic scenes only: each is rendered smaller by a factor drawn in [1, ZOOM] and
+    /// up-sampled back bicubically, as `infer` up-samples pairs with small disparities.
+    #[arg(long, default_value_t = 1.0)]
+    zoom: f32,
 }
 
 /// The dataset a `--data` spec names; scenes are made at the crop size.
 fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
     if spec == "synthetic" {
         let (height, width) = s.crop;
-        return Ok(Arc::new(Synthetic { seed: s.seed, height, width, max_disp: s.max_disp as f32 }));
+        return Ok(Arc::new(Synthetic { seed: s.seed, height, width, max_disp: s.max_disp as f32, zoom: s.zoom }));
     }
     let path = Path::new(spec);
     let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
@@ -88,6 +92,12 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     let m = args.arch.multiple();
     if crop.0 % m != 0 || crop.1 % m != 0 {
         return Err(Error::Invalid(format!("--crop {}: {} needs multiples of {m}", args.crop, args.arch)));
+    }
+    if !(args.zoom >= 1.0 && args.zoom.is_finite()) {
+        return Err(Error::Invalid(format!("--zoom {}: the largest zoom must be at least 1", args.zoom)));
+    }
+    if args.zoom > 1.0 && args.data.as_deref() != Some("synthetic") {
+        return Err(Error::Invalid("--zoom renders synthetic scenes smaller; it needs --data synthetic".into()));
     }
     let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;
     let optimizer = if args.optimizer == "sgd" { Kind::Sgd { momentum: args.momentum } } else { Kind::ADAM };
@@ -103,6 +113,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         seed: args.seed,
         save_every: args.save_every,
         augment: args.augment,
+        zoom: args.zoom,
     };
     let graph = ganet::build_training(args.arch, args.max_disp, 1, m, m)?.graph;
     let (weights, note) = match &args.init {
@@ -228,13 +239,17 @@ pub struct SynthArgs {
     size: String,
     #[arg(long, default_value_t = 192)]
     max_disp: usize,
+    /// Each scene rendered smaller by a factor drawn in [1, ZOOM] and up-sampled back (as
+    /// `train --zoom` makes them).
+    #[arg(long, default_value_t = 1.0)]
+    zoom: f32,
 }
 
 /// Writes `count` scenes as PNG pairs with PFM ground truth and a list file.
 pub fn synth_cmd(args: SynthArgs) -> Result<()> {
     let (height, width) = parse_size(&args.size)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
-    let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32 };
+    let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom };
     let mut list = String::new();
     let bar = indicatif::ProgressBar::new(args.count);
     for i in 0..args.count {

@@ -37,7 +37,7 @@ fn built_in_model_says_what_it_is() {
 #[test]
 fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     let mut engine = engine(192);
-    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0 };
+    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0, zoom: 1.0 };
     let (mut model, mut median) = (0.0, 0.0);
     for i in 0..8 {
         let s = scenes.get(i).unwrap();
@@ -58,7 +58,7 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
 #[test]
 fn built_in_model_behaves_on_awkward_pairs() {
     let mut engine = engine(192);
-    let s = Synthetic { seed: 7_000_002, height: 75, width: 131, max_disp: 60.0 }.get(0).unwrap();
+    let s = Synthetic { seed: 7_000_002, height: 75, width: 131, max_disp: 60.0, zoom: 1.0 }.get(0).unwrap();
     let dark = |p: &[f32]| p.iter().map(|v| v * 0.02).collect::<Vec<_>>();
     let flat = |p: &[f32]| p.iter().map(|v| 0.5 + 0.003 * v).collect::<Vec<_>>();
     let cases = [

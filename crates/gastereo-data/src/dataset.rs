@@ -3,7 +3,7 @@
 
 use crate::sample::Sample;
 use crate::synth;
-use gastereo_core::{Error, Result};
+use gastereo_core::{Error, Result, SeededRng};
 use gastereo_io::{disparity, images};
 use std::path::{Path, PathBuf};
 
@@ -22,6 +22,9 @@ pub struct Synthetic {
     pub height: usize,
     pub width: usize,
     pub max_disp: f32,
+    /// Each scene rendered smaller by a factor drawn in [1, zoom] and up-sampled back
+    /// ([`synth::zoomed_scene`]); 1 renders every scene at its size.
+    pub zoom: f32,
 }
 
 impl Dataset for Synthetic {
@@ -31,11 +34,16 @@ impl Dataset for Synthetic {
 
     fn get(&self, index: u64) -> Result<Sample> {
         let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index;
-        Ok(synth::scene(seed, self.height, self.width, self.max_disp))
+        if self.zoom <= 1.0 {
+            return Ok(synth::scene(seed, self.height, self.width, self.max_disp));
+        }
+        let zoom = SeededRng::new(seed ^ 0x2004).between(1.0, self.zoom);
+        Ok(synth::zoomed_scene(seed, self.height, self.width, self.max_disp, zoom))
     }
 
     fn describe(&self) -> String {
-        format!("synthetic scenes {}×{} (seed {})", self.height, self.width, self.seed)
+        let zoom = if self.zoom > 1.0 { format!(", zoomed up to {}×", self.zoom) } else { String::new() };
+        format!("synthetic scenes {}×{} (seed {}{zoom})", self.height, self.width, self.seed)
     }
 }
 

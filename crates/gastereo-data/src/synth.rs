@@ -15,6 +15,7 @@
 use crate::sample::Sample;
 use crate::textures::{images, Image};
 use gastereo_core::SeededRng;
+use gastereo_io::images::RgbImage;
 
 #[derive(Clone, Debug)]
 enum Shape {
@@ -383,11 +384,41 @@ fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
 /// The scene of `seed`: an `height × width` pair and its left disparity in [0, `max_disp`), images
 /// in [0, 1].
 pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
+    zoomed_scene(seed, height, width, max_disp, 1.0)
+}
+
+/// [`scene`] rendered at `1/zoom` of the size and up-sampled bicubically to `height × width`, the
+/// ground truth exact at the full size: what the network sees when `infer` up-samples a pair whose
+/// disparities leave the model's range unused.
+pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom: f32) -> Sample {
     let mut rng = SeededRng::new(seed ^ 0x05EE_D0F5_CE7E);
-    let layers = random_layers(&mut rng, height, width, max_disp - 1.0);
+    let small = |n: usize| ((n as f32 / zoom).round() as usize).clamp(1, n);
+    let (h, w) = (small(height), small(width));
+    let (sy, sx) = (height as f32 / h as f32, width as f32 / w as f32);
+    // Disparities scale with the width: the scene's range is `max_disp` at the full size.
+    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0);
+    let (mut left, mut right) = render(&layers, h, w);
+    let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
+    views_apart(&mut left, &mut right, h, w, dark, &mut rng);
+    if (h, w) != (height, width) {
+        let up = |planes: Vec<f32>| RgbImage { width: w, height: h, planes }.resized(width, height).planes;
+        (left, right) = (up(left), up(right));
+    }
+    let mut disp = vec![0.0; height * width];
+    for y in 0..height {
+        for x in 0..width {
+            let (lx, ly) = ((x as f32 + 0.5) / sx, (y as f32 + 0.5) / sy);
+            disp[y * width + x] = sx * visible_left(&layers, lx, ly).1;
+        }
+    }
+    Sample { height, width, left, right, disp }
+}
+
+/// Both views (RGB planes), each pixel the mean of 2×2 samples.
+fn render(layers: &[Layer], height: usize, width: usize) -> (Vec<f32>, Vec<f32>) {
     let images = images();
     let hw = height * width;
-    let (mut left, mut right, mut disp) = (vec![0.0; 3 * hw], vec![0.0; 3 * hw], vec![0.0; hw]);
+    let (mut left, mut right) = (vec![0.0; 3 * hw], vec![0.0; 3 * hw]);
     let offsets = [0.25f32, 0.75];
     for y in 0..height {
         for x in 0..width {
@@ -395,9 +426,9 @@ pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
             for oy in offsets {
                 for ox in offsets {
                     let (sx, sy) = (x as f32 + ox, y as f32 + oy);
-                    let (i, _) = visible_left(&layers, sx, sy);
+                    let (i, _) = visible_left(layers, sx, sy);
                     let c = layers[i].texture.color(sx, sy, images);
-                    let (j, lx) = visible_right(&layers, sx, sy);
+                    let (j, lx) = visible_right(layers, sx, sy);
                     let d = layers[j].texture.color(lx, sy, images);
                     for k in 0..3 {
                         cl[k] += c[k] / 4.0;
@@ -409,29 +440,31 @@ pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
                 left[k * hw + y * width + x] = cl[k];
                 right[k * hw + y * width + x] = cr[k];
             }
-            disp[y * width + x] = visible_left(&layers, x as f32 + 0.5, y as f32 + 0.5).1;
         }
     }
-    let mut s = Sample { height, width, left, right, disp };
-    let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
-    views_apart(&mut s, dark, &mut rng);
-    s
+    (left, right)
 }
 
 /// Photometric augmentation for real pairs (`train --augment`): what [`scene`] does to its views,
 /// without the dark scenes. The ground truth is unchanged.
 pub fn augment(s: &mut Sample, rng: &mut SeededRng) {
-    views_apart(s, None, rng);
+    views_apart(&mut s.left, &mut s.right, s.height, s.width, None, rng);
 }
 
 /// Gain, gamma and noise drawn for each view, and with probability 0.4 a right-image eraser.
-fn views_apart(s: &mut Sample, dark: Option<f32>, rng: &mut SeededRng) {
-    let hw = s.height * s.width;
-    for img in [&mut s.left, &mut s.right] {
-        photometric(img, hw, dark, rng);
+fn views_apart(
+    left: &mut [f32],
+    right: &mut [f32],
+    height: usize,
+    width: usize,
+    dark: Option<f32>,
+    rng: &mut SeededRng,
+) {
+    for img in [&mut *left, &mut *right] {
+        photometric(img, height * width, dark, rng);
     }
     if rng.chance(0.4) {
-        erase(&mut s.right, s.height, s.width, rng);
+        erase(right, height, width, rng);
     }
 }
 
@@ -500,5 +533,40 @@ mod tests {
         }
         // Most points are seen by both views; occlusions exist too.
         assert!(seen > 4 * hidden && hidden > 0, "seen {seen}, hidden {hidden}");
+    }
+
+    /// A scene zoomed by 2 is the scene of half its size and range, up-sampled: its views, 2×2
+    /// box-averaged, give the small scene's views back, and its ground truth, halved, the small
+    /// one's wherever the four pixels lie on one surface.
+    #[test]
+    fn a_zoomed_scene_is_the_smaller_scene_up_sampled() {
+        let (h, w, d) = (40, 96, 48.0);
+        for seed in 0..6 {
+            let small = scene(seed, h, w, d);
+            let big = zoomed_scene(seed, 2 * h, 2 * w, 2.0 * d, 2.0);
+            let at = |v: &[f32], k: usize, x: usize, y: usize| v[k * 4 * h * w + y * 2 * w + x];
+            let (mut image_err, mut n) = (0.0f64, 0);
+            let (mut close, mut flat) = (0, 0);
+            for y in 0..h {
+                for x in 0..w {
+                    let quad = [(2 * x, 2 * y), (2 * x + 1, 2 * y), (2 * x, 2 * y + 1), (2 * x + 1, 2 * y + 1)];
+                    for k in 0..3 {
+                        let mean = quad.iter().map(|&(bx, by)| at(&big.left, k, bx, by)).sum::<f32>() / 4.0;
+                        image_err += (mean - small.left[k * h * w + y * w + x]).abs() as f64;
+                        n += 1;
+                    }
+                    let gts = quad.map(|(bx, by)| at(&big.disp, 0, bx, by) / 2.0);
+                    let spread = gts.iter().fold(0.0f32, |m, &g| m.max((g - gts[0]).abs()));
+                    if spread < 0.5 {
+                        flat += 1;
+                        let mean = gts.iter().sum::<f32>() / 4.0;
+                        close += ((mean - small.disp[y * w + x]).abs() < 0.01) as usize;
+                    }
+                }
+            }
+            let image_err = image_err / n as f64;
+            assert!(image_err < 0.03, "seed {seed}: views differ by {image_err} on average");
+            assert!(close as f64 > 0.95 * flat as f64, "seed {seed}: ground truth agrees at {close} of {flat}");
+        }
     }
 }

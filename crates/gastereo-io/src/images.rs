@@ -28,3 +28,23 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     }
     Ok(RgbImage { width, height, planes })
 }
+
+impl RgbImage {
+    /// Resized bicubically (Catmull-Rom, PIL's bicubic filter), values clamped to [0, 1].
+    pub fn resized(&self, width: usize, height: usize) -> RgbImage {
+        let hw = self.width * self.height;
+        let img = image::Rgb32FImage::from_fn(self.width as u32, self.height as u32, |x, y| {
+            let i = y as usize * self.width + x as usize;
+            image::Rgb([self.planes[i], self.planes[hw + i], self.planes[2 * hw + i]])
+        });
+        let big = image::imageops::resize(&img, width as u32, height as u32, image::imageops::FilterType::CatmullRom);
+        let n = width * height;
+        let mut planes = vec![0.0; 3 * n];
+        for (i, px) in big.pixels().enumerate() {
+            for k in 0..3 {
+                planes[k * n + i] = px.0[k].clamp(0.0, 1.0);
+            }
+        }
+        RgbImage { width, height, planes }
+    }
+}

@@ -25,6 +25,8 @@ pub struct Settings {
     pub save_every: u64,
     /// Photometric augmentation of every pair (`--augment`).
     pub augment: bool,
+    /// Synthetic scenes rendered smaller by up to this factor and up-sampled back (`--zoom`).
+    pub zoom: f32,
 }
 
 impl Settings {
@@ -46,6 +48,7 @@ impl Settings {
             ("seed", self.seed.to_string()),
             ("save_every", self.save_every.to_string()),
             ("augment", self.augment.to_string()),
+            ("zoom", self.zoom.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -77,6 +80,7 @@ impl Settings {
             save_every: num("save_every")? as u64,
             // Checkpoints from before the option trained without it.
             augment: ckpt.meta.get("train.augment").is_some_and(|a| a == "true"),
+            zoom: ckpt.meta.get("train.zoom").map_or(Ok(1.0), |_| num("zoom"))? as f32,
         })
     }
 }
