@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Writes a trained run's weights as gastereo's built-in model: the same tensors, with the model's
-name, how it was trained, and the maximum disparity `infer` uses by default in the metadata.
+name, how it was trained, the maximum disparity `infer` uses by default and the largest
+up-sampling it may apply in the metadata.
 
     python3 scripts/package_default_model.py runs/finetune/model.safetensors \
         assets/default-model/ganet1-synthetic.safetensors \
@@ -25,6 +26,12 @@ def main():
     ap.add_argument("--name", required=True)
     ap.add_argument("--max-disp", type=int, required=True)
     ap.add_argument("--trained", required=True, help="how: commands, steps, wall time, device")
+    ap.add_argument(
+        "--max-scale",
+        type=float,
+        default=1.0,
+        help="the largest up-sampling infer applies to pairs with a smaller --max-disp",
+    )
     ap.add_argument("--settings", help="a training checkpoint whose train.* settings the model lacks")
     a = ap.parse_args()
     raw = open(a.model, "rb").read()
@@ -35,6 +42,8 @@ def main():
         meta.update({k: v for k, v in extra.items() if k.startswith("train.") and k not in meta})
     (n,) = struct.unpack("<Q", raw[:8])
     meta.update({"name": a.name, "max_disp": str(a.max_disp), "trained": a.trained})
+    if a.max_scale != 1.0:
+        meta["max_scale"] = str(a.max_scale)
     header["__metadata__"] = dict(sorted(meta.items()))
     text = json.dumps(header, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 8)  # the data stays 8-byte aligned

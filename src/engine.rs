@@ -1,6 +1,7 @@
 //! From a stereo pair to a disparity map: preprocessing, the model's graph for the padded size, the
 //! executor of the chosen backend, cropping.
 
+use crate::scale::{restore, scaled_size};
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
 use gastereo_cpu::CpuExecutor;
@@ -54,6 +55,8 @@ pub struct Engine {
     max_disp: usize,
     executor: Box<dyn Executor>,
     graph: Option<((usize, usize), Graph)>,
+    /// Pairs are resized by this factor before the model (see [`crate::scale`]).
+    scale: f32,
 }
 
 impl Engine {
@@ -63,7 +66,14 @@ impl Engine {
         let probe = ganet::build(arch, max_disp, 1, m, m)?;
         let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
         executor.load(&weights)?;
-        Ok(Engine { arch, max_disp, executor, graph: None })
+        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0 })
+    }
+
+    /// Runs pairs at `scale` times their size (the model's `max_disp` applies there); their
+    /// disparities come back at their size.
+    pub fn with_scale(mut self, scale: f32) -> Engine {
+        self.scale = scale;
+        self
     }
 
     /// "llvmpipe (…)", "NVIDIA H100 …", "native CPU (2 threads)" or "CPU reference".
@@ -98,6 +108,20 @@ impl Engine {
                 left.width, left.height, right.width, right.height
             )));
         }
+        let (width, height) = scaled_size(left.width, left.height, self.scale);
+        if (width, height) != (left.width, left.height) {
+            let disp = self.run_at_size(&left.resized(width, height), &right.resized(width, height), progress)?;
+            return Ok(restore(&disp, left.width, left.height));
+        }
+        self.run_at_size(left, right, progress)
+    }
+
+    fn run_at_size(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Tensor<f32>> {
         let m = self.arch.multiple();
         let l = prepare(&left.planes, left.height, left.width, m)?;
         let r = prepare(&right.planes, right.height, right.width, m)?;

@@ -2,6 +2,7 @@
 //! scenes.
 
 use gastereo::engine::{executor, Device, Engine};
+use gastereo::scale::Range;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::{ListFile, Synthetic};
 use gastereo_data::{Dataset, Sample};
@@ -25,9 +26,13 @@ pub struct EvalArgs {
     /// weights.
     #[arg(long)]
     arch: Option<Arch>,
-    /// Maximum disparity; by default the one recorded in the weights, else 192.
+    /// Maximum disparity of the pairs; by default the one recorded in the weights, else 192 (as
+    /// in `infer`, a smaller one may up-sample the pairs).
     #[arg(long)]
     max_disp: Option<usize>,
+    /// Resize each pair by this factor before the model; by default as --max-disp says (`infer`).
+    #[arg(long)]
+    scale: Option<f32>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     #[arg(long, default_value_t = 0)]
@@ -78,9 +83,10 @@ fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Resu
 pub fn run(args: EvalArgs) -> Result<()> {
     let (ckpt, model) = crate::weights(args.model.as_deref())?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
-    let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
+    let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
+    let max_disp = range.max_disp;
     let (exec, _) = executor(args.device, args.threads)?;
-    let mut engine = Engine::new(&ckpt, arch, max_disp, exec)?;
+    let mut engine = Engine::new(&ckpt, arch, range.planes, exec)?.with_scale(range.scale);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
@@ -94,11 +100,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e))?;
     }
-    eprintln!(
-        "evaluating {arch} ({model}, max disparity {max_disp}) on {} with {}",
-        ds.describe(),
-        engine.device_name()
-    );
+    eprintln!("evaluating {arch} ({model}, {}) on {} with {}", range.describe(), ds.describe(), engine.device_name());
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =
         (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1\n"));

@@ -7,6 +7,7 @@
 
 pub mod default_model;
 pub mod engine;
+pub mod scale;
 
 pub use gastereo_core as core;
 pub use gastereo_gpu as gpu;

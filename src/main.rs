@@ -3,6 +3,7 @@
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use gastereo::default_model;
 use gastereo::engine::{executor, Device, Engine};
+use gastereo::scale::Range;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_io::images::{self, RgbImage};
 use gastereo_io::{colormap, disparity};
@@ -90,9 +91,14 @@ struct InferArgs {
     arch: Option<Arch>,
     /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192
     /// for the built-in model), else 192. Raise it for pairs with larger disparities: `infer` warns
-    /// when many pixels reach it.
+    /// when many pixels reach it. Below the model's, the built-in model up-samples the pair (at
+    /// most 1.5×) so that its range covers the pair's more finely: slower, and more accurate.
     #[arg(long)]
     max_disp: Option<usize>,
+    /// Resize the pair by this factor before the model (the disparity comes back at its size):
+    /// above 1 for accuracy, below 1 for speed on large pairs; by default as --max-disp says.
+    #[arg(long)]
+    scale: Option<f32>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     /// Threads of the native CPU backend (0: one per core).
@@ -150,7 +156,7 @@ fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
 /// What `infer` runs: the engine and how to describe it.
 struct Setup {
     engine: Engine,
-    max_disp: usize,
+    range: Range,
     /// "the built-in … (ganet-1r, max disparity 192)" or the weights' path.
     model: String,
     /// Why `auto` passed over an adapter, if it did.
@@ -160,16 +166,17 @@ struct Setup {
 fn engine(args: &InferArgs) -> Result<Setup> {
     let (ckpt, name) = weights(args.model.as_deref())?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
-    let max_disp = args.max_disp.or(ckpt.max_disp).unwrap_or(192);
+    let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
     let (executor, note) = executor(args.device, args.threads)?;
-    let engine = Engine::new(&ckpt, arch, max_disp, executor)?;
-    Ok(Setup { engine, max_disp, model: format!("{name} ({arch}, max disparity {max_disp})"), note })
+    let engine = Engine::new(&ckpt, arch, range.planes, executor)?.with_scale(range.scale);
+    Ok(Setup { engine, range, model: format!("{name} ({arch}, {})", range.describe()), note })
 }
 
 /// A warning when the disparity map presses against its ceiling: the pair likely has larger
-/// disparities than `max_disp` (a wide image, a near object), which the model cannot represent.
-fn saturation_warning(disp: &Tensor<f32>, max_disp: usize) -> Option<String> {
-    let ceiling = 0.97 * max_disp as f32;
+/// disparities than the model's range covers (a wide image, a near object), which it cannot represent.
+fn saturation_warning(disp: &Tensor<f32>, range: &Range) -> Option<String> {
+    let max_disp = (range.planes as f32 / range.scale).floor();
+    let ceiling = 0.97 * max_disp;
     let at = disp.data().iter().filter(|&&d| d >= ceiling).count() as f64 / disp.numel().max(1) as f64;
     (at > 0.01).then(|| {
         format!(
@@ -240,7 +247,7 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let Setup { mut engine, max_disp, model, note } = engine(&args)?;
+    let Setup { mut engine, range, model, note } = engine(&args)?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -259,7 +266,7 @@ fn infer(args: InferArgs) -> Result<()> {
         Some(p) => engine.infer_with_progress(&l, &r, p)?,
         None => engine.infer(&l, &r)?,
     };
-    write_outputs(&disp, &args.output, args.color.as_deref(), max_disp)?;
+    write_outputs(&disp, &args.output, args.color.as_deref(), range.max_disp)?;
     bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
     let peak = engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
@@ -273,7 +280,7 @@ fn infer(args: InferArgs) -> Result<()> {
     if let Some(n) = note {
         eprintln!("note: {n}");
     }
-    if let Some(w) = saturation_warning(&disp, max_disp) {
+    if let Some(w) = saturation_warning(&disp, &range) {
         eprintln!("{w}");
     }
     Ok(())
@@ -316,7 +323,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let Setup { mut engine, max_disp, model, .. } = engine(args)?;
+    let Setup { mut engine, range, model, .. } = engine(args)?;
     let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
     let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
     let started = std::time::Instant::now();
@@ -336,7 +343,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
         let done = pair
             .and_then(|(l, r)| engine.infer(&l, &r))
-            .and_then(|d| write_outputs(&d, std::slice::from_ref(&outputs[k]), None, max_disp));
+            .and_then(|d| write_outputs(&d, std::slice::from_ref(&outputs[k]), None, range.max_disp));
         if let Err(e) = done {
             let message = format!("error: {} line {line}: {e}", list.display());
             if bar.is_hidden() {
@@ -516,8 +523,12 @@ mod tests {
         let map = |at_max: usize| {
             Tensor::from_vec(&[10, 100], (0..1000).map(|i| if i < at_max { 191.0 } else { 40.0 }).collect())
         };
-        assert!(saturation_warning(&map(20), 192).is_some_and(|w| w.contains("2.0 %") && w.contains("--max-disp")));
-        assert!(saturation_warning(&map(5), 192).is_none());
-        assert!(saturation_warning(&map(20), 256).is_none());
+        let range = |planes, scale| Range { max_disp: 192, scale, planes };
+        assert!(saturation_warning(&map(20), &range(192, 1.0))
+            .is_some_and(|w| w.contains("2.0 %") && w.contains("192") && w.contains("--max-disp")));
+        assert!(saturation_warning(&map(5), &range(192, 1.0)).is_none());
+        assert!(saturation_warning(&map(20), &range(256, 1.0)).is_none());
+        // At 1.5× the model's 288 planes are 192 pixels of the pair.
+        assert!(saturation_warning(&map(20), &range(288, 1.5)).is_some());
     }
 }

@@ -213,6 +213,11 @@ fn cli_infers_with_the_built_in_model() {
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
+    // A pair said to stay within 64 px runs at 1.5× with the model's 192 planes and comes back at its size.
+    let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu", "--max-disp", "64"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("max disparity 64, run at 1.5× (192 there)"), "{}", stderr(&o));
+    assert_eq!(disparity::read(&out).unwrap().shape(), &[40, 72]);
     let version = gastereo(&["--version"]);
     assert!(String::from_utf8_lossy(&version.stdout).contains(&name));
 }
@@ -260,6 +265,7 @@ fn cli_errors_are_one_line_and_name_the_problem() {
     .unwrap();
     fails_with(&["infer", l, r, "-o", o, "--model", s(&wrong)], "[48, 32, 3, 3, 1]");
     fails_with(&["infer", l, r, "-o", o, "--model", m, "--max-disp", "13"], "multiple of 12");
+    fails_with(&["infer", l, r, "-o", o, "--model", m, "--scale", "0"], "--scale 0");
     fails_with(&["convert", s(&dir.join("missing.pth")), "-o", s(&dir.join("w.safetensors"))], "missing.pth");
     let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/not_ganet.pth");
     fails_with(&["convert", s(&other), "-o", s(&dir.join("w.safetensors"))], "fits no architecture");

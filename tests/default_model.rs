@@ -3,6 +3,7 @@
 
 use gastereo::default_model;
 use gastereo::engine::Engine;
+use gastereo::scale::Range;
 use gastereo_cpu::CpuExecutor;
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::{Dataset, Sample};
@@ -51,6 +52,31 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     }
     eprintln!("DEFAULTMODEL held-out EPE {:.2} px, the median guess {:.2} px", model / 8.0, median / 8.0);
     assert!(model < 0.75 * median, "EPE {model} against the median guess's {median}");
+}
+
+/// A pair whose disparities reach 64 is run at 1.5× (the model's `max_scale`) with the model's 192
+/// planes, and comes back at its size more accurate than at its size (held-out D in the README:
+/// EPE 1.12 against 1.30 px).
+#[test]
+fn built_in_model_up_samples_pairs_with_small_disparities() {
+    let ckpt = default_model::load().unwrap();
+    let arch = ckpt.arch.unwrap();
+    let range = Range::plan(&ckpt, arch, Some(64), None).unwrap();
+    assert_eq!((range.scale, range.planes), (1.5, 192));
+    let mut up = Engine::new(&ckpt, arch, range.planes, Box::new(CpuExecutor::new(0))).unwrap().with_scale(range.scale);
+    let mut plain = engine(192);
+    let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0 };
+    let (mut at_size, mut up_sampled) = (0.0, 0.0);
+    for i in 0..8 {
+        let s = scenes.get(i).unwrap();
+        let (l, r) = images(&s);
+        let disp = up.infer(&l, &r).unwrap();
+        assert_eq!(disp.shape(), [s.height, s.width]);
+        up_sampled += sums(disp.data(), &s.disp).metrics().epe / 8.0;
+        at_size += sums(plain.infer(&l, &r).unwrap().data(), &s.disp).metrics().epe / 8.0;
+    }
+    eprintln!("DEFAULTMODEL range 64: EPE {at_size:.2} px at the pair's size, {up_sampled:.2} px at 1.5×");
+    assert!(up_sampled < at_size, "EPE {up_sampled} at 1.5× against {at_size}");
 }
 
 /// A dark pair, a nearly flat pair and a tiny pair: finite disparities in [0, max], and a map that
