@@ -11,9 +11,11 @@ half=assets/middlebury2006-aloe/half
 mkdir -p "$out"
 cargo build --release -q
 gastereo=target/release/gastereo
-"$gastereo" eval --data "$half/list.txt" --json "$out/gastereo.json" --save "$out"
-python3 scripts/sgbm_aloe.py --out "$out/sgbm.pfm" | tee "$out/sgbm.txt"
 white=$(python3 -c "from PIL import Image; import numpy as np; print(np.array(Image.open('$half/disp.png')).max() / 256)")
+# The range SGBM is given: the ground truth's maximum rounded up to 16 (112 px).
+range=$(python3 -c "import math; print(math.ceil($white / 16) * 16)")
+"$gastereo" eval --data "$half/list.txt" --max-disp "$range" --json "$out/gastereo.json" --save "$out"
+python3 scripts/sgbm_aloe.py --out "$out/sgbm.pfm" | tee "$out/sgbm.txt"
 "$gastereo" colorize "$half/disp.png" -o "$out/gt.png" --max-disp "$white"
 "$gastereo" colorize "$out/sgbm.pfm" -o "$out/sgbm.png" --max-disp "$white"
 "$gastereo" colorize "$out/sgbm.pfm" --gt "$half/disp.png" -o "$out/sgbm-errors.png"

@@ -104,8 +104,8 @@ struct InferArgs {
     /// Threads of the native CPU backend (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder); outputs go to
-    /// --out-dir, named after the left image.
+    /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder; a third column,
+    /// as in `eval` lists, is ignored); outputs go to --out-dir, named after the left image.
     #[arg(long, requires = "out_dir", conflicts_with_all = ["left", "right", "output"])]
     list: Option<PathBuf>,
     #[arg(long)]
@@ -306,8 +306,11 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         let fields: Vec<&str> = line.split_whitespace().collect();
         match fields.as_slice() {
             [] => continue,
-            [l, r] => pairs.push((n + 1, base.join(l), base.join(r))),
-            _ => return Err(Error::file(list, format!("line {}: expected \"LEFT RIGHT\", got {line:?}", n + 1))),
+            // A third column, the ground truth of `synth` and `eval` lists, is not needed here.
+            [l, r] | [l, r, _] => pairs.push((n + 1, base.join(l), base.join(r))),
+            _ => {
+                return Err(Error::file(list, format!("line {}: expected \"LEFT RIGHT [DISP]\", got {line:?}", n + 1)))
+            }
         }
     }
     let (i, n) = args.shard.unwrap_or((1, 1));

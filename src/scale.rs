@@ -55,13 +55,14 @@ impl Range {
         Ok(Range { max_disp, scale, planes })
     }
 
-    /// "max disparity 192", or with resizing "max disparity 112, run at 1.5× (192 there)".
+    /// "max disparity 192", or with resizing "max disparity 112, run at 1.71× (192 there)".
     pub fn describe(&self) -> String {
         if self.scale == 1.0 {
-            format!("max disparity {}", self.max_disp)
-        } else {
-            format!("max disparity {}, run at {}× ({} there)", self.max_disp, self.scale, self.planes)
+            return format!("max disparity {}", self.max_disp);
         }
+        let factor = format!("{:.2}", self.scale);
+        let factor = factor.trim_end_matches('0').trim_end_matches('.');
+        format!("max disparity {}, run at {factor}× ({} there)", self.max_disp, self.planes)
     }
 }
 
@@ -143,6 +144,11 @@ mod tests {
         assert_eq!(plan(&ckpt(Some(192), None), Some(96), None), Range { max_disp: 96, scale: 1.0, planes: 96 });
         assert!(Range::plan(&ckpt(None, Some("x")), Arch::Ganet1, None, None).is_err());
         assert!(Range::plan(&built_in, Arch::Ganet1, None, Some(0.0)).is_err());
+        assert_eq!(
+            plan(&ckpt(Some(192), Some("1.75")), Some(112), None).describe(),
+            "max disparity 112, run at 1.71× (192 there)"
+        );
+        assert_eq!(plan(&built_in, Some(112), None).describe(), "max disparity 112, run at 1.5× (192 there)");
     }
 
     #[test]

@@ -165,7 +165,8 @@ fn cli_batch_mode_shards_the_list() {
     let (left, right, model) = (crop("left.jpg", &dir, 40, 30), crop("right.jpg", &dir, 40, 30), weights(&dir));
     let list = dir.join("pairs.txt");
     std::fs::copy(&left, dir.join("second.png")).unwrap();
-    std::fs::write(&list, format!("{} {}\n\nsecond.png {}\n", s(&left), s(&right), s(&right))).unwrap();
+    // The second line has the ground-truth column of an `eval` list.
+    std::fs::write(&list, format!("{} {}\n\nsecond.png {} gt.pfm\n", s(&left), s(&right), s(&right))).unwrap();
     let out = dir.join("out");
     let o = gastereo(&["infer", "--list", s(&list), "--out-dir", s(&out), "--model", s(&model), "--shard", "2/2"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -213,10 +214,13 @@ fn cli_infers_with_the_built_in_model() {
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
-    // A pair said to stay within 64 px runs at 1.5× with the model's 192 planes and comes back at its size.
+    // A pair said to stay within 64 px runs up-sampled by the model's max_scale with its 192
+    // planes, and comes back at its size.
     let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu", "--max-disp", "64"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("max disparity 64, run at 1.5× (192 there)"), "{}", stderr(&o));
+    let max_scale = &gastereo::default_model::load().unwrap().meta[gastereo::scale::MAX_SCALE_KEY];
+    let says = format!("max disparity 64, run at {max_scale}× (192 there)");
+    assert!(stderr(&o).contains(&says), "{}", stderr(&o));
     assert_eq!(disparity::read(&out).unwrap().shape(), &[40, 72]);
     let version = gastereo(&["--version"]);
     assert!(String::from_utf8_lossy(&version.stdout).contains(&name));

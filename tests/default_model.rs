@@ -54,15 +54,16 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     assert!(model < 0.75 * median, "EPE {model} against the median guess's {median}");
 }
 
-/// A pair whose disparities reach 64 is run at 1.5× (the model's `max_scale`) with the model's 192
-/// planes, and comes back at its size more accurate than at its size (held-out D in the README:
-/// EPE 1.12 against 1.30 px).
+/// A pair whose disparities reach 64 is run up-sampled by the model's `max_scale` with its 192
+/// planes, and comes back at its size more accurate than at its size (held-out D in the README).
 #[test]
 fn built_in_model_up_samples_pairs_with_small_disparities() {
     let ckpt = default_model::load().unwrap();
     let arch = ckpt.arch.unwrap();
     let range = Range::plan(&ckpt, arch, Some(64), None).unwrap();
-    assert_eq!((range.scale, range.planes), (1.5, 192));
+    let max_scale: f32 = ckpt.meta[gastereo::scale::MAX_SCALE_KEY].parse().unwrap();
+    assert!(max_scale > 1.0);
+    assert_eq!((range.scale, range.planes), (max_scale, 192));
     let mut up = Engine::new(&ckpt, arch, range.planes, Box::new(CpuExecutor::new(0))).unwrap().with_scale(range.scale);
     let mut plain = engine(192);
     let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0 };
@@ -75,8 +76,8 @@ fn built_in_model_up_samples_pairs_with_small_disparities() {
         up_sampled += sums(disp.data(), &s.disp).metrics().epe / 8.0;
         at_size += sums(plain.infer(&l, &r).unwrap().data(), &s.disp).metrics().epe / 8.0;
     }
-    eprintln!("DEFAULTMODEL range 64: EPE {at_size:.2} px at the pair's size, {up_sampled:.2} px at 1.5×");
-    assert!(up_sampled < at_size, "EPE {up_sampled} at 1.5× against {at_size}");
+    eprintln!("DEFAULTMODEL range 64: EPE {at_size:.2} px at the pair's size, {up_sampled:.2} px at {max_scale}×");
+    assert!(up_sampled < at_size, "EPE {up_sampled} at {max_scale}× against {at_size}");
 }
 
 /// A dark pair, a nearly flat pair and a tiny pair: finite disparities in [0, max], and a map that
