@@ -91,8 +91,9 @@ struct InferArgs {
     arch: Option<Arch>,
     /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192
     /// for the built-in model), else 192. Raise it for pairs with larger disparities: `infer` warns
-    /// when many pixels reach it. Below the model's, the built-in model up-samples the pair (at
-    /// most 1.5×) so that its range covers the pair's more finely: slower, and more accurate.
+    /// when many pixels reach it. Below the model's, the built-in model up-samples the pair (by at
+    /// most the factor its metadata records, 1.75) so that its range covers the pair's more
+    /// finely: slower, and more accurate.
     #[arg(long)]
     max_disp: Option<usize>,
     /// Resize the pair by this factor before the model (the disparity comes back at its size):
