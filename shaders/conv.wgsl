@@ -317,10 +317,12 @@ fn conv_weight_grad(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroup
 }
 
 // conv_weight_grad for CPU adapters (lavapipe), kernel widths up to 4: one invocation per
-// (AB channels a, b, kd, kh), four output columns at a time, so that each loaded value feeds four
-// FMAs or more where the per-tap kernel above feeds three with four loads. It has AB times fewer
+// (AB channels a, BB channels b, kd, kh), four output columns at a time, so that the 4·AB values
+// of `small` and 4·BB·k_w of `big` loaded each time feed 4·AB·BB·k_w FMAs (4.8 a load at k_w = 3),
+// where the per-tap kernel above feeds k_w with k_w + 1 loads. It has AB·BB times fewer
 // invocations, which a CPU's few SIMD lanes do not miss.
-const AB: u32 = 4u;
+const AB: u32 = 8u;
+const BB: u32 = 4u;
 
 // big_in at column `c` of a row, or 0 outside.
 fn big_at(row: u32, c: i32) -> f32 {
@@ -341,6 +343,15 @@ fn big4(row: u32, c: i32) -> vec4<f32> {
     return vec4<f32>(big_at(row, c), big_at(row, c + s), big_at(row, c + 2 * s), big_at(row, c + 3 * s));
 }
 
+// The k_w (≤ 4) taps' products of the small columns `v` with the big columns x0..x3.
+fn taps(v: vec4<f32>, x0: vec4<f32>, x1: vec4<f32>, x2: vec4<f32>, x3: vec4<f32>) -> vec4<f32> {
+    var t = vec4<f32>(dot(v, x0), 0.0, 0.0, 0.0);
+    if g.k_w > 1u { t.y = dot(v, x1); }
+    if g.k_w > 2u { t.z = dot(v, x2); }
+    if g.k_w > 3u { t.w = dot(v, x3); }
+    return t;
+}
+
 @compute @workgroup_size(WG)
 fn conv_weight_grad_blocked(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                             @builtin(local_invocation_index) li: u32) {
@@ -349,58 +360,57 @@ fn conv_weight_grad_blocked(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_w
     var r = idx;
     let kh = r % g.k_h; r = r / g.k_h;
     let kd = r % g.k_d; r = r / g.k_d;
-    let b = r % g.b_len; r = r / g.b_len;
+    let b_blocks = (g.b_len + BB - 1u) / BB;
+    let b_first = (r % b_blocks) * BB; r = r / b_blocks;
     let a_first = r * AB;
     let small_slab = g.small_d * g.small_h * g.small_w;
     let big_slab = g.big_d * g.big_h * g.big_w;
-    // Rows of the AB channels; past the chunk they repeat the last one, and are not written.
-    let last = g.a_len - 1u;
-    let s0 = g.base_small + min(a_first, last) * small_slab;
-    let s1 = g.base_small + min(a_first + 1u, last) * small_slab;
-    let s2 = g.base_small + min(a_first + 2u, last) * small_slab;
-    let s3 = g.base_small + min(a_first + 3u, last) * small_slab;
-    // e{j}{kw}: channel a_first + j, tap kw.
-    var e00 = 0.0; var e01 = 0.0; var e02 = 0.0; var e03 = 0.0;
-    var e10 = 0.0; var e11 = 0.0; var e12 = 0.0; var e13 = 0.0;
-    var e20 = 0.0; var e21 = 0.0; var e22 = 0.0; var e23 = 0.0;
-    var e30 = 0.0; var e31 = 0.0; var e32 = 0.0; var e33 = 0.0;
+    // Rows of the AB channels a and BB channels b; past the chunk they repeat the last one, and
+    // are not written.
+    var s: array<u32, AB>;
+    for (var j = 0u; j < AB; j++) {
+        s[j] = g.base_small + min(a_first + j, g.a_len - 1u) * small_slab;
+    }
+    var bs: array<u32, BB>;
+    for (var q = 0u; q < BB; q++) {
+        bs[q] = g.base_big + min(b_first + q, g.b_len - 1u) * big_slab;
+    }
+    // e[j * BB + q][kw]: channels a_first + j and b_first + q, tap kw.
+    var e: array<vec4<f32>, AB * BB>;
     for (var r = g.row0; r < g.row0 + g.rows; r++) {
         let bd = src(r / g.small_h, kd, g.s_d, g.p_d, g.big_d);
         let bh = src(r % g.small_h, kh, g.s_h, g.p_h, g.big_h);
         if bd < 0 || bh < 0 { continue; }
         let s_row = r * g.small_w;
-        let b_row = g.base_big + b * big_slab + (u32(bd) * g.big_h + u32(bh)) * g.big_w;
+        let b_row = (u32(bd) * g.big_h + u32(bh)) * g.big_w;
         for (var sw = 0u; sw < g.small_w; sw += 4u) {
-            let v0 = small4(s0 + s_row, sw);
-            let v1 = small4(s1 + s_row, sw);
-            let v2 = small4(s2 + s_row, sw);
-            let v3 = small4(s3 + s_row, sw);
             let c = i32(sw * g.s_w) - i32(g.p_w);
-            let x0 = big4(b_row, c);
-            e00 += dot(v0, x0); e10 += dot(v1, x0); e20 += dot(v2, x0); e30 += dot(v3, x0);
-            if g.k_w > 1u {
-                let x1 = big4(b_row, c + 1);
-                e01 += dot(v0, x1); e11 += dot(v1, x1); e21 += dot(v2, x1); e31 += dot(v3, x1);
+            var x: array<array<vec4<f32>, 4>, BB>;
+            for (var q = 0u; q < BB; q++) {
+                x[q][0] = big4(bs[q] + b_row, c);
+                if g.k_w > 1u { x[q][1] = big4(bs[q] + b_row, c + 1); }
+                if g.k_w > 2u { x[q][2] = big4(bs[q] + b_row, c + 2); }
+                if g.k_w > 3u { x[q][3] = big4(bs[q] + b_row, c + 3); }
             }
-            if g.k_w > 2u {
-                let x2 = big4(b_row, c + 2);
-                e02 += dot(v0, x2); e12 += dot(v1, x2); e22 += dot(v2, x2); e32 += dot(v3, x2);
-            }
-            if g.k_w > 3u {
-                let x3 = big4(b_row, c + 3);
-                e03 += dot(v0, x3); e13 += dot(v1, x3); e23 += dot(v2, x3); e33 += dot(v3, x3);
+            for (var j = 0u; j < AB; j++) {
+                let v = small4(s[j] + s_row, sw);
+                for (var q = 0u; q < BB; q++) {
+                    e[j * BB + q] += taps(v, x[q][0], x[q][1], x[q][2], x[q][3]);
+                }
             }
         }
     }
-    let sums = array<vec4<f32>, 4>(vec4<f32>(e00, e01, e02, e03), vec4<f32>(e10, e11, e12, e13),
-                                   vec4<f32>(e20, e21, e22, e23), vec4<f32>(e30, e31, e32, e33));
     let kvol = g.k_d * g.k_h * g.k_w;
     for (var j = 0u; j < AB; j++) {
         let a = a_first + j;
         if a >= g.a_len { break; }
-        let at = g.base_w + (a * g.b_total + g.b0 + b) * kvol + (kd * g.k_h + kh) * g.k_w;
-        for (var kw = 0u; kw < g.k_w; kw++) {
-            gw[at + kw] = sums[j][kw] + select(0.0, gw[at + kw], g.accumulate != 0u);
+        for (var q = 0u; q < BB; q++) {
+            let b = b_first + q;
+            if b >= g.b_len { break; }
+            let at = g.base_w + (a * g.b_total + g.b0 + b) * kvol + (kd * g.k_h + kh) * g.k_w;
+            for (var kw = 0u; kw < g.k_w; kw++) {
+                gw[at + kw] = e[j * BB + q][kw] + select(0.0, gw[at + kw], g.accumulate != 0u);
+            }
         }
     }
 }

@@ -248,15 +248,19 @@ pub fn conv_of_concat(gpu: &Gpu, parts: &[&GpuTensor], w: &GpuTensor, p: ConvPar
 /// Output positions one weight-gradient dispatch sums over.
 const ROW_SUM: usize = 4096;
 
+/// Channels a × b of one invocation of `conv_weight_grad_blocked` (AB, BB).
+const GRAD_BLOCK: (usize, usize) = (8, 4);
+
 /// How a weight gradient is spread over the device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WeightGradVariant {
     /// An invocation per (a, b, kd, kh), each summing its row of taps: the most invocations, for
     /// a discrete GPU.
     PerTap,
-    /// An invocation per (4 channels a, b, kd, kh), four output columns at a time: more FMAs per
-    /// load and a quarter of the invocations, for adapters that emulate a GPU on the CPU
-    /// (kernel widths up to 4; wider ones run [`WeightGradVariant::PerTap`]).
+    /// An invocation per (8 channels a, 4 channels b, kd, kh), four output columns at a time:
+    /// 4.8 FMAs per load at kernel width 3 and a 32nd of the invocations, for adapters that
+    /// emulate a GPU on the CPU (kernel widths up to 4; wider ones run
+    /// [`WeightGradVariant::PerTap`]).
     Blocked,
 }
 
@@ -286,9 +290,9 @@ fn weight_grad_with(
     if t.kernel[2] > 8 {
         return Err(Error::shape("conv_backward", format!("kernel width {} > 8", t.kernel[2])));
     }
-    let (entry, block) = match variant {
-        WeightGradVariant::Blocked if t.kernel[2] <= 4 => ("conv_weight_grad_blocked", 4),
-        _ => ("conv_weight_grad", 1),
+    let (entry, (a_block, b_block)) = match variant {
+        WeightGradVariant::Blocked if t.kernel[2] <= 4 => ("conv_weight_grad_blocked", GRAD_BLOCK),
+        _ => ("conv_weight_grad", (1, 1)),
     };
     let gw = gpu.empty(&t.weight_shape())?;
     let (a_per, b_per) = t.chunk_plan(gpu, "conv weight gradient")?;
@@ -299,7 +303,7 @@ fn weight_grad_with(
             for n in 0..t.batch {
                 let (ws, base_s) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
                 let (wb, base_b) = big.window(gpu, (n * t.b + b.0) * bs, b.1 * bs)?;
-                let invocations = a.1.div_ceil(block) * b.1 * t.kernel[0] * t.kernel[1];
+                let invocations = a.1.div_ceil(a_block) * b.1.div_ceil(b_block) * t.kernel[0] * t.kernel[1];
                 // Each dispatch sums over at most ROW_SUM output positions: one long sum over
                 // 16384 or more (a 128 × 128 map) left its results unwritten on lavapipe.
                 let rows = t.small[0] * t.small[1];
