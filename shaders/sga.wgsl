@@ -154,41 +154,72 @@ fn path_of(wg: vec3<u32>, nwg: vec3<u32>, li: u32) -> Path {
     return Path(id / lines, id % lines, select(s.w, s.h, s.dir < 2u), id < s.c_len * lines);
 }
 
+// Step t of a path, at pixel p: A(p, ·) into `row` (which holds A of the previous pixel), and
+// its max returned.
+fn path_step(c: u32, p: u32, t: u32, row: ptr<function, array<f32, MAX_D>>, prev_max: f32) -> f32 {
+    let hw = s.h * s.w;
+    let w0 = weight(c, 0u, p);
+    let w1 = weight(c, 1u, p);
+    let w2 = weight(c, 2u, p);
+    let w3 = weight(c, 3u, p);
+    let w4 = weight(c, 4u, p);
+    var m = -3.4e38;
+    // The previous pixel's A at d − 1, before this step overwrites it.
+    var below = 0.0;
+    for (var d = 0u; d < s.d; d++) {
+        let cst = cost[s.base_cost + (c * s.d + d) * hw + p];
+        var a: f32;
+        if t == 0u {
+            a = cst * (w0 + w1 + w2 + w3 + w4);
+        } else {
+            let here = (*row)[d];
+            let lower = select(cst, below, d >= 1u);
+            let upper = select(cst, (*row)[min(d + 1u, s.d - 1u)], d + 1u < s.d);
+            a = w0 * cst + w1 * here + w2 * lower + w3 * upper + w4 * prev_max;
+            below = here;
+        }
+        (*row)[d] = a;
+        m = max(m, a);
+    }
+    return m;
+}
+
 fn scan_path(l: Path, store: bool) {
     if !l.valid { return; }
-    let c = l.c;
-    let hw = s.h * s.w;
     var row: array<f32, MAX_D>;
     var prev_max = 0.0;
     for (var t = 0u; t < l.len; t++) {
         let p = pixel(l.line, t);
-        let w0 = weight(c, 0u, p);
-        let w1 = weight(c, 1u, p);
-        let w2 = weight(c, 2u, p);
-        let w3 = weight(c, 3u, p);
-        let w4 = weight(c, 4u, p);
-        var m = -3.4e38;
-        // The previous pixel's A at d − 1, before this step overwrites it.
-        var below = 0.0;
+        prev_max = path_step(l.c, p, t, &row, prev_max);
         for (var d = 0u; d < s.d; d++) {
-            let at = (c * s.d + d) * hw + p;
-            let cst = cost[s.base_cost + at];
-            var a: f32;
-            if t == 0u {
-                a = cst * (w0 + w1 + w2 + w3 + w4);
-            } else {
-                let here = row[d];
-                let lower = select(cst, below, d >= 1u);
-                let upper = select(cst, row[min(d + 1u, s.d - 1u)], d + 1u < s.d);
-                a = w0 * cst + w1 * here + w2 * lower + w3 * upper + w4 * prev_max;
-                below = here;
-            }
-            row[d] = a;
-            m = max(m, a);
-            put(at, a, store);
+            put((l.c * s.d + d) * s.h * s.w + p, row[d], store);
         }
-        prev_max = m;
     }
+}
+
+// sga_max_lines: inference, where no backward needs the winning directions: each direction folds
+// into the running max in `out` with an unconditional store and writes no mask (lavapipe,
+// `--quick`: 18 → 14.5 ms, and one volume less memory).
+fn scan_path_max(l: Path) {
+    if !l.valid { return; }
+    var row: array<f32, MAX_D>;
+    var prev_max = 0.0;
+    for (var t = 0u; t < l.len; t++) {
+        let p = pixel(l.line, t);
+        prev_max = path_step(l.c, p, t, &row, prev_max);
+        for (var d = 0u; d < s.d; d++) {
+            let at = (l.c * s.d + d) * s.h * s.w + p;
+            let a = row[d];
+            let o = s.base_agg + at;
+            out[o] = select(a, max(out[o], a), s.dir != 0u);
+        }
+    }
+}
+
+@compute @workgroup_size(WG)
+fn sga_max_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_index) li: u32) {
+    scan_path_max(path_of(wg, nwg, li));
 }
 
 @compute @workgroup_size(WG)

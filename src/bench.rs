@@ -172,7 +172,7 @@ impl Bench<'_> {
 }
 
 /// Rows of [`kernels`].
-const KERNEL_ROWS: usize = 21;
+const KERNEL_ROWS: usize = 22;
 
 /// The kernel families at GA-Net-deep's shapes for an `h × w` pair and `max_disp`.
 fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()> {
@@ -251,6 +251,11 @@ fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()>
     let sga_flops = 4.0 * 10.0 * numel(&vol);
     let sga_bytes = 4.0 * (3.0 * numel(&vol) + numel(&guidance));
     b.run("sga_forward", &vol, (sga_flops, sga_bytes), Bound::Memory, |g| sga::sga(g, &x, &gd).map(drop))?;
+    // Inference's forward, without the mask: it writes one volume, not two.
+    let max_bytes = 4.0 * (2.0 * numel(&vol) + numel(&guidance));
+    b.run("sga_forward_inference", &vol, (sga_flops, max_bytes), Bound::Memory, |g| {
+        sga::sga_max(g, &x, &gd).map(drop)
+    })?;
     // Another variant beside the adapter's: by subgroups where it has them and picks otherwise.
     let (other, name) = match (sga::SgaVariant::for_adapter(b.gpu), b.gpu.subgroup_sizes()) {
         (sga::SgaVariant::Subgroup, _) => (sga::SgaVariant::Workgroup, "sga_forward_workgroup"),

@@ -76,7 +76,8 @@ mod gpu {
     use gastereo_gpu::sga as g;
     use gastereo_ref::sga as r;
 
-    /// Tolerances: forward 1e-5 abs + 1e-5 rel (same operation order as the reference); gradients
+    /// Forward (value and winning direction), inference's forward (value only) and both gradients,
+    /// by every variant. Tolerances: forward 1e-5 abs + 1e-5 rel (same operation order as the reference); gradients
     /// 1e-4 abs + 1e-4 rel (sums over D in another order).
     fn check(shape: [usize; 5], seed: u64) {
         let [n, c, _, h, w] = shape;
@@ -97,6 +98,8 @@ mod gpu {
             let (od, md) = g::sga_with(gpu, &cd, &gd, variant).unwrap();
             assert_close(&format!("{name} forward"), gpu, &gpu.download(&od).unwrap(), &out, 1e-5, 1e-5);
             assert_close(&format!("{name} mask"), gpu, &gpu.download(&md).unwrap(), &mask_f, 0.0, 0.0);
+            let inference = g::sga_max_with(gpu, &cd, &gd, variant).unwrap();
+            assert_close(&format!("{name} inference"), gpu, &gpu.download(&inference).unwrap(), &out, 1e-5, 1e-5);
             let (gcd, ggd) = g::sga_backward_with(gpu, (&cd, &gd, &md, &gyd), variant).unwrap();
             assert_close(&format!("{name} cost grad"), gpu, &gpu.download(&gcd).unwrap(), &gc, 1e-4, 1e-4);
             assert_close(&format!("{name} guidance grad"), gpu, &gpu.download(&ggd).unwrap(), &gg, 1e-4, 1e-4);

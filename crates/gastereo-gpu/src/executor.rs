@@ -208,7 +208,7 @@ fn eval(gpu: &Gpu, graph: &Graph, i: usize, a: &[&GpuTensor]) -> Result<Vec<GpuT
         Op::Resize(size) => one(resize::resize(gpu, a[0], size)?),
         Op::CostVolume(planes) => one(cost_volume::cost_volume(gpu, a[0], a[1], *planes)?),
         Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(gpu, a[0], *axis)?),
-        Op::Sga => one(sga::sga(gpu, a[0], a[1])?.0),
+        Op::Sga => one(sga::sga_max(gpu, a[0], a[1])?),
         Op::Lga => one(lga::lga(gpu, a[0], a[1])?),
         Op::Softmin => one(softmin::softmin(gpu, a[0])?),
         Op::DisparityRegression => one(disparity_regression::disparity_regression(gpu, a[0])?),

@@ -128,6 +128,41 @@ impl SgaVariant {
     }
 }
 
+/// Forward for inference: the aggregated cost without the winning directions, which only a
+/// backward needs; [`SgaVariant::Lines`] then writes no mask (lavapipe, `--quick`: 18 → 14.5
+/// ms, and one volume less memory), the other variants run [`sga`].
+pub fn sga_max(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<GpuTensor> {
+    sga_max_with(gpu, cost, guidance, SgaVariant::for_adapter(gpu))
+}
+
+/// [`sga_max`] by a given variant (the tests force each).
+pub fn sga_max_with(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor, variant: SgaVariant) -> Result<GpuTensor> {
+    if variant != SgaVariant::Lines {
+        return Ok(sga_with(gpu, cost, guidance, variant)?.0);
+    }
+    let dims = Dims::of(cost, guidance)?;
+    let out = gpu.empty(cost.shape())?;
+    let per = dims.per_chunk(gpu)?;
+    for n in 0..dims.n {
+        for chunk in pieces(dims.c, per) {
+            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
+            let (wc, bc) = cost.window(gpu, range.0, range.1)?;
+            let (wo, bo) = out.window(gpu, range.0, range.1)?;
+            for dir in 0..SGA_DIRECTIONS {
+                let (g0, gl) = dims.guidance_range(n, dir, chunk);
+                let (wg, bg) = guidance.window(gpu, g0, gl)?;
+                gpu.dispatch(
+                    Kernel { shader: &SHADER, entry: "sga_max_lines" },
+                    &params(&dims, chunk.1, dir, false, &[bc, bg, bo]),
+                    &[wc, wg, wo],
+                    dims.groups(chunk.1, dir, WG),
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Forward: the aggregated cost and the winning direction of each element (as f32 0..3), by the
 /// adapter's variant.
 pub fn sga(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
