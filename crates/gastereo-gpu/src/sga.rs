@@ -128,6 +128,39 @@ impl SgaVariant {
     }
 }
 
+/// Dispatches a forward scan (`per_group` paths a workgroup) once per sample, channel chunk and
+/// direction, bound to the chunk's cost, the direction's weights and the chunk of each of
+/// `outputs`.
+fn scan_all(
+    gpu: &Gpu,
+    dims: &Dims,
+    (cost, guidance): (&GpuTensor, &GpuTensor),
+    (kernel, per_group): (Kernel, usize),
+    outputs: &[&GpuTensor],
+) -> Result<()> {
+    let per = dims.per_chunk(gpu)?;
+    for n in 0..dims.n {
+        for chunk in pieces(dims.c, per) {
+            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
+            let cost_chunk = cost.window(gpu, range.0, range.1)?;
+            let out_chunks = outputs.iter().map(|t| t.window(gpu, range.0, range.1)).collect::<Result<Vec<_>>>()?;
+            for dir in 0..SGA_DIRECTIONS {
+                let (g0, gl) = dims.guidance_range(n, dir, chunk);
+                let bound: Vec<(Window, u32)> =
+                    [cost_chunk, guidance.window(gpu, g0, gl)?].into_iter().chain(out_chunks.iter().copied()).collect();
+                let (windows, bases): (Vec<Window>, Vec<u32>) = bound.into_iter().unzip();
+                gpu.dispatch(
+                    kernel,
+                    &params(dims, chunk.1, dir, false, &bases),
+                    &windows,
+                    dims.groups(chunk.1, dir, per_group),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Forward for inference: the aggregated cost without the winning directions, which only a
 /// backward needs; [`SgaVariant::Lines`] then writes no mask (lavapipe, `--quick`: 18 → 14.5
 /// ms, and one volume less memory), the other variants run [`sga`].
@@ -142,24 +175,8 @@ pub fn sga_max_with(gpu: &Gpu, cost: &GpuTensor, guidance: &GpuTensor, variant: 
     }
     let dims = Dims::of(cost, guidance)?;
     let out = gpu.empty(cost.shape())?;
-    let per = dims.per_chunk(gpu)?;
-    for n in 0..dims.n {
-        for chunk in pieces(dims.c, per) {
-            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
-            let (wc, bc) = cost.window(gpu, range.0, range.1)?;
-            let (wo, bo) = out.window(gpu, range.0, range.1)?;
-            for dir in 0..SGA_DIRECTIONS {
-                let (g0, gl) = dims.guidance_range(n, dir, chunk);
-                let (wg, bg) = guidance.window(gpu, g0, gl)?;
-                gpu.dispatch(
-                    Kernel { shader: &SHADER, entry: "sga_max_lines" },
-                    &params(&dims, chunk.1, dir, false, &[bc, bg, bo]),
-                    &[wc, wg, wo],
-                    dims.groups(chunk.1, dir, WG),
-                );
-            }
-        }
-    }
+    let kernel = (Kernel { shader: &SHADER, entry: "sga_max_lines" }, WG);
+    scan_all(gpu, &dims, (cost, guidance), kernel, &[&out])?;
     Ok(out)
 }
 
@@ -177,28 +194,9 @@ pub fn sga_with(
     variant: SgaVariant,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let dims = Dims::of(cost, guidance)?;
-    let (kernel, per_group) = variant.kernel(gpu, "sga_forward", dims.d);
     let out = gpu.empty(cost.shape())?;
     let mask = gpu.empty(cost.shape())?;
-    let per = dims.per_chunk(gpu)?;
-    for n in 0..dims.n {
-        for chunk in pieces(dims.c, per) {
-            let range = ((n * dims.c + chunk.0) * dims.slab(), chunk.1 * dims.slab());
-            let (wc, bc) = cost.window(gpu, range.0, range.1)?;
-            let (wo, bo) = out.window(gpu, range.0, range.1)?;
-            let (wm, bm) = mask.window(gpu, range.0, range.1)?;
-            for dir in 0..SGA_DIRECTIONS {
-                let (g0, gl) = dims.guidance_range(n, dir, chunk);
-                let (wg, bg) = guidance.window(gpu, g0, gl)?;
-                gpu.dispatch(
-                    kernel,
-                    &params(&dims, chunk.1, dir, false, &[bc, bg, bo, bm]),
-                    &[wc, wg, wo, wm],
-                    dims.groups(chunk.1, dir, per_group),
-                );
-            }
-        }
-    }
+    scan_all(gpu, &dims, (cost, guidance), variant.kernel(gpu, "sga_forward", dims.d), &[&out, &mask])?;
     Ok((out, mask))
 }
 
