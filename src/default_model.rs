@@ -15,7 +15,7 @@ pub fn load() -> Result<Checkpoint> {
     parse_safetensors(BYTES, Path::new(SOURCE))
 }
 
-/// The model's name from its metadata, such as `gastereo-ganet1r-synthetic-3`.
+/// The model's name from its metadata, such as `gastereo-ganet1r-synthetic-5`.
 pub fn name() -> Result<String> {
     load()?.meta.get("name").cloned().ok_or_else(|| Error::file(Path::new(SOURCE), "no name in the metadata"))
 }
