@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Writes a trained run's weights as gastereo's built-in model: the same tensors, with the model's
-name, how it was trained, the maximum disparity `infer` uses by default and the largest
-up-sampling it may apply in the metadata.
+name, how it was trained, the maximum disparity `infer` uses by default, the largest
+up-sampling it may apply, the disparity regression's window and the weighted median's radius in
+the metadata.
 
     python3 scripts/package_default_model.py runs/finetune/model.safetensors \
         assets/default-model/ganet1-synthetic.safetensors \
@@ -32,6 +33,16 @@ def main():
         default=1.0,
         help="the largest up-sampling infer applies to pairs with a smaller --max-disp",
     )
+    ap.add_argument(
+        "--regression-window",
+        type=int,
+        help="planes on either side of the most probable one that the disparity averages (infer --window)",
+    )
+    ap.add_argument(
+        "--median-radius",
+        type=int,
+        help="the radius of the weighted median of the disparity, guided by the left image (infer --median)",
+    )
     ap.add_argument("--settings", help="a training checkpoint whose train.* settings the model lacks")
     a = ap.parse_args()
     raw = open(a.model, "rb").read()
@@ -44,6 +55,10 @@ def main():
     meta.update({"name": a.name, "max_disp": str(a.max_disp), "trained": a.trained})
     if a.max_scale != 1.0:
         meta["max_scale"] = str(a.max_scale)
+    if a.regression_window is not None:
+        meta["regression_window"] = str(a.regression_window)
+    if a.median_radius is not None:
+        meta["median_radius"] = str(a.median_radius)
     header["__metadata__"] = dict(sorted(meta.items()))
     text = json.dumps(header, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 8)  # the data stays 8-byte aligned

@@ -4,7 +4,7 @@
 // written, `src_q0` the first plane bound of the source, `planes` the planes written per slab.
 //
 // Per axis: scale = in/out (f32), src = max(0, (dst + 0.5)·scale − 0.5), i0 = floor(src),
-// i1 = min(i0 + 1, in − 1), λ = src − i0.
+// i1 = min(i0 + 1, in − 1), λ = src − i0 (0 where i1 = i0: exact copies of the last position).
 
 struct Resize {
     slabs: u32,
@@ -30,7 +30,8 @@ fn taps(o: u32, insz: u32, outsz: u32) -> Taps {
     let scale = f32(insz) / f32(outsz);
     let s = max((f32(o) + 0.5) * scale - 0.5, 0.0);
     let i0 = min(u32(floor(s)), insz - 1u);
-    return Taps(i0, min(i0 + 1u, insz - 1u), s - f32(i0));
+    let i1 = min(i0 + 1u, insz - 1u);
+    return Taps(i0, i1, select(s - f32(i0), 0.0, i1 == i0));
 }
 
 // The weight with which output position `o` reads input position `i` along one axis.

@@ -1,7 +1,8 @@
 //! From a stereo pair to a disparity map: preprocessing, the model's graph for the padded size, the
-//! executor of the chosen backend, cropping.
+//! executor of the chosen backend, cropping, and the model's filter of the map if it has one.
 
 use crate::scale::{restore, scaled_size};
+use crate::weighted_median::weighted_median;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
 use gastereo_cpu::CpuExecutor;
@@ -57,6 +58,10 @@ pub struct Engine {
     graph: Option<((usize, usize), Graph)>,
     /// Pairs are resized by this factor before the model (see [`crate::scale`]).
     scale: f32,
+    /// See [`crate::regression`].
+    window: Option<usize>,
+    /// The radius of the weighted median (see [`crate::weighted_median`]), if any.
+    median: Option<usize>,
 }
 
 impl Engine {
@@ -66,13 +71,28 @@ impl Engine {
         let probe = ganet::build(arch, max_disp, 1, m, m)?;
         let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
         executor.load(&weights)?;
-        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0 })
+        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0, window: None, median: None })
     }
 
     /// Runs pairs at `scale` times their size (the model's `max_disp` applies there); their
     /// disparities come back at their size.
     pub fn with_scale(mut self, scale: f32) -> Engine {
         self.scale = scale;
+        self
+    }
+
+    /// Regresses the disparity over the `window` planes on either side of the most probable one
+    /// (see [`crate::regression`]); `None`, the official regression over all of them.
+    pub fn with_regression_window(mut self, window: Option<usize>) -> Engine {
+        self.window = window;
+        self.graph = None;
+        self
+    }
+
+    /// Filters each disparity map by the weighted median of this radius, guided by the left image
+    /// (see [`crate::weighted_median`]); `None`, no filter.
+    pub fn with_weighted_median(mut self, radius: Option<usize>) -> Engine {
+        self.median = radius;
         self
     }
 
@@ -109,11 +129,16 @@ impl Engine {
             )));
         }
         let (width, height) = scaled_size(left.width, left.height, self.scale);
-        if (width, height) != (left.width, left.height) {
+        let disp = if (width, height) != (left.width, left.height) {
             let disp = self.run_at_size(&left.resized(width, height), &right.resized(width, height), progress)?;
-            return Ok(restore(&disp, left.width, left.height));
+            restore(&disp, left.width, left.height)
+        } else {
+            self.run_at_size(left, right, progress)?
+        };
+        match self.median {
+            Some(radius) => weighted_median(&disp, left, radius),
+            None => Ok(disp),
         }
-        self.run_at_size(left, right, progress)
     }
 
     fn run_at_size(
@@ -127,7 +152,8 @@ impl Engine {
         let r = prepare(&right.planes, right.height, right.width, m)?;
         let size = (l.tensor.dim(2), l.tensor.dim(3));
         if self.graph.as_ref().map(|(s, _)| *s) != Some(size) {
-            self.graph = Some((size, ganet::build(self.arch, self.max_disp, 1, size.0, size.1)?));
+            self.graph =
+                Some((size, ganet::build_with_window(self.arch, self.max_disp, 1, size.0, size.1, self.window)?));
         }
         let graph = &self.graph.as_ref().unwrap().1;
         let inputs = HashMap::from([("left".to_string(), l.tensor.clone()), ("right".to_string(), r.tensor)]);

@@ -2,7 +2,9 @@
 //! scenes.
 
 use gastereo::engine::{executor, Device, Engine};
+use gastereo::regression::{self, Window};
 use gastereo::scale::Range;
+use gastereo::weighted_median;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::{ListFile, Synthetic};
 use gastereo_data::{Dataset, Sample};
@@ -33,6 +35,13 @@ pub struct EvalArgs {
     /// Resize each pair by this factor before the model; by default as --max-disp says (`infer`).
     #[arg(long)]
     scale: Option<f32>,
+    /// Planes on either side of the most probable one that the disparity averages, or `all`; by
+    /// default as the weights say (`infer`).
+    #[arg(long)]
+    window: Option<Window>,
+    /// The weighted median's radius (0: none); by default as the weights say (`infer`).
+    #[arg(long)]
+    median: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     #[arg(long, default_value_t = 0)]
@@ -86,7 +95,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
     let max_disp = range.max_disp;
     let (exec, _) = executor(args.device, args.threads)?;
-    let mut engine = Engine::new(&ckpt, arch, range.planes, exec)?.with_scale(range.scale);
+    let window = regression::window(&ckpt, args.window)?;
+    let median = weighted_median::radius(&ckpt, args.median)?;
+    let mut engine = Engine::new(&ckpt, arch, range.planes, exec)?
+        .with_scale(range.scale)
+        .with_regression_window(window)
+        .with_weighted_median(median);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
@@ -100,7 +114,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e))?;
     }
-    eprintln!("evaluating {arch} ({model}, {}) on {} with {}", range.describe(), ds.describe(), engine.device_name());
+    let settings = format!("{}{}{}", range.describe(), regression::describe(window), weighted_median::describe(median));
+    eprintln!("evaluating {arch} ({model}, {settings}) on {} with {}", ds.describe(), engine.device_name());
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =
         (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1\n"));

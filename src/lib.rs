@@ -7,7 +7,9 @@
 
 pub mod default_model;
 pub mod engine;
+pub mod regression;
 pub mod scale;
+pub mod weighted_median;
 
 pub use gastereo_core as core;
 pub use gastereo_gpu as gpu;

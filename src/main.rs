@@ -3,7 +3,9 @@
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use gastereo::default_model;
 use gastereo::engine::{executor, Device, Engine};
+use gastereo::regression::{self, Window};
 use gastereo::scale::Range;
+use gastereo::weighted_median;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_io::images::{self, RgbImage};
 use gastereo_io::{colormap, disparity};
@@ -100,6 +102,16 @@ struct InferArgs {
     /// above 1 for accuracy, below 1 for speed on large pairs; by default as --max-disp says.
     #[arg(long)]
     scale: Option<f32>,
+    /// The disparity is averaged over the planes this near the most probable one (sharper depth
+    /// edges), or over `all` of them as the official GA-Net does; by default as the weights'
+    /// metadata says (6 for the built-in model), else all.
+    #[arg(long)]
+    window: Option<Window>,
+    /// The radius, in pixels, of a weighted median of the disparity guided by the left image's
+    /// colours (cleaner surfaces, sharper depth edges); 0 for none; by default as the weights'
+    /// metadata says (6 for the built-in model), else none.
+    #[arg(long)]
+    median: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     /// Threads of the native CPU backend (0: one per core).
@@ -169,8 +181,19 @@ fn engine(args: &InferArgs) -> Result<Setup> {
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
     let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
     let (executor, note) = executor(args.device, args.threads)?;
-    let engine = Engine::new(&ckpt, arch, range.planes, executor)?.with_scale(range.scale);
-    Ok(Setup { engine, range, model: format!("{name} ({arch}, {})", range.describe()), note })
+    let window = regression::window(&ckpt, args.window)?;
+    let median = weighted_median::radius(&ckpt, args.median)?;
+    let engine = Engine::new(&ckpt, arch, range.planes, executor)?
+        .with_scale(range.scale)
+        .with_regression_window(window)
+        .with_weighted_median(median);
+    let model = format!(
+        "{name} ({arch}, {}{}{})",
+        range.describe(),
+        regression::describe(window),
+        weighted_median::describe(median)
+    );
+    Ok(Setup { engine, range, model, note })
 }
 
 /// A warning when the disparity map presses against its ceiling: the pair likely has larger

@@ -208,12 +208,26 @@ fn cli_infers_with_the_built_in_model() {
     let out = dir.join("d.pfm");
     let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let (name, arch) =
-        (gastereo::default_model::name().unwrap(), gastereo::default_model::load().unwrap().arch.unwrap());
-    assert!(stderr(&o).contains(&format!("by the built-in {name} ({arch}, max disparity 192)")), "{}", stderr(&o));
+    let ckpt = gastereo::default_model::load().unwrap();
+    let (name, arch) = (gastereo::default_model::name().unwrap(), ckpt.arch.unwrap());
+    let window = gastereo::regression::window(&ckpt, None).unwrap();
+    let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
+    assert!(window.is_some() && median.is_some(), "the built-in model records its window and median");
+    let (window_says, median_says) =
+        (gastereo::regression::describe(window), gastereo::weighted_median::describe(median));
+    let says = format!("by the built-in {name} ({arch}, max disparity 192{window_says}{median_says})");
+    assert!(stderr(&o).contains(&says), "{}", stderr(&o));
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
+    // `--window all --median 0` regress over every plane, as the official GA-Net does, and leave
+    // the map unfiltered: another map.
+    let plain = dir.join("plain.pfm");
+    let args = ["infer", s(&left), s(&right), "-o", s(&plain), "--device", "cpu", "--window", "all", "--median", "0"];
+    let o = gastereo(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains(&format!("({arch}, max disparity 192)")), "{}", stderr(&o));
+    assert_ne!(disparity::read(&plain).unwrap(), d);
     // A pair said to stay within 64 px runs up-sampled by the model's max_scale with its 192
     // planes, and comes back at its size.
     let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu", "--max-disp", "64"]);

@@ -13,7 +13,12 @@ use gastereo_train::metrics::sums;
 
 fn engine(max_disp: usize) -> Engine {
     let ckpt = default_model::load().unwrap();
-    Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0))).unwrap()
+    let window = gastereo::regression::window(&ckpt, None).unwrap();
+    let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
+    Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0)))
+        .unwrap()
+        .with_regression_window(window)
+        .with_weighted_median(median)
 }
 
 fn images(s: &Sample) -> (RgbImage, RgbImage) {
@@ -30,6 +35,8 @@ fn built_in_model_says_what_it_is() {
     for key in ["trained", "train.step", "train.seed", "train.crop"] {
         assert!(ckpt.meta.get(key).is_some_and(|v| !v.is_empty()), "no {key} in the metadata");
     }
+    assert!(gastereo::regression::window(&ckpt, None).unwrap().is_some(), "no regression window");
+    assert!(gastereo::weighted_median::radius(&ckpt, None).unwrap().is_some(), "no weighted median");
 }
 
 /// Odd sizes a little under the last training crop (padded inside the engine), disparities up to
@@ -64,7 +71,7 @@ fn built_in_model_up_samples_pairs_with_small_disparities() {
     let max_scale: f32 = ckpt.meta[gastereo::scale::MAX_SCALE_KEY].parse().unwrap();
     assert!(max_scale > 1.0);
     assert_eq!((range.scale, range.planes), (max_scale, 192));
-    let mut up = Engine::new(&ckpt, arch, range.planes, Box::new(CpuExecutor::new(0))).unwrap().with_scale(range.scale);
+    let mut up = engine(range.planes).with_scale(range.scale);
     let mut plain = engine(192);
     let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0 };
     let (mut at_size, mut up_sampled) = (0.0, 0.0);

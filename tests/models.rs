@@ -98,10 +98,15 @@ fn models_ganet11_matches_pytorch() {
     check(Arch::Ganet11);
 }
 
-/// A small GA-Net-1 (or GA-Net-1r) with deterministic weights and a random pair drawn from `seed`.
-fn ganet1_problem(arch: Arch, seed: u64) -> (gastereo_core::graph::Graph, HashMap<String, Tensor<f32>>) {
+/// A small GA-Net-1 (or GA-Net-1r) with deterministic weights and a random pair drawn from `seed`,
+/// its disparity regressed over `window` planes either side of the most probable one, or all.
+fn ganet1_problem(
+    arch: Arch,
+    seed: u64,
+    window: Option<usize>,
+) -> (gastereo_core::graph::Graph, HashMap<String, Tensor<f32>>) {
     let (n, h, w) = (1, 32, 80);
-    let graph = ganet::build(arch, 16, n, h, w).unwrap();
+    let graph = ganet::build_with_window(arch, 16, n, h, w, window).unwrap();
     let mut feeds = synthetic_weights(&graph, SEED);
     let mut rng = gastereo_core::SeededRng::new(seed);
     feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
@@ -110,21 +115,23 @@ fn ganet1_problem(arch: Arch, seed: u64) -> (gastereo_core::graph::Graph, HashMa
 }
 
 /// GA-Net-1 and GA-Net-1r have no official implementation to compare with: the GPU and the native
-/// CPU backend against the CPU reference.
+/// CPU backend against the CPU reference (GA-Net-1r also with the windowed regression).
 #[test]
 fn models_ganet1_gpu_matches_cpu() {
     let gpu = Gpu::new(&GpuOptions::default()).unwrap();
-    for arch in [Arch::Ganet1, Arch::Ganet1Refined] {
-        let (graph, feeds) = ganet1_problem(arch, 3);
+    for (arch, window) in [(Arch::Ganet1, None), (Arch::Ganet1Refined, None), (Arch::Ganet1Refined, Some(2))] {
+        let (graph, feeds) = ganet1_problem(arch, 3, window);
         let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
         let native = on_native_cpu(&graph, &feeds);
         let err = max_abs_diff(&native, &cpu.to_f64());
-        println!("CPUCHECK {arch} native CPU vs reference: max |disparity difference| {err:.2e} px");
+        println!(
+            "CPUCHECK {arch} (window {window:?}) native CPU vs reference: max |disparity difference| {err:.2e} px"
+        );
         assert!(err <= 0.01, "{arch}: {err} px");
         let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
         let disp = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
         let err = max_abs_diff(&disp, &cpu.to_f64());
-        println!("GPUCHECK {arch} GPU vs CPU: max |disparity difference| {err:.2e} px");
+        println!("GPUCHECK {arch} (window {window:?}) GPU vs CPU: max |disparity difference| {err:.2e} px");
         assert!(err <= 0.01, "{arch}: {err} px");
     }
 }
@@ -132,7 +139,7 @@ fn models_ganet1_gpu_matches_cpu() {
 /// Progress reports rise to exactly 1 and change nothing in the result, on both executors.
 #[test]
 fn models_progress_rises_to_one_and_changes_nothing() {
-    let (graph, feeds) = ganet1_problem(Arch::Ganet1, 4);
+    let (graph, feeds) = ganet1_problem(Arch::Ganet1, 4, None);
     let rising = |told: &[f64], least: usize| {
         assert!(told.len() >= least, "only {} reports", told.len());
         assert!(told.windows(2).all(|p| p[0] < p[1]), "{told:?}");

@@ -47,6 +47,12 @@ fn binding_limit_full_resolution_head() {
     let disp = gastereo_ref::disparity_regression::disparity_regression(&p).unwrap();
     let dd = gastereo_gpu::disparity_regression::disparity_regression(tiny, &pd).unwrap();
     assert_close("regression over the binding", tiny, &tiny.download(&dd).unwrap(), &disp, 1e-4, 1e-5);
+    // The windowed regression of the same probabilities (the device's, so that both pick the
+    // same most probable plane).
+    let want = gastereo_ref::disparity_regression::disparity_regression_window(&tiny.download(&pd).unwrap(), 4);
+    let dd = gastereo_gpu::disparity_regression::disparity_regression_window(tiny, &pd, 4).unwrap();
+    let name = "windowed regression over the binding";
+    assert_close(name, tiny, &tiny.download(&dd).unwrap(), &want.unwrap(), 1e-4, 1e-5);
 
     let lga_limit = 8 << 10;
     let [_, small] = gpus_binding(lga_limit);

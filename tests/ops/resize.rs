@@ -41,7 +41,7 @@ fn resize_disparity_axis_65_to_193() {
     assert_eq!((i0, i1), (src.floor() as usize, src.floor() as usize + 1));
     assert!((lambda as f64 - src.fract()).abs() < 1e-6);
     assert_eq!(taps[0], (0, 1, 0.0));
-    assert_eq!((taps[192].0, taps[192].1), (64, 64));
+    assert_eq!(taps[192], (64, 64, 0.0), "past the last position, an exact copy of it");
 }
 
 mod gpu {

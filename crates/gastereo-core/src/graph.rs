@@ -50,7 +50,10 @@ pub enum Op {
     /// x (N, D, H, W), normalized filters (N, 75, H, W)
     Lga,
     Softmin,
-    DisparityRegression,
+    /// `Σ d·p_d` over every plane, or with `Some(k)` over the 2k + 1 planes around the most
+    /// probable one (the first, on ties), renormalized: an inference-only sharpening, since a
+    /// distribution with two modes (depth edges) otherwise regresses to a disparity between them.
+    DisparityRegression(Option<usize>),
     /// The same values under another shape.
     Reshape(Vec<usize>),
 
@@ -123,7 +126,7 @@ impl Op {
             Op::Sga => "sga",
             Op::Lga => "lga",
             Op::Softmin => "softmin",
-            Op::DisparityRegression => "disparity_regression",
+            Op::DisparityRegression(_) => "disparity_regression",
             Op::Reshape(_) => "reshape",
             Op::Output(_) => "output",
             Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => "batch_norm",
@@ -270,7 +273,7 @@ impl Graph {
         let mut out = HashMap::new();
         for (r, n) in self.nodes.iter().enumerate() {
             let s = n.inputs.first().copied();
-            let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression)) else { continue };
+            let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression(_))) else { continue };
             if !matches!(self.nodes[s].op, Op::Softmin) || only(s) != Some(r) {
                 continue;
             }
@@ -345,7 +348,9 @@ impl Graph {
             Op::Lga => 150.0 * numel(v),
             Op::LgaBackward => 300.0 * numel(v),
             Op::Resize(_) => 16.0 * numel(v),
-            Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression => 4.0 * numel(n.inputs[0]),
+            Op::BatchNorm(_) | Op::Softmin | Op::L1Normalize(_) | Op::DisparityRegression(_) => {
+                4.0 * numel(n.inputs[0])
+            }
             Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => 8.0 * numel(n.inputs[0]),
             Op::SoftminBackward | Op::L1NormalizeBackward(_) | Op::DisparityRegressionBackward => 4.0 * numel(v),
             Op::ResizeBackward => 16.0 * numel(n.inputs[0]),
@@ -496,9 +501,10 @@ impl Graph {
         Ok(self.push(Op::Softmin, &[x], shape))
     }
 
-    pub fn disparity_regression(&mut self, p: Value) -> Result<Value> {
+    /// See [`Op::DisparityRegression`] for `window`.
+    pub fn disparity_regression(&mut self, p: Value, window: Option<usize>) -> Result<Value> {
         let [n, _, h, w] = shapes::disparity_regression(self.shape(p))?;
-        Ok(self.push(Op::DisparityRegression, &[p], vec![n, h, w]))
+        Ok(self.push(Op::DisparityRegression(window), &[p], vec![n, h, w]))
     }
 
     pub fn reshape(&mut self, x: Value, shape: &[usize]) -> Result<Value> {

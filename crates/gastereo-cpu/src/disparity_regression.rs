@@ -1,4 +1,5 @@
-//! `DisparityRegression`: `disp = Σ_d d · p_d`, as `gastereo-ref/src/disparity_regression.rs`.
+//! `DisparityRegression`: `disp = Σ_d d · p_d`, or over a window around the most probable plane,
+//! as `gastereo-ref/src/disparity_regression.rs`.
 
 use crate::parallel::{exp_nonpositive, for_blocks, Shared};
 use gastereo_core::shapes::{self, same_shape};
@@ -15,6 +16,36 @@ pub fn disparity_regression(p: &Tensor) -> Result<Tensor> {
         for z in 0..d {
             let row = &p.data()[(b * d + z) * h * w + r.start..][..r.len()];
             out.iter_mut().zip(row).for_each(|(o, &v)| *o += z as f32 * v);
+        }
+    });
+    Ok(disp)
+}
+
+/// Over the planes within `k` of each pixel's most probable one (the first, on ties), renormalized.
+pub fn disparity_regression_window(p: &Tensor, k: usize) -> Result<Tensor> {
+    let [n, d, h, w] = shapes::disparity_regression(p.shape())?;
+    let mut disp = Tensor::zeros(&[n, h, w]);
+    let dst = Shared::new(disp.data_mut());
+    for_blocks(n, h * w, |b, r| {
+        // SAFETY: this block of pixels belongs to this task alone.
+        let out = unsafe { dst.slice(b * h * w + r.start, r.len()) };
+        let plane = |z: usize| &p.data()[(b * d + z) * h * w + r.start..][..r.len()];
+        let (mut highest, mut best) = (plane(0).to_vec(), vec![0usize; r.len()]);
+        for z in 1..d {
+            for ((m, at), &v) in highest.iter_mut().zip(best.iter_mut()).zip(plane(z)) {
+                if v > *m {
+                    (*m, *at) = (v, z);
+                }
+            }
+        }
+        for (i, (o, &at)) in out.iter_mut().zip(&best).enumerate() {
+            let (mut total, mut weighted) = (0.0f32, 0.0f32);
+            for z in at.saturating_sub(k)..(at + k + 1).min(d) {
+                let v = plane(z)[i];
+                total += v;
+                weighted += z as f32 * v;
+            }
+            *o = if total != 0.0 { weighted / total } else { at as f32 };
         }
     });
     Ok(disp)
@@ -37,9 +68,10 @@ pub fn disparity_regression_backward(p_shape: &[usize], gy: &Tensor) -> Result<T
 }
 
 /// `disparity_regression(softmin(x))` of x (N, D, H, W) without the probabilities:
-/// `Σ_d d·e^(m − x_d) / Σ_d e^(m − x_d)`, `m` the minimum. With `planes`, x is virtual: plane
-/// `d` is `Σ f · x[i]` over `planes[d]`'s (i, f), e.g. an up-sampling along D that is never built.
-pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<Tensor> {
+/// `Σ_d d·e^(m − x_d) / Σ_d e^(m − x_d)`, `m` the minimum; with `window` k, over the planes within
+/// k of the (first) minimum only. With `planes`, x is virtual: plane `d` is `Σ f · x[i]` over
+/// `planes[d]`'s (i, f), e.g. an up-sampling along D that is never built.
+pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>, window: Option<usize>) -> Result<Tensor> {
     let [n, d_in, h, w] = shapes::disparity_regression(x.shape())?;
     let identity: Vec<Vec<(usize, f32)>>;
     let planes = match planes {
@@ -55,7 +87,8 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<T
     for_blocks(n, h * w, |b, r| {
         // SAFETY: this block of pixels belongs to this task alone.
         let out = unsafe { dst.slice(b * h * w + r.start, r.len()) };
-        soft_argmin_block(&xd[b * d_in * h * w..][..d_in * h * w], h * w, planes, r.start, out);
+        let k = window.unwrap_or(planes.len());
+        soft_argmin_block(&xd[b * d_in * h * w..][..d_in * h * w], h * w, planes, k, r.start, out);
     });
     Ok(disp)
 }
@@ -64,22 +97,26 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>) -> Result<T
 /// values), compiled for AVX2 too and picked at run time: the same operations in the same order
 /// on wider vectors, so the result is identical.
 #[multiversion(targets("x86_64+avx2+fma"))]
-fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], start: usize, out: &mut [f32]) {
+fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], k: usize, start: usize, out: &mut [f32]) {
     let len = out.len();
-    // The block's planes, built once (D × 1024 values: in L2), and their minimum.
+    // The block's planes, built once (D × 1024 values: in L2), their minimum and where it is.
     let mut v = vec![0.0f32; planes.len() * len];
-    let mut lowest = vec![f32::INFINITY; len];
+    let (mut lowest, mut at) = (vec![f32::INFINITY; len], vec![0usize; len]);
     for (d, row) in v.chunks_exact_mut(len).enumerate() {
         for &(i, f) in &planes[d] {
             let src = &x[i * plane + start..][..len];
             row.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
         }
-        lowest.iter_mut().zip(&*row).for_each(|(l, &x)| *l = l.min(x));
+        for ((l, a), &x) in lowest.iter_mut().zip(at.iter_mut()).zip(&*row) {
+            if x < *l {
+                (*l, *a) = (x, d);
+            }
+        }
     }
     let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
     for (d, row) in v.chunks_exact(len).enumerate() {
-        for (((t, s), &l), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(row) {
-            let e = exp_nonpositive(l - x);
+        for ((((t, s), &l), &a), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(&at).zip(row) {
+            let e = if d.abs_diff(a) <= k { exp_nonpositive(l - x) } else { 0.0 };
             *t += e;
             *s += d as f32 * e;
         }

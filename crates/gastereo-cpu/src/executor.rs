@@ -324,13 +324,15 @@ fn in_place_operand(graph: &Graph, plan: &Plan, values: &[Option<Held>], i: usiz
 /// The disparity of a soft-argmin chain ([`Graph::soft_argmins`]) from `x`, the input of its first
 /// node: an up-sampling is done in H and W, and its D axis read plane by plane.
 fn soft_argmin_chain(graph: &Graph, chain: &[usize], x: &Tensor) -> Result<Tensor> {
+    let last = chain.last().expect("a chain ends with its regression");
+    let Op::DisparityRegression(window) = graph.node(*last).op else { unreachable!("chains end with a regression") };
     match &graph.node(chain[0]).op {
         Op::Resize(size) => {
             let (planes, map) = resize::resize_but_depth(x, size)?;
             let [n, _, d, h, w] = *planes.shape() else { unreachable!("one-channel 5D up-sampling") };
-            disparity_regression::soft_argmin(&planes.reshape(&[n, d, h, w]), Some(&map))
+            disparity_regression::soft_argmin(&planes.reshape(&[n, d, h, w]), Some(&map), window)
         }
-        _ => disparity_regression::soft_argmin(x, None),
+        _ => disparity_regression::soft_argmin(x, None, window),
     }
 }
 
@@ -394,7 +396,8 @@ fn eval<'a>(
         Op::Sga => one(sga::sga_inference(a(0), a(1), epilogue)?),
         Op::Lga => one(lga::lga(a(0), a(1))?),
         Op::Softmin => one(softmin::softmin(a(0))?),
-        Op::DisparityRegression => one(disparity_regression::disparity_regression(a(0))?),
+        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(a(0))?),
+        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(a(0), *k)?),
         Op::BatchNormTrain(p) => {
             let (y, mean, var) = batch_norm::batch_norm_train(a(0), &bn(1), *p)?;
             vec![y, mean, var]

@@ -15,7 +15,8 @@ fn axis_taps(input: usize, output: usize) -> Vec<(usize, usize, f32)> {
         .map(|dst| {
             let src = ((dst as f32 + 0.5) * scale - 0.5).max(0.0);
             let i0 = (src.floor() as usize).min(input - 1);
-            (i0, (i0 + 1).min(input - 1), src - i0 as f32)
+            let i1 = (i0 + 1).min(input - 1);
+            (i0, i1, if i1 == i0 { 0.0 } else { src - i0 as f32 })
         })
         .collect()
 }

@@ -92,7 +92,19 @@ pub struct Arg<'a> {
 }
 
 /// Runs `kernel` (uniform: outer, len, inner, then one base per binding) over every piece.
-pub fn run(gpu: &Gpu, kernel: Kernel, (outer, len, inner): (usize, usize, usize), args: &[Arg]) -> Result<()> {
+pub fn run(gpu: &Gpu, kernel: Kernel, dims: (usize, usize, usize), args: &[Arg]) -> Result<()> {
+    run_with(gpu, kernel, dims, args, &[])
+}
+
+/// [`run`] for a kernel with parameters of its own: `extra`, after three bases.
+pub fn run_with(
+    gpu: &Gpu,
+    kernel: Kernel,
+    (outer, len, inner): (usize, usize, usize),
+    args: &[Arg],
+    extra: &[u32],
+) -> Result<()> {
+    assert!(args.len() <= BASES, "axis kernels bind at most {BASES} tensors");
     for p in plan(gpu, outer, len, inner) {
         let bound: Vec<Bound> = args
             .iter()
@@ -112,6 +124,8 @@ pub fn run(gpu: &Gpu, kernel: Kernel, (outer, len, inner): (usize, usize, usize)
                 windows.push(w);
                 params.push(base);
             }
+            params.resize(3 + BASES, 0);
+            params.extend_from_slice(extra);
             gpu.dispatch(kernel, &params, &windows, grid((p.o_len * p.i_len).div_ceil(WG)));
         }
         for (b, a) in bound.into_iter().zip(args) {
@@ -124,6 +138,8 @@ pub fn run(gpu: &Gpu, kernel: Kernel, (outer, len, inner): (usize, usize, usize)
 }
 
 const WG: usize = 64;
+/// The base slots of an axis kernel's uniform.
+const BASES: usize = 3;
 
 /// `y = f(x)` along `axis`, one kernel over (x → y).
 pub fn unary(gpu: &Gpu, kernel: Kernel, op: &'static str, x: &GpuTensor, axis: usize) -> Result<GpuTensor> {

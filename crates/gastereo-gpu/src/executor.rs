@@ -211,7 +211,8 @@ fn eval(gpu: &Gpu, graph: &Graph, i: usize, a: &[&GpuTensor]) -> Result<Vec<GpuT
         Op::Sga => one(sga::sga_max(gpu, a[0], a[1])?),
         Op::Lga => one(lga::lga(gpu, a[0], a[1])?),
         Op::Softmin => one(softmin::softmin(gpu, a[0])?),
-        Op::DisparityRegression => one(disparity_regression::disparity_regression(gpu, a[0])?),
+        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(gpu, a[0])?),
+        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(gpu, a[0], *k)?),
         Op::Reshape(shape) => one(copy_of(gpu, a[0], shape)?),
         Op::BatchNormTrain(p) => {
             let (y, mean, var) = batch_norm::batch_norm_train(gpu, a[0], &bn(1), *p)?;

@@ -36,11 +36,20 @@ pub struct Builder {
     training: bool,
     /// Training mode: each running statistic's name and its value after the batch.
     pub running: Vec<(String, Value)>,
+    /// The disparity regressions' window (`Op::DisparityRegression`); inference only.
+    pub regression_window: Option<usize>,
 }
 
 impl Builder {
     pub fn new(training: bool) -> Builder {
-        Builder { graph: Graph::default(), path: Vec::new(), params: HashMap::new(), training, running: Vec::new() }
+        Builder {
+            graph: Graph::default(),
+            path: Vec::new(),
+            params: HashMap::new(),
+            training,
+            running: Vec::new(),
+            regression_window: None,
+        }
     }
 
     pub fn training(&self) -> bool {

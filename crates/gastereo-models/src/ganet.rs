@@ -11,7 +11,21 @@ use std::collections::HashMap;
 /// `arch.multiple()`) and disparities 0..=`max_disp` (a multiple of `arch.max_disp_multiple()`).
 /// Inputs "left" and "right" (N, 3, H, W), output the disparity (N, H, W).
 pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
+    build_with_window(arch, max_disp, n, height, width, None)
+}
+
+/// [`build`] with the disparity regressed over the `window` planes on either side of the most
+/// probable one (`Op::DisparityRegression`): sharper depth edges than the official regression.
+pub fn build_with_window(
+    arch: Arch,
+    max_disp: usize,
+    n: usize,
+    height: usize,
+    width: usize,
+    window: Option<usize>,
+) -> Result<Graph> {
     let mut b = Builder::new(false);
+    b.regression_window = window;
     let heads = assemble(&mut b, arch, max_disp, n, height, width)?;
     b.graph.set_outputs(&[heads.last().expect("a model has a head").0]);
     Ok(b.graph)
@@ -176,7 +190,7 @@ fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_d
         let p = b.graph.lga(p, f2)?;
         let p = b.graph.lga(p, f2)?;
         let p = b.graph.l1_normalize(p, 1)?;
-        b.graph.disparity_regression(p)
+        b.graph.disparity_regression(p, b.regression_window)
     })
 }
 
@@ -189,7 +203,7 @@ pub(crate) fn disp(b: &mut Builder, name: &str, x: Value, scale: usize, max_disp
         let c = b.graph.resize(c, &[max_disp + 1, scale * h, scale * w])?;
         let c = b.graph.reshape(c, &[n, max_disp + 1, scale * h, scale * w])?;
         let p = b.graph.softmin(c)?;
-        b.graph.disparity_regression(p)
+        b.graph.disparity_regression(p, b.regression_window)
     })
 }
 

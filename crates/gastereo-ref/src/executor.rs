@@ -78,7 +78,8 @@ fn eval<T: Real>(graph: &Graph, i: usize, a: &[&Tensor<T>]) -> Result<Vec<Tensor
         Op::Sga => one(sga::sga(a[0], a[1])?.0),
         Op::Lga => one(lga::lga(a[0], a[1])?),
         Op::Softmin => one(softmin::softmin(a[0])?),
-        Op::DisparityRegression => one(disparity_regression::disparity_regression(a[0])?),
+        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(a[0])?),
+        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(a[0], *k)?),
         Op::Reshape(shape) => one(a[0].clone().reshape(shape)),
         Op::BatchNormTrain(p) => {
             let r = batch_norm::batch_norm_train(a[0], &state(1), *p)?;

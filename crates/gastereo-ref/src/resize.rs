@@ -2,7 +2,9 @@
 //! `F.interpolate(mode=…linear, align_corners=False, size=…)`.
 //!
 //! Per axis, with `scale = in / out`: `src = max(0, (dst + 0.5)·scale − 0.5)`, `i0 = floor(src)`,
-//! `i1 = min(i0 + 1, in − 1)`, `λ = src − i0`; the 3D weights are the product of the axes'.
+//! `i1 = min(i0 + 1, in − 1)`, `λ = src − i0` (0 where `i1 = i0`, past the last position: PyTorch
+//! weighs that one value (1 − λ) + λ, which rounds differently from one output to the next, and
+//! the outputs there would not be exact copies of it); the 3D weights are the product of the axes'.
 
 use gastereo_core::{shapes, Real, Result, Tensor};
 
@@ -15,7 +17,8 @@ pub fn axis_taps<T: Real>(input: usize, output: usize) -> Vec<(usize, usize, T)>
         .map(|dst| {
             let src = ((T::of(dst as f64) + half) * scale - half).max(T::zero());
             let i0 = src.floor().to_usize().unwrap().min(input - 1);
-            (i0, (i0 + 1).min(input - 1), src - T::of(i0 as f64))
+            let i1 = (i0 + 1).min(input - 1);
+            (i0, i1, if i1 == i0 { T::zero() } else { src - T::of(i0 as f64) })
         })
         .collect()
 }

@@ -37,7 +37,7 @@ fn differentiable(graph: &Graph, v: Value) -> Result<Vec<usize>> {
     Ok(match &n.op {
         Op::Input(_) | Op::Param(_) | Op::Output(_) => vec![],
         Op::BatchNormTrain(_) => vec![0, 1, 2],
-        Op::BatchNorm(_) | Op::Sga => {
+        Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) => {
             return Err(Error::Invalid(format!("{} in inference mode in a training graph", n.op.family())))
         }
         _ => (0..n.inputs.len()).collect(),
@@ -132,7 +132,7 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
                 ins.iter().copied().zip(g.gradient(Op::LgaBackward, &[ins[0], ins[1], gy], shapes)).collect()
             }
             Op::Softmin => vec![(ins[0], g.gradient(Op::SoftminBackward, &[v, gy], vec![shape(&g, ins[0])])[0])],
-            Op::DisparityRegression => {
+            Op::DisparityRegression(None) => {
                 vec![(ins[0], g.gradient(Op::DisparityRegressionBackward, &[gy], vec![shape(&g, ins[0])])[0])]
             }
             Op::Reshape(_) => vec![(ins[0], g.reshape(gy, &shape(&g, ins[0]))?)],

@@ -1,0 +1,171 @@
+//! The weighted median of a disparity map guided by the left image: each pixel takes the median of
+//! the disparities around it, each weighed by how alike its colour is to the pixel's. Where the
+//! network's map is noisy or spills across a depth edge (the 1/4-resolution cost volume spreads
+//! the foreground a few pixels over the background), the pixels of the pixel's own surface outvote
+//! the others; on held-out synthetic scenes it lowers bad-2.0 by about a point (README, "The
+//! built-in model"). Models record the radius they were chosen with in their metadata; the official
+//! checkpoints have none and get no filter.
+
+use gastereo_core::{Error, Result, Tensor};
+use gastereo_io::images::RgbImage;
+use gastereo_models::weights::Checkpoint;
+use rayon::prelude::*;
+
+/// The metadata key of the radius, in pixels of the pair.
+pub const RADIUS_KEY: &str = "median_radius";
+/// Samples lie this far apart in the window: a ninth of the samples of a dense window of the same
+/// reach, and nearly as good on held-out scenes (radius 6: 25 samples instead of 169).
+pub const STRIDE: usize = 3;
+/// A neighbour's weight is `e^(−Σ|ΔRGB| / SIGMA)`, colours in 0…255.
+pub const SIGMA: f32 = 60.0;
+
+/// The radius `flag` asks for (0: none), else the one `ckpt` records, else none.
+pub fn radius(ckpt: &Checkpoint, flag: Option<usize>) -> Result<Option<usize>> {
+    let r = match flag {
+        Some(r) => r,
+        None => match ckpt.meta.get(RADIUS_KEY) {
+            None => 0,
+            Some(s) => s.parse().map_err(|_| {
+                Error::weights(&ckpt.path, format!("metadata {RADIUS_KEY} {s:?} is not a number of pixels"))
+            })?,
+        },
+    };
+    Ok((r > 0).then_some(r))
+}
+
+/// ", weighted median r 8" for a summary, or nothing.
+pub fn describe(radius: Option<usize>) -> String {
+    radius.map_or(String::new(), |r| format!(", weighted median r {r}"))
+}
+
+/// The filtered `disp` (H × W) of `image` (the same size): for each pixel, over the samples at
+/// offsets −r, −r + STRIDE, …, r in each direction (clamped to the image), the smallest disparity
+/// whose samples at or below it carry at least half the weight.
+pub fn weighted_median(disp: &Tensor<f32>, image: &RgbImage, radius: usize) -> Result<Tensor<f32>> {
+    let (h, w) = (image.height, image.width);
+    if disp.shape() != [h, w] {
+        return Err(Error::Invalid(format!("a {:?} disparity map for a {w}×{h} image", disp.shape())));
+    }
+    // Colours as integers 0…255, so that a weight is a table look-up.
+    let plane = |c: usize| &image.planes[c * h * w..(c + 1) * h * w];
+    let rgb: Vec<[i16; 3]> =
+        (0..h * w).map(|i| [0, 1, 2].map(|c| (plane(c)[i].clamp(0.0, 1.0) * 255.0).round() as i16)).collect();
+    let weight: Vec<f32> = (0..=3 * 255).map(|d| (-(d as f32) / SIGMA).exp()).collect();
+    let steps: Vec<isize> = (-(radius as isize)..=radius as isize).step_by(STRIDE).collect();
+    let mut out = vec![0.0f32; h * w];
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let mut samples = Vec::with_capacity(steps.len() * steps.len());
+        for (x, o) in row.iter_mut().enumerate() {
+            let centre = rgb[y * w + x];
+            samples.clear();
+            for &dy in &steps {
+                let sy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+                for &dx in &steps {
+                    let q = sy * w + (x as isize + dx).clamp(0, w as isize - 1) as usize;
+                    let dist: i16 = (0..3).map(|c| (rgb[q][c] - centre[c]).abs()).sum();
+                    samples.push((disp.data()[q], weight[dist as usize]));
+                }
+            }
+            let half = 0.5 * samples.iter().map(|s| s.1).sum::<f32>();
+            *o = select(&mut samples, half);
+        }
+    });
+    Ok(Tensor::from_vec(&[h, w], out))
+}
+
+/// The smallest value of `s` (value, weight) whose samples at or below it weigh at least `half`:
+/// quickselect with three-way partitions, on average a few passes over the samples.
+fn select(s: &mut [(f32, f32)], half: f32) -> f32 {
+    let (mut lo, mut hi, mut below) = (0, s.len(), 0.0f32);
+    loop {
+        let part = &mut s[lo..hi];
+        let n = part.len();
+        let pivot = median_of_three(part[0].0, part[n / 2].0, part[n - 1].0);
+        // [less | equal | greater] by a Dutch-flag pass.
+        let (mut lt, mut i, mut gt) = (0, 0, n);
+        while i < gt {
+            if part[i].0 < pivot {
+                part.swap(lt, i);
+                lt += 1;
+                i += 1;
+            } else if part[i].0 > pivot {
+                gt -= 1;
+                part.swap(i, gt);
+            } else {
+                i += 1;
+            }
+        }
+        let less: f32 = part[..lt].iter().map(|s| s.1).sum();
+        let equal: f32 = part[lt..gt].iter().map(|s| s.1).sum();
+        if lt > 0 && below + less >= half {
+            hi = lo + lt;
+        } else if below + less + equal >= half || gt == n {
+            return pivot;
+        } else {
+            below += less + equal;
+            lo += gt;
+        }
+    }
+}
+
+fn median_of_three(a: f32, b: f32, c: f32) -> f32 {
+    a.max(b).min(a.min(b).max(c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition, by sorting: the first value whose running weight reaches half the total.
+    fn by_sorting(s: &[(f32, f32)]) -> f32 {
+        let mut s = s.to_vec();
+        s.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let half = 0.5 * s.iter().map(|s| s.1).sum::<f32>();
+        let mut run = 0.0;
+        s.iter()
+            .find(|v| {
+                run += v.1;
+                run >= half
+            })
+            .map_or(f32::NAN, |v| v.0)
+    }
+
+    /// A dark left half at disparity 10 and a bright right half at 30, the step blurred over 4
+    /// pixels as the network's maps blur depth edges: the filter puts each side back on its
+    /// value, while an unguided median of the same window leaves pixels beside the step wrong.
+    #[test]
+    fn weighted_median_follows_the_image_across_a_depth_edge() {
+        let (w, h) = (40, 9);
+        let bright = |x: usize| x >= 20;
+        let planes = (0..3 * h * w).map(|i| if bright(i % w) { 0.9 } else { 0.1 }).collect();
+        let image = RgbImage { width: w, height: h, planes };
+        let blurred = |x: usize| 10.0 + 20.0 * ((x as f32 - 17.5) / 4.0).clamp(0.0, 1.0);
+        let disp = Tensor::from_vec(&[h, w], (0..h * w).map(|i| blurred(i % w)).collect());
+        let out = weighted_median(&disp, &image, 6).unwrap();
+        for (i, &d) in out.data().iter().enumerate() {
+            let want = if bright(i % w) { 30.0 } else { 10.0 };
+            assert_eq!(d, want, "pixel ({}, {}): {d}", i % w, i / w);
+        }
+        let alike = RgbImage { width: w, height: h, planes: vec![0.5; 3 * h * w] };
+        let unguided = weighted_median(&disp, &alike, 6).unwrap();
+        assert!((unguided.data()[18] - 10.0).abs() > 2.0 && (unguided.data()[21] - 30.0).abs() > 2.0);
+        let wrong = Tensor::from_vec(&[h, w - 1], vec![0.0; h * (w - 1)]);
+        let err = weighted_median(&wrong, &image, 6).unwrap_err().to_string();
+        assert!(err.contains("40×9"), "{err}");
+    }
+
+    #[test]
+    fn select_is_the_sorted_definition() {
+        let mut rng = fastrand::Rng::with_seed(5);
+        for n in [1, 2, 3, 7, 81, 200] {
+            for round in 0..200 {
+                // Repeated values too (rounded to quarters), and weights from 0 to 1.
+                let s: Vec<(f32, f32)> =
+                    (0..n).map(|_| (((rng.f32() * 40.0) * 4.0).round() / 4.0, rng.f32())).collect();
+                let half = 0.5 * s.iter().map(|s| s.1).sum::<f32>();
+                let got = select(&mut s.clone(), half);
+                assert_eq!(got, by_sorting(&s), "n {n}, round {round}: {s:?}");
+            }
+        }
+    }
+}
