@@ -104,7 +104,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
-        (names, Box::new(Synthetic { seed: args.seed, height, width, max_disp: max_disp as f32, zoom: 1.0 }))
+        (names, Box::new(Synthetic { seed: args.seed, height, width, max_disp: max_disp as f32, zoom: 1.0, near: 0.0 }))
     } else {
         let path = std::path::Path::new(&args.data);
         let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };

@@ -73,13 +73,24 @@ pub struct TrainArgs {
     /// up-sampled back bicubically, as `infer` up-samples pairs with small disparities.
     #[arg(long, default_value_t = 1.0)]
     zoom: f32,
+    /// Synthetic scenes only: the share of scenes (0…1) with a large object near the camera, thin
+    /// leaves in the nearest half of the range (few pixels lie there otherwise).
+    #[arg(long, default_value_t = 0.0)]
+    near: f32,
 }
 
 /// The dataset a `--data` spec names; scenes are made at the crop size.
 fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
     if spec == "synthetic" {
         let (height, width) = s.crop;
-        return Ok(Arc::new(Synthetic { seed: s.seed, height, width, max_disp: s.max_disp as f32, zoom: s.zoom }));
+        return Ok(Arc::new(Synthetic {
+            seed: s.seed,
+            height,
+            width,
+            max_disp: s.max_disp as f32,
+            zoom: s.zoom,
+            near: s.near,
+        }));
     }
     let path = Path::new(spec);
     let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
@@ -99,6 +110,12 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     if args.zoom > 1.0 && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid("--zoom renders synthetic scenes smaller; it needs --data synthetic".into()));
     }
+    if !(0.0..=1.0).contains(&args.near) {
+        return Err(Error::Invalid(format!("--near {}: a share of the scenes, 0 to 1", args.near)));
+    }
+    if args.near > 0.0 && args.data.as_deref() != Some("synthetic") {
+        return Err(Error::Invalid("--near changes synthetic scenes; it needs --data synthetic".into()));
+    }
     let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;
     let optimizer = if args.optimizer == "sgd" { Kind::Sgd { momentum: args.momentum } } else { Kind::ADAM };
     let settings = Settings {
@@ -114,6 +131,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         save_every: args.save_every,
         augment: args.augment,
         zoom: args.zoom,
+        near: args.near,
     };
     let graph = ganet::build_training(args.arch, args.max_disp, 1, m, m)?.graph;
     let (weights, note) = match &args.init {
@@ -243,13 +261,17 @@ pub struct SynthArgs {
     /// `train --zoom` makes them).
     #[arg(long, default_value_t = 1.0)]
     zoom: f32,
+    /// The share of scenes with a near plant (as `train --near` makes them).
+    #[arg(long, default_value_t = 0.0)]
+    near: f32,
 }
 
 /// Writes `count` scenes as PNG pairs with PFM ground truth and a list file.
 pub fn synth_cmd(args: SynthArgs) -> Result<()> {
     let (height, width) = parse_size(&args.size)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
-    let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom };
+    let ds =
+        Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom, near: args.near };
     let mut list = String::new();
     let bar = indicatif::ProgressBar::new(args.count);
     for i in 0..args.count {

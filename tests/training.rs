@@ -265,6 +265,7 @@ mod runs {
             save_every: 100,
             augment: true,
             zoom: 1.5,
+            near: 0.25,
         }
     }
 
@@ -295,7 +296,8 @@ mod runs {
     #[test]
     fn resumed_run_equals_an_uninterrupted_one() {
         let s = settings((32, 64), 2, 16);
-        let data: Arc<dyn Dataset> = Arc::new(Synthetic { seed: 4, height: 48, width: 96, max_disp: 16.0, zoom: 1.0 });
+        let data: Arc<dyn Dataset> =
+            Arc::new(Synthetic { seed: 4, height: 48, width: 96, max_disp: 16.0, zoom: 1.0, near: 0.0 });
         let (whole, parts) = (temp_dir("whole"), temp_dir("parts"));
         let mut a = fresh(&s);
         let la = run_to(&mut a, data.clone(), &whole, 3);

@@ -25,6 +25,8 @@ pub struct Synthetic {
     /// Each scene rendered smaller by a factor drawn in [1, zoom] and up-sampled back
     /// ([`synth::zoomed_scene`]); 1 renders every scene at its size.
     pub zoom: f32,
+    /// The share of scenes with a large object near the camera ([`synth::zoomed_scene`]).
+    pub near: f32,
 }
 
 impl Dataset for Synthetic {
@@ -34,15 +36,15 @@ impl Dataset for Synthetic {
 
     fn get(&self, index: u64) -> Result<Sample> {
         let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index;
-        if self.zoom <= 1.0 {
-            return Ok(synth::scene(seed, self.height, self.width, self.max_disp));
-        }
-        let zoom = SeededRng::new(seed ^ 0x2004).between(1.0, self.zoom);
-        Ok(synth::zoomed_scene(seed, self.height, self.width, self.max_disp, zoom))
+        let zoom = if self.zoom <= 1.0 { 1.0 } else { SeededRng::new(seed ^ 0x2004).between(1.0, self.zoom) };
+        Ok(synth::zoomed_scene(seed, self.height, self.width, self.max_disp, zoom, self.near))
     }
 
     fn describe(&self) -> String {
-        let zoom = if self.zoom > 1.0 { format!(", zoomed up to {}×", self.zoom) } else { String::new() };
+        let mut zoom = if self.zoom > 1.0 { format!(", zoomed up to {}×", self.zoom) } else { String::new() };
+        if self.near > 0.0 {
+            zoom += &format!(", {} % with a near plant", 100.0 * self.near);
+        }
         format!("synthetic scenes {}×{} (seed {}{zoom})", self.height, self.width, self.seed)
     }
 }

@@ -305,7 +305,7 @@ fn random_background_texture(rng: &mut SeededRng, size: f32) -> Texture {
     }
 }
 
-fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32) -> Vec<Layer> {
+fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32, near: f32) -> Vec<Layer> {
     let (h, w) = (height as f32, width as f32);
     let size = h.min(w);
     // The scene's own range, as a random baseline and focal length give: real pairs mostly use a
@@ -350,7 +350,40 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
         let surface = random_surface(rng, d0, (cx, cy), 0.3, r, top, curved);
         layers.push(Layer::new(shape, surface, random_texture(rng, r)));
     }
+    // No draw at all without it, so that the scenes of a seed stay what they were.
+    if near > 0.0 && rng.chance(near) {
+        near_plant(rng, &mut layers, (w, h), top);
+    }
     layers
+}
+
+/// A large object near the camera with thin parts: 4–12 slender leaves radiating from a point in
+/// the nearest half of the range, sometimes with a blob at their root. The other objects are
+/// small, so few pixels of a scene lie near its largest disparity, and the model was worst there
+/// (held-out bad-2 twice the average above half the range), as on real pairs where a near object
+/// fills much of the view.
+fn near_plant(rng: &mut SeededRng, layers: &mut Vec<Layer>, (w, h): (f32, f32), top: f32) {
+    let size = h.min(w);
+    let (cx, cy) = (rng.between(0.1, 0.9) * w, rng.between(0.2, 0.9) * h);
+    let base = rng.between(0.55, 0.9) * top;
+    for _ in 0..rng.usize(4..=12) {
+        let rx = rng.between(0.15, 0.55) * size;
+        let ry = rx * rng.between(0.08, 0.4);
+        let angle = rng.between(0.0, std::f32::consts::TAU);
+        let (cos, sin) = (angle.cos(), angle.sin());
+        let (lx, ly) = (cx + 0.9 * rx * cos, cy + 0.9 * rx * sin);
+        let d0 = (base + rng.between(-0.08, 0.06) * top).min(0.97 * top);
+        let curved = rng.chance(0.5);
+        let surface = random_surface(rng, d0, (lx, ly), 0.3, rx, top, curved);
+        let shape = Shape::Ellipse { cx: lx, cy: ly, rx, ry, cos, sin };
+        layers.push(Layer::new(shape, surface, random_texture(rng, rx)));
+    }
+    if rng.chance(0.5) {
+        let r = rng.between(0.08, 0.25) * size;
+        let surface = random_surface(rng, base, (cx, cy), 0.3, r, top, true);
+        let shape = Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.6, 1.0), cos: 1.0, sin: 0.0 };
+        layers.push(Layer::new(shape, surface, random_texture(rng, r)));
+    }
 }
 
 /// The nearest layer at left position (x, y): its index and disparity.
@@ -384,19 +417,20 @@ fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
 /// The scene of `seed`: an `height × width` pair and its left disparity in [0, `max_disp`), images
 /// in [0, 1].
 pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
-    zoomed_scene(seed, height, width, max_disp, 1.0)
+    zoomed_scene(seed, height, width, max_disp, 1.0, 0.0)
 }
 
 /// [`scene`] rendered at `1/zoom` of the size and up-sampled bicubically to `height × width`, the
 /// ground truth exact at the full size: what the network sees when `infer` up-samples a pair whose
-/// disparities leave the model's range unused.
-pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom: f32) -> Sample {
+/// disparities leave the model's range unused. A share `near` of the scenes gets a near plant
+/// ([`near_plant`]).
+pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom: f32, near: f32) -> Sample {
     let mut rng = SeededRng::new(seed ^ 0x05EE_D0F5_CE7E);
     let small = |n: usize| ((n as f32 / zoom).round() as usize).clamp(1, n);
     let (h, w) = (small(height), small(width));
     let (sy, sx) = (height as f32 / h as f32, width as f32 / w as f32);
     // Disparities scale with the width: the scene's range is `max_disp` at the full size.
-    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0);
+    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0, near);
     let (mut left, mut right) = render(&layers, h, w);
     let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
     views_apart(&mut left, &mut right, h, w, dark, &mut rng);
@@ -509,7 +543,8 @@ mod tests {
         let (h, w) = (48, 112);
         let (mut seen, mut hidden) = (0, 0);
         for seed in 0..50 {
-            let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0);
+            // Half the scenes with a near plant, whose leaves overlap each other.
+            let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0, 0.5);
             for y in 0..h {
                 for x in 0..w {
                     let (sx, sy) = (x as f32 + 0.5, y as f32 + 0.5);
@@ -543,7 +578,7 @@ mod tests {
         let (h, w, d) = (40, 96, 48.0);
         for seed in 0..6 {
             let small = scene(seed, h, w, d);
-            let big = zoomed_scene(seed, 2 * h, 2 * w, 2.0 * d, 2.0);
+            let big = zoomed_scene(seed, 2 * h, 2 * w, 2.0 * d, 2.0, 0.0);
             let at = |v: &[f32], k: usize, x: usize, y: usize| v[k * 4 * h * w + y * 2 * w + x];
             let (mut image_err, mut n) = (0.0f64, 0);
             let (mut close, mut flat) = (0, 0);
@@ -568,5 +603,23 @@ mod tests {
             assert!(image_err < 0.03, "seed {seed}: views differ by {image_err} on average");
             assert!(close as f64 > 0.95 * flat as f64, "seed {seed}: ground truth agrees at {close} of {flat}");
         }
+    }
+
+    /// A near plant puts more of a scene's pixels in the nearest half of its range.
+    #[test]
+    fn near_plants_fill_the_near_half_of_the_range() {
+        let (h, w, d) = (48, 128, 96.0);
+        let share_near = |near: f32| {
+            let (mut near_px, mut all) = (0, 0);
+            for seed in 0..40 {
+                let s = zoomed_scene(seed, h, w, d, 1.0, near);
+                let top = s.disp.iter().fold(0.0f32, |m, &v| m.max(v));
+                near_px += s.disp.iter().filter(|&&v| v > 0.5 * top).count();
+                all += s.disp.len();
+            }
+            near_px as f64 / all as f64
+        };
+        let (without, with) = (share_near(0.0), share_near(1.0));
+        assert!(with > 1.5 * without, "near half: {without:.3} of the pixels without plants, {with:.3} with");
     }
 }

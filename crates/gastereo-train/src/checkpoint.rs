@@ -27,6 +27,8 @@ pub struct Settings {
     pub augment: bool,
     /// Synthetic scenes rendered smaller by up to this factor and up-sampled back (`--zoom`).
     pub zoom: f32,
+    /// The share of synthetic scenes with a near plant (`--near`).
+    pub near: f32,
 }
 
 impl Settings {
@@ -49,6 +51,7 @@ impl Settings {
             ("save_every", self.save_every.to_string()),
             ("augment", self.augment.to_string()),
             ("zoom", self.zoom.to_string()),
+            ("near", self.near.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -81,6 +84,7 @@ impl Settings {
             // Checkpoints from before the option trained without it.
             augment: ckpt.meta.get("train.augment").is_some_and(|a| a == "true"),
             zoom: ckpt.meta.get("train.zoom").map_or(Ok(1.0), |_| num("zoom"))? as f32,
+            near: ckpt.meta.get("train.near").map_or(Ok(0.0), |_| num("near"))? as f32,
         })
     }
 }
