@@ -110,9 +110,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     if args.zoom > 1.0 && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid("--zoom renders synthetic scenes smaller; it needs --data synthetic".into()));
     }
-    if !(0.0..=1.0).contains(&args.near) {
-        return Err(Error::Invalid(format!("--near {}: a share of the scenes, 0 to 1", args.near)));
-    }
+    check_near(args.near)?;
     if args.near > 0.0 && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid("--near changes synthetic scenes; it needs --data synthetic".into()));
     }
@@ -267,8 +265,17 @@ pub struct SynthArgs {
 }
 
 /// Writes `count` scenes as PNG pairs with PFM ground truth and a list file.
+/// `--near`: a share of the scenes.
+fn check_near(near: f32) -> Result<()> {
+    if !(0.0..=1.0).contains(&near) {
+        return Err(Error::Invalid(format!("--near {near}: a share of the scenes, 0 to 1")));
+    }
+    Ok(())
+}
+
 pub fn synth_cmd(args: SynthArgs) -> Result<()> {
     let (height, width) = parse_size(&args.size)?;
+    check_near(args.near)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
     let ds =
         Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom, near: args.near };
