@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Writes a trained run's weights as gastereo's built-in model: the same tensors, with the model's
 name, how it was trained, the maximum disparity `infer` uses by default, the largest
-up-sampling it may apply, the disparity regression's window and the weighted median's radius in
-the metadata.
+up-sampling it may apply, the disparity regression's window, the left border's fit and the
+weighted median's radius in the metadata.
 
     python3 scripts/package_default_model.py runs/finetune/model.safetensors \
         assets/default-model/ganet1-synthetic.safetensors \
@@ -43,6 +43,11 @@ def main():
         type=int,
         help="the radius of the weighted median of the disparity, guided by the left image (infer --median)",
     )
+    ap.add_argument(
+        "--border-fit",
+        type=int,
+        help="matchable pixels of each row the left border's line is fitted to (infer --border)",
+    )
     ap.add_argument("--settings", help="a training checkpoint whose train.* settings the model lacks")
     a = ap.parse_args()
     raw = open(a.model, "rb").read()
@@ -57,6 +62,8 @@ def main():
         meta["max_scale"] = str(a.max_scale)
     if a.regression_window is not None:
         meta["regression_window"] = str(a.regression_window)
+    if a.border_fit is not None:
+        meta["border_fit"] = str(a.border_fit)
     if a.median_radius is not None:
         meta["median_radius"] = str(a.median_radius)
     header["__metadata__"] = dict(sorted(meta.items()))

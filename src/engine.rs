@@ -1,6 +1,7 @@
 //! From a stereo pair to a disparity map: preprocessing, the model's graph for the padded size, the
 //! executor of the chosen backend, cropping, and the model's filter of the map if it has one.
 
+use crate::border;
 use crate::scale::{restore, scaled_size};
 use crate::weighted_median::weighted_median;
 use gastereo_core::graph::Graph;
@@ -62,6 +63,9 @@ pub struct Engine {
     window: Option<usize>,
     /// The radius of the weighted median (see [`crate::weighted_median`]), if any.
     median: Option<usize>,
+    /// The length of the left border's fit (see [`crate::border`]) and the largest disparity it
+    /// may give, if any.
+    border: Option<(usize, f32)>,
 }
 
 impl Engine {
@@ -71,7 +75,7 @@ impl Engine {
         let probe = ganet::build(arch, max_disp, 1, m, m)?;
         let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
         executor.load(&weights)?;
-        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0, window: None, median: None })
+        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0, window: None, median: None, border: None })
     }
 
     /// Runs pairs at `scale` times their size (the model's `max_disp` applies there); their
@@ -93,6 +97,14 @@ impl Engine {
     /// (see [`crate::weighted_median`]); `None`, no filter.
     pub fn with_weighted_median(mut self, radius: Option<usize>) -> Engine {
         self.median = radius;
+        self
+    }
+
+    /// Extrapolates each row's left border from the line through its first `fit` matchable
+    /// pixels, up to the pair's `max_disp`, before the weighted median (see [`crate::border`]);
+    /// `None`, the network's guess.
+    pub fn with_border_fit(mut self, fit: Option<usize>, max_disp: usize) -> Engine {
+        self.border = fit.map(|n| (n, max_disp as f32));
         self
     }
 
@@ -134,6 +146,10 @@ impl Engine {
             restore(&disp, left.width, left.height)
         } else {
             self.run_at_size(left, right, progress)?
+        };
+        let disp = match self.border {
+            Some((fit, max_disp)) => border::extrapolate(&disp, fit, max_disp),
+            None => disp,
         };
         match self.median {
             Some(radius) => weighted_median(&disp, left, radius),

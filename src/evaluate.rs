@@ -4,9 +4,10 @@
 use gastereo::engine::{executor, Device, Engine};
 use gastereo::regression::{self, Window};
 use gastereo::scale::Range;
-use gastereo::weighted_median;
+use gastereo::{border, weighted_median};
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::{ListFile, Synthetic};
+use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
 use gastereo_io::{colormap, disparity};
@@ -42,6 +43,10 @@ pub struct EvalArgs {
     /// The weighted median's radius (0: none); by default as the weights say (`infer`).
     #[arg(long)]
     median: Option<usize>,
+    /// The left border's fit, in matchable pixels of each row (0: none); by default as the
+    /// weights say (`infer`).
+    #[arg(long)]
+    border: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     #[arg(long, default_value_t = 0)]
@@ -97,14 +102,26 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let (exec, _) = executor(args.device, args.threads)?;
     let window = regression::window(&ckpt, args.window)?;
     let median = weighted_median::radius(&ckpt, args.median)?;
+    let fit = border::fit(&ckpt, args.border)?;
     let mut engine = Engine::new(&ckpt, arch, range.planes, exec)?
         .with_scale(range.scale)
         .with_regression_window(window)
+        .with_border_fit(fit, range.max_disp)
         .with_weighted_median(median);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
-        (names, Box::new(Synthetic { seed: args.seed, height, width, max_disp: max_disp as f32, zoom: 1.0, near: 0.0 }))
+        (
+            names,
+            Box::new(Synthetic {
+                seed: args.seed,
+                height,
+                width,
+                max_disp: max_disp as f32,
+                zoom: 1.0,
+                mix: Mix::default(),
+            }),
+        )
     } else {
         let path = std::path::Path::new(&args.data);
         let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
@@ -114,7 +131,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e))?;
     }
-    let settings = format!("{}{}{}", range.describe(), regression::describe(window), weighted_median::describe(median));
+    let settings = format!(
+        "{}{}{}{}",
+        range.describe(),
+        regression::describe(window),
+        border::describe(fit),
+        weighted_median::describe(median)
+    );
     eprintln!("evaluating {arch} ({model}, {settings}) on {} with {}", ds.describe(), engine.device_name());
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =

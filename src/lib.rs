@@ -5,8 +5,10 @@
 //! (architectures, weights, preprocessing), `gastereo-io` (files); this package adds the
 //! inference engine and the `gastereo` command.
 
+pub mod border;
 pub mod default_model;
 pub mod engine;
+pub mod metadata;
 pub mod regression;
 pub mod scale;
 pub mod weighted_median;

@@ -5,7 +5,7 @@ use gastereo::default_model;
 use gastereo::engine::{executor, Device, Engine};
 use gastereo::regression::{self, Window};
 use gastereo::scale::Range;
-use gastereo::weighted_median;
+use gastereo::{border, weighted_median};
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_io::images::{self, RgbImage};
 use gastereo_io::{colormap, disparity};
@@ -112,6 +112,11 @@ struct InferArgs {
     /// metadata says (6 for the built-in model), else none.
     #[arg(long)]
     median: Option<usize>,
+    /// The left border, which the right image never shows, continues the surface beside it: each
+    /// row's border takes the line fitted to its first this many matchable pixels; 0 leaves the
+    /// network's guess; by default as the weights' metadata says (48 for the built-in model), else 0.
+    #[arg(long)]
+    border: Option<usize>,
     #[arg(long, value_enum, default_value = "auto")]
     device: Device,
     /// Threads of the native CPU backend (0: one per core).
@@ -183,14 +188,17 @@ fn engine(args: &InferArgs) -> Result<Setup> {
     let (executor, note) = executor(args.device, args.threads)?;
     let window = regression::window(&ckpt, args.window)?;
     let median = weighted_median::radius(&ckpt, args.median)?;
+    let fit = border::fit(&ckpt, args.border)?;
     let engine = Engine::new(&ckpt, arch, range.planes, executor)?
         .with_scale(range.scale)
         .with_regression_window(window)
+        .with_border_fit(fit, range.max_disp)
         .with_weighted_median(median);
     let model = format!(
-        "{name} ({arch}, {}{}{})",
+        "{name} ({arch}, {}{}{}{})",
         range.describe(),
         regression::describe(window),
+        border::describe(fit),
         weighted_median::describe(median)
     );
     Ok(Setup { engine, range, model, note })

@@ -3,6 +3,7 @@
 use gastereo::engine::{executor, Device};
 use gastereo_core::{Error, Result};
 use gastereo_data::dataset::{ListFile, Synthetic};
+use gastereo_data::synth::Mix;
 use gastereo_data::Dataset;
 use gastereo_io::disparity;
 use gastereo_models::weights::load_safetensors;
@@ -73,10 +74,34 @@ pub struct TrainArgs {
     /// up-sampled back bicubically, as `infer` up-samples pairs with small disparities.
     #[arg(long, default_value_t = 1.0)]
     zoom: f32,
+    #[command(flatten)]
+    mix: MixArgs,
+}
+
+/// What shares of the synthetic scenes get more (`gastereo_data::synth::Mix`).
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct MixArgs {
     /// Synthetic scenes only: the share of scenes (0…1) with a large object near the camera, thin
     /// leaves in the nearest half of the range (few pixels lie there otherwise).
     #[arg(long, default_value_t = 0.0)]
     near: f32,
+    /// Synthetic scenes only: the share of scenes (0…1) whose objects are sized in perspective,
+    /// nearer ones larger, as real objects look (otherwise their sizes are drawn apart from their
+    /// disparities, and most near objects are narrower than their disparity).
+    #[arg(long, default_value_t = 0.0)]
+    perspective: f32,
+}
+
+impl MixArgs {
+    /// The mix, refused unless each share lies in 0…1.
+    fn mix(self) -> Result<Mix> {
+        for (flag, share) in [("--near", self.near), ("--perspective", self.perspective)] {
+            if !(0.0..=1.0).contains(&share) {
+                return Err(Error::Invalid(format!("{flag} {share}: a share of the scenes, 0 to 1")));
+            }
+        }
+        Ok(Mix { near: self.near, perspective: self.perspective })
+    }
 }
 
 /// The dataset a `--data` spec names; scenes are made at the crop size.
@@ -89,7 +114,7 @@ fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
             width,
             max_disp: s.max_disp as f32,
             zoom: s.zoom,
-            near: s.near,
+            mix: s.mix,
         }));
     }
     let path = Path::new(spec);
@@ -110,9 +135,11 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     if args.zoom > 1.0 && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid("--zoom renders synthetic scenes smaller; it needs --data synthetic".into()));
     }
-    check_near(args.near)?;
-    if args.near > 0.0 && args.data.as_deref() != Some("synthetic") {
-        return Err(Error::Invalid("--near changes synthetic scenes; it needs --data synthetic".into()));
+    let mix = args.mix.mix()?;
+    if mix != Mix::default() && args.data.as_deref() != Some("synthetic") {
+        return Err(Error::Invalid(
+            "--near and --perspective change synthetic scenes; they need --data synthetic".into(),
+        ));
     }
     let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;
     let optimizer = if args.optimizer == "sgd" { Kind::Sgd { momentum: args.momentum } } else { Kind::ADAM };
@@ -129,7 +156,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         save_every: args.save_every,
         augment: args.augment,
         zoom: args.zoom,
-        near: args.near,
+        mix,
     };
     let graph = ganet::build_training(args.arch, args.max_disp, 1, m, m)?.graph;
     let (weights, note) = match &args.init {
@@ -259,26 +286,17 @@ pub struct SynthArgs {
     /// `train --zoom` makes them).
     #[arg(long, default_value_t = 1.0)]
     zoom: f32,
-    /// The share of scenes with a near plant (as `train --near` makes them).
-    #[arg(long, default_value_t = 0.0)]
-    near: f32,
+    /// As `train` makes them.
+    #[command(flatten)]
+    mix: MixArgs,
 }
 
 /// Writes `count` scenes as PNG pairs with PFM ground truth and a list file.
-/// `--near`: a share of the scenes.
-fn check_near(near: f32) -> Result<()> {
-    if !(0.0..=1.0).contains(&near) {
-        return Err(Error::Invalid(format!("--near {near}: a share of the scenes, 0 to 1")));
-    }
-    Ok(())
-}
-
 pub fn synth_cmd(args: SynthArgs) -> Result<()> {
     let (height, width) = parse_size(&args.size)?;
-    check_near(args.near)?;
+    let mix = args.mix.mix()?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
-    let ds =
-        Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom, near: args.near };
+    let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom, mix };
     let mut list = String::new();
     let bar = indicatif::ProgressBar::new(args.count);
     for i in 0..args.count {

@@ -21,16 +21,7 @@ pub const SIGMA: f32 = 60.0;
 
 /// The radius `flag` asks for (0: none), else the one `ckpt` records, else none.
 pub fn radius(ckpt: &Checkpoint, flag: Option<usize>) -> Result<Option<usize>> {
-    let r = match flag {
-        Some(r) => r,
-        None => match ckpt.meta.get(RADIUS_KEY) {
-            None => 0,
-            Some(s) => s.parse().map_err(|_| {
-                Error::weights(&ckpt.path, format!("metadata {RADIUS_KEY} {s:?} is not a number of pixels"))
-            })?,
-        },
-    };
-    Ok((r > 0).then_some(r))
+    crate::metadata::pixels(ckpt, RADIUS_KEY, flag)
 }
 
 /// ", weighted median r 8" for a summary, or nothing.

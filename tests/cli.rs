@@ -212,18 +212,37 @@ fn cli_infers_with_the_built_in_model() {
     let (name, arch) = (gastereo::default_model::name().unwrap(), ckpt.arch.unwrap());
     let window = gastereo::regression::window(&ckpt, None).unwrap();
     let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
-    assert!(window.is_some() && median.is_some(), "the built-in model records its window and median");
-    let (window_says, median_says) =
-        (gastereo::regression::describe(window), gastereo::weighted_median::describe(median));
-    let says = format!("by the built-in {name} ({arch}, max disparity 192{window_says}{median_says})");
+    let fit = gastereo::border::fit(&ckpt, None).unwrap();
+    assert!(window.is_some() && median.is_some() && fit.is_some(), "the built-in model records its filters");
+    let filters = format!(
+        "{}{}{}",
+        gastereo::regression::describe(window),
+        gastereo::border::describe(fit),
+        gastereo::weighted_median::describe(median)
+    );
+    let says = format!("by the built-in {name} ({arch}, max disparity 192{filters})");
     assert!(stderr(&o).contains(&says), "{}", stderr(&o));
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
-    // `--window all --median 0` regress over every plane, as the official GA-Net does, and leave
-    // the map unfiltered: another map.
+    // `--window all --border 0 --median 0` regress over every plane, as the official GA-Net does,
+    // and leave the map unfiltered: another map.
     let plain = dir.join("plain.pfm");
-    let args = ["infer", s(&left), s(&right), "-o", s(&plain), "--device", "cpu", "--window", "all", "--median", "0"];
+    let args = [
+        "infer",
+        s(&left),
+        s(&right),
+        "-o",
+        s(&plain),
+        "--device",
+        "cpu",
+        "--window",
+        "all",
+        "--border",
+        "0",
+        "--median",
+        "0",
+    ];
     let o = gastereo(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("({arch}, max disparity 192)")), "{}", stderr(&o));

@@ -6,6 +6,7 @@ use gastereo::engine::Engine;
 use gastereo::scale::Range;
 use gastereo_cpu::CpuExecutor;
 use gastereo_data::dataset::Synthetic;
+use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
 use gastereo_models::Arch;
@@ -15,9 +16,11 @@ fn engine(max_disp: usize) -> Engine {
     let ckpt = default_model::load().unwrap();
     let window = gastereo::regression::window(&ckpt, None).unwrap();
     let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
+    let fit = gastereo::border::fit(&ckpt, None).unwrap();
     Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0)))
         .unwrap()
         .with_regression_window(window)
+        .with_border_fit(fit, max_disp)
         .with_weighted_median(median)
 }
 
@@ -37,6 +40,7 @@ fn built_in_model_says_what_it_is() {
     }
     assert!(gastereo::regression::window(&ckpt, None).unwrap().is_some(), "no regression window");
     assert!(gastereo::weighted_median::radius(&ckpt, None).unwrap().is_some(), "no weighted median");
+    assert!(gastereo::border::fit(&ckpt, None).unwrap().is_some(), "no fit of the left border");
 }
 
 /// Odd sizes a little under the last training crop (padded inside the engine), disparities up to
@@ -45,7 +49,8 @@ fn built_in_model_says_what_it_is() {
 #[test]
 fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     let mut engine = engine(192);
-    let scenes = Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0, zoom: 1.0, near: 0.0 };
+    let scenes =
+        Synthetic { seed: 7_000_001, height: 125, width: 381, max_disp: 192.0, zoom: 1.0, mix: Mix::default() };
     let (mut model, mut median) = (0.0, 0.0);
     for i in 0..8 {
         let s = scenes.get(i).unwrap();
@@ -73,7 +78,7 @@ fn built_in_model_up_samples_pairs_with_small_disparities() {
     assert_eq!((range.scale, range.planes), (max_scale, 192));
     let mut up = engine(range.planes).with_scale(range.scale);
     let mut plain = engine(192);
-    let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0, near: 0.0 };
+    let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0, mix: Mix::default() };
     let (mut at_size, mut up_sampled) = (0.0, 0.0);
     for i in 0..8 {
         let s = scenes.get(i).unwrap();
@@ -92,7 +97,9 @@ fn built_in_model_up_samples_pairs_with_small_disparities() {
 #[test]
 fn built_in_model_behaves_on_awkward_pairs() {
     let mut engine = engine(192);
-    let s = Synthetic { seed: 7_000_002, height: 75, width: 131, max_disp: 60.0, zoom: 1.0, near: 0.0 }.get(0).unwrap();
+    let s = Synthetic { seed: 7_000_002, height: 75, width: 131, max_disp: 60.0, zoom: 1.0, mix: Mix::default() }
+        .get(0)
+        .unwrap();
     let dark = |p: &[f32]| p.iter().map(|v| v * 0.02).collect::<Vec<_>>();
     let flat = |p: &[f32]| p.iter().map(|v| 0.5 + 0.003 * v).collect::<Vec<_>>();
     let cases = [

@@ -125,6 +125,15 @@ fn cli_train_and_eval_errors_name_the_problem() {
     run(base(s(&short), "32x32"), "expected LEFT RIGHT DISP");
     ok(&["synth", "--out", s(&dir.join("small")), "--count", "2", "--size", "32x48"]);
     run(base(s(&dir.join("small/list.txt")), "64x64"), "larger than every image");
+    let with = |flag: &str, data: &str| [base(data, "32x32"), vec![flag.to_string(), "0.5".into()]].concat();
+    run(
+        [base("synthetic", "32x32"), vec!["--perspective".into(), "1.5".into()]].concat(),
+        "--perspective 1.5: a share",
+    );
+    run(with("--near", s(&short)), "they need --data synthetic");
+    run(with("--perspective", s(&short)), "they need --data synthetic");
+    fails_with(&["synth", "--out", s(&dir.join("none")), "--near=-1"], "--near -1: a share");
+    assert!(!dir.join("none").exists(), "a refused synth made its folder");
     fails_with(&["train", "--resume", s(&dir), "--steps", "2"], "no checkpoint");
     fails_with(&["eval", "--model", s(&dir.join("none.safetensors")), "--data", ALOE_HALF], "no such file");
     let _ = std::fs::remove_dir_all(dir);

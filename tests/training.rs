@@ -234,6 +234,7 @@ fn training_pass_is_the_same_on_every_backend() {
 
 mod runs {
     use gastereo_data::dataset::Synthetic;
+    use gastereo_data::synth::Mix;
     use gastereo_data::{Dataset, Sample};
     use gastereo_models::{ganet, Arch};
     use gastereo_train::checkpoint::{Settings, State};
@@ -265,7 +266,7 @@ mod runs {
             save_every: 100,
             augment: true,
             zoom: 1.5,
-            near: 0.25,
+            mix: Mix { near: 0.25, perspective: 0.5 },
         }
     }
 
@@ -297,7 +298,7 @@ mod runs {
     fn resumed_run_equals_an_uninterrupted_one() {
         let s = settings((32, 64), 2, 16);
         let data: Arc<dyn Dataset> =
-            Arc::new(Synthetic { seed: 4, height: 48, width: 96, max_disp: 16.0, zoom: 1.0, near: 0.0 });
+            Arc::new(Synthetic { seed: 4, height: 48, width: 96, max_disp: 16.0, zoom: 1.0, mix: Mix::default() });
         let (whole, parts) = (temp_dir("whole"), temp_dir("parts"));
         let mut a = fresh(&s);
         let la = run_to(&mut a, data.clone(), &whole, 3);

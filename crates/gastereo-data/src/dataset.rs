@@ -25,8 +25,8 @@ pub struct Synthetic {
     /// Each scene rendered smaller by a factor drawn in [1, zoom] and up-sampled back
     /// ([`synth::zoomed_scene`]); 1 renders every scene at its size.
     pub zoom: f32,
-    /// The share of scenes with a large object near the camera ([`synth::zoomed_scene`]).
-    pub near: f32,
+    /// What shares of the scenes get more ([`synth::Mix`]).
+    pub mix: synth::Mix,
 }
 
 impl Dataset for Synthetic {
@@ -37,13 +37,16 @@ impl Dataset for Synthetic {
     fn get(&self, index: u64) -> Result<Sample> {
         let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index;
         let zoom = if self.zoom <= 1.0 { 1.0 } else { SeededRng::new(seed ^ 0x2004).between(1.0, self.zoom) };
-        Ok(synth::zoomed_scene(seed, self.height, self.width, self.max_disp, zoom, self.near))
+        Ok(synth::zoomed_scene(seed, self.height, self.width, self.max_disp, zoom, self.mix))
     }
 
     fn describe(&self) -> String {
         let mut zoom = if self.zoom > 1.0 { format!(", zoomed up to {}×", self.zoom) } else { String::new() };
-        if self.near > 0.0 {
-            zoom += &format!(", {} % with a near plant", 100.0 * self.near);
+        if self.mix.near > 0.0 {
+            zoom += &format!(", {} % with a near plant", 100.0 * self.mix.near);
+        }
+        if self.mix.perspective > 0.0 {
+            zoom += &format!(", {} % in perspective", 100.0 * self.mix.perspective);
         }
         format!("synthetic scenes {}×{} (seed {}{zoom})", self.height, self.width, self.seed)
     }

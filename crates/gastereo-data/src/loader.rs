@@ -95,10 +95,11 @@ impl Loader {
 mod tests {
     use super::*;
     use crate::dataset::Synthetic;
+    use crate::synth::Mix;
 
     #[test]
     fn augmentation_changes_each_view_its_own_way_and_not_the_ground_truth() {
-        let ds = Synthetic { seed: 3, height: 32, width: 48, max_disp: 16.0, zoom: 1.0, near: 0.0 };
+        let ds = Synthetic { seed: 3, height: 32, width: 48, max_disp: 16.0, zoom: 1.0, mix: Mix::default() };
         let plan = Plan { batch: 1, crop: (32, 48), seed: 5, augment: false };
         let augmented = Plan { augment: true, ..plan };
         let (plain, aug) = (sample(&ds, plan, 7).unwrap(), sample(&ds, augmented, 7).unwrap());

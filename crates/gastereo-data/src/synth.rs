@@ -61,6 +61,18 @@ impl Shape {
         }
     }
 
+    /// The shape `f` times as large about its centre; a bar keeps its thickness.
+    fn scaled(self, f: f32) -> Shape {
+        match self {
+            Shape::Ellipse { cx, cy, rx, ry, cos, sin } => Shape::Ellipse { cx, cy, rx: rx * f, ry: ry * f, cos, sin },
+            Shape::Polygon { cx, cy, radii } => Shape::Polygon { cx, cy, radii: radii.iter().map(|r| r * f).collect() },
+            Shape::Bar { cx, cy, half_len, half_thick, cos, sin } => {
+                Shape::Bar { cx, cy, half_len: half_len * f, half_thick, cos, sin }
+            }
+            other => other,
+        }
+    }
+
     fn contains(&self, x: f32, y: f32) -> bool {
         match self {
             Shape::Everywhere => true,
@@ -104,6 +116,12 @@ impl Surface {
     fn at(&self, x: f32, y: f32) -> f32 {
         let (dx, dy) = (x - self.cx, y - self.cy);
         self.unclamped(dx, dy).clamp(0.0, self.max)
+    }
+
+    /// Slants and curvature `k` times as steep: a surface at disparity d turning by an angle θ
+    /// changes by d·tan θ / f per pixel, so far surfaces look flatter than near ones.
+    fn steepened(self, k: f32) -> Surface {
+        Surface { gx: self.gx * k, gy: self.gy * k, curve: self.curve * k, ..self }
     }
 
     fn unclamped(&self, dx: f32, dy: f32) -> f32 {
@@ -305,14 +323,17 @@ fn random_background_texture(rng: &mut SeededRng, size: f32) -> Texture {
     }
 }
 
-fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32, near: f32) -> Vec<Layer> {
+fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32, mix: Mix) -> Vec<Layer> {
     let (h, w) = (height as f32, width as f32);
     let size = h.min(w);
     // The scene's own range, as a random baseline and focal length give: real pairs mostly use a
     // part of the volume, and every part of it must be seen in training.
     let top = max_disp * rng.between(0.25, 1.0);
+    let perspective = mix.perspective > 0.0 && rng.chance(mix.perspective);
+    // In perspective, slants grow with the disparity (see `Surface::steepened`).
+    let slant = |s: Surface| if perspective { s.steepened(s.d0 / top) } else { s };
     let (d0, curved) = (rng.between(0.0, 0.4) * top, rng.chance(0.3));
-    let surface = random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, top, curved);
+    let surface = slant(random_surface(rng, d0, (w / 2.0, h / 2.0), 0.15, size, top, curved));
     let mut layers = vec![Layer::new(Shape::Everywhere, surface, random_background_texture(rng, size))];
     if rng.chance(0.4) {
         // A floor: nearer row by row below where it meets the background.
@@ -331,10 +352,10 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
     }
     for _ in 0..rng.usize(6..=24) {
         let (cx, cy) = (rng.between(-0.1, 1.1) * w, rng.between(-0.1, 1.1) * h);
-        let r = rng.between(0.03, 0.3) * size;
+        let mut r = rng.between(0.03, 0.3) * size;
         let angle = rng.between(0.0, std::f32::consts::TAU);
         let (cos, sin) = (angle.cos(), angle.sin());
-        let shape = match rng.usize(0..=7) {
+        let mut shape = match rng.usize(0..=7) {
             0 | 1 => Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.3, 1.0), cos, sin },
             // Slender ellipses: leaves and blades, whose tips the 1/4-resolution volume loses.
             2 => Shape::Ellipse { cx, cy, rx: r, ry: r * rng.between(0.06, 0.3), cos, sin },
@@ -346,15 +367,28 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
         // In front of whatever it stands before, anywhere up to the scene's maximum.
         let behind = visible_left(&layers, cx.clamp(0.0, w), cy.clamp(0.0, h)).1;
         let d0 = behind + rng.between(0.0, 1.0) * (0.97 * top - behind).max(0.0);
+        if perspective {
+            (shape, r) = in_perspective(rng, shape, r, d0, size);
+        }
         let curved = rng.chance(0.3);
-        let surface = random_surface(rng, d0, (cx, cy), 0.3, r, top, curved);
+        let surface = slant(random_surface(rng, d0, (cx, cy), 0.3, r, top, curved));
         layers.push(Layer::new(shape, surface, random_texture(rng, r)));
     }
     // No draw at all without it, so that the scenes of a seed stay what they were.
-    if near > 0.0 && rng.chance(near) {
+    if mix.near > 0.0 && rng.chance(mix.near) {
         near_plant(rng, &mut layers, (w, h), top);
     }
     layers
+}
+
+/// `shape` (of radius `r`) resized as a camera sees an object at disparity `d0`: its radius
+/// `d0 · S / 2B` for a physical size S drawn between 0.6 and 6 times the baseline B (within 1–80 %
+/// of the scene's size). A nearer object looks larger, so few near objects are narrower than their
+/// disparity; drawn at a size of their own, most are, which real objects seldom are. (Training on
+/// a share of such scenes did not help the held-out scenes: README, "Scenes in perspective".)
+fn in_perspective(rng: &mut SeededRng, shape: Shape, r: f32, d0: f32, size: f32) -> (Shape, f32) {
+    let radius = (d0 * 0.3 * 10f32.powf(rng.between(0.0, 1.0))).clamp(0.01 * size, 0.8 * size);
+    (shape.scaled(radius / r), radius)
 }
 
 /// A large object near the camera with thin parts: 4–12 slender leaves radiating from a point in
@@ -414,23 +448,33 @@ fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
     (best.0, best.2)
 }
 
+/// What a share of the scenes gets beyond the plain mix; the default, nothing (no random number is
+/// drawn for a share of 0, so the scenes of every seed stay what they were).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Mix {
+    /// The share of scenes with a near plant ([`near_plant`]).
+    pub near: f32,
+    /// The share of scenes in perspective: objects sized ([`in_perspective`]) and surfaces slanted
+    /// ([`Surface::steepened`]) as their disparity says.
+    pub perspective: f32,
+}
+
 /// The scene of `seed`: an `height × width` pair and its left disparity in [0, `max_disp`), images
 /// in [0, 1].
 pub fn scene(seed: u64, height: usize, width: usize, max_disp: f32) -> Sample {
-    zoomed_scene(seed, height, width, max_disp, 1.0, 0.0)
+    zoomed_scene(seed, height, width, max_disp, 1.0, Mix::default())
 }
 
 /// [`scene`] rendered at `1/zoom` of the size and up-sampled bicubically to `height × width`, the
 /// ground truth exact at the full size: what the network sees when `infer` up-samples a pair whose
-/// disparities leave the model's range unused. A share `near` of the scenes gets a near plant
-/// ([`near_plant`]).
-pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom: f32, near: f32) -> Sample {
+/// disparities leave the model's range unused. `mix` says what shares of the scenes get more.
+pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom: f32, mix: Mix) -> Sample {
     let mut rng = SeededRng::new(seed ^ 0x05EE_D0F5_CE7E);
     let small = |n: usize| ((n as f32 / zoom).round() as usize).clamp(1, n);
     let (h, w) = (small(height), small(width));
     let (sy, sx) = (height as f32 / h as f32, width as f32 / w as f32);
     // Disparities scale with the width: the scene's range is `max_disp` at the full size.
-    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0, near);
+    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0, mix);
     let (mut left, mut right) = render(&layers, h, w);
     let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
     views_apart(&mut left, &mut right, h, w, dark, &mut rng);
@@ -543,8 +587,9 @@ mod tests {
         let (h, w) = (48, 112);
         let (mut seen, mut hidden) = (0, 0);
         for seed in 0..50 {
-            // Half the scenes with a near plant, whose leaves overlap each other.
-            let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0, 0.5);
+            // Half the scenes with a near plant, whose leaves overlap each other, half in perspective.
+            let mix = Mix { near: 0.5, perspective: 0.5 };
+            let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0, mix);
             for y in 0..h {
                 for x in 0..w {
                     let (sx, sy) = (x as f32 + 0.5, y as f32 + 0.5);
@@ -578,7 +623,7 @@ mod tests {
         let (h, w, d) = (40, 96, 48.0);
         for seed in 0..6 {
             let small = scene(seed, h, w, d);
-            let big = zoomed_scene(seed, 2 * h, 2 * w, 2.0 * d, 2.0, 0.0);
+            let big = zoomed_scene(seed, 2 * h, 2 * w, 2.0 * d, 2.0, Mix::default());
             let at = |v: &[f32], k: usize, x: usize, y: usize| v[k * 4 * h * w + y * 2 * w + x];
             let (mut image_err, mut n) = (0.0f64, 0);
             let (mut close, mut flat) = (0, 0);
@@ -612,7 +657,7 @@ mod tests {
         let share_near = |near: f32| {
             let (mut near_px, mut all) = (0, 0);
             for seed in 0..40 {
-                let s = zoomed_scene(seed, h, w, d, 1.0, near);
+                let s = zoomed_scene(seed, h, w, d, 1.0, Mix { near, ..Mix::default() });
                 let top = s.disp.iter().fold(0.0f32, |m, &v| m.max(v));
                 near_px += s.disp.iter().filter(|&&v| v > 0.5 * top).count();
                 all += s.disp.len();
@@ -621,5 +666,39 @@ mod tests {
         };
         let (without, with) = (share_near(0.0), share_near(1.0));
         assert!(with > 1.5 * without, "near half: {without:.3} of the pixels without plants, {with:.3} with");
+    }
+    /// In perspective the nearer half of a scene's objects is larger and steeper than the farther
+    /// half; otherwise sizes and slants do not depend on the disparity.
+    #[test]
+    fn in_perspective_nearer_objects_look_larger_and_steeper() {
+        let ratios = |perspective: f32| {
+            let (mut near, mut far) = ([0.0f64; 2], [0.0f64; 2]);
+            for seed in 0..60 {
+                let mix = Mix { perspective, ..Mix::default() };
+                let layers = random_layers(&mut SeededRng::new(seed), 96, 256, 128.0, mix);
+                // Not the background and floor; d0 against the median of the scene's objects.
+                let objects: Vec<&Layer> = layers
+                    .iter()
+                    .filter(|l| matches!(l.shape, Shape::Ellipse { .. } | Shape::Polygon { .. } | Shape::Bar { .. }))
+                    .collect();
+                let mut d0s: Vec<f32> = objects.iter().map(|l| l.surface.d0).collect();
+                d0s.sort_by(f32::total_cmp);
+                let median = d0s[d0s.len() / 2];
+                for l in objects {
+                    let (x0, _, x1, _) = l.bounds;
+                    let half = if l.surface.d0 >= median { &mut near } else { &mut far };
+                    half[0] += f64::from(x1 - x0);
+                    half[1] += f64::from(l.surface.gx.abs() + l.surface.gy.abs());
+                }
+            }
+            (near[0] / far[0], near[1] / far[1])
+        };
+        let (size, slant) = ratios(0.0);
+        assert!(
+            (0.7..1.4).contains(&size) && (0.7..1.4).contains(&slant),
+            "apart: near/far size {size:.2}, slant {slant:.2}"
+        );
+        let (size, slant) = ratios(1.0);
+        assert!(size > 1.3 && slant > 1.5, "in perspective: near/far size {size:.2}, slant {slant:.2}");
     }
 }

@@ -5,6 +5,7 @@
 
 use crate::optim::{Kind, Optimizer, Schedule};
 use gastereo_core::{Error, Result, Tensor};
+use gastereo_data::synth::Mix;
 use gastereo_models::weights::{load_safetensors, save_safetensors, Checkpoint};
 use gastereo_models::Arch;
 use std::collections::{BTreeMap, HashMap};
@@ -27,8 +28,9 @@ pub struct Settings {
     pub augment: bool,
     /// Synthetic scenes rendered smaller by up to this factor and up-sampled back (`--zoom`).
     pub zoom: f32,
-    /// The share of synthetic scenes with a near plant (`--near`).
-    pub near: f32,
+    /// The shares of synthetic scenes with a near plant and in perspective (`--near`,
+    /// `--perspective`).
+    pub mix: Mix,
 }
 
 impl Settings {
@@ -51,7 +53,8 @@ impl Settings {
             ("save_every", self.save_every.to_string()),
             ("augment", self.augment.to_string()),
             ("zoom", self.zoom.to_string()),
-            ("near", self.near.to_string()),
+            ("near", self.mix.near.to_string()),
+            ("perspective", self.mix.perspective.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -84,7 +87,10 @@ impl Settings {
             // Checkpoints from before the option trained without it.
             augment: ckpt.meta.get("train.augment").is_some_and(|a| a == "true"),
             zoom: ckpt.meta.get("train.zoom").map_or(Ok(1.0), |_| num("zoom"))? as f32,
-            near: ckpt.meta.get("train.near").map_or(Ok(0.0), |_| num("near"))? as f32,
+            mix: Mix {
+                near: ckpt.meta.get("train.near").map_or(Ok(0.0), |_| num("near"))? as f32,
+                perspective: ckpt.meta.get("train.perspective").map_or(Ok(0.0), |_| num("perspective"))? as f32,
+            },
         })
     }
 }
