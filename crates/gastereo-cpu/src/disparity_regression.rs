@@ -94,31 +94,37 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>, window: Opt
 }
 
 /// [`soft_argmin`] of the pixels `start..start + out.len()` of one sample `x` (planes of `plane`
-/// values), compiled for AVX2 too and picked at run time: the same operations in the same order
-/// on wider vectors, so the result is identical.
-#[multiversion(targets("x86_64+avx2+fma"))]
+/// values), compiled for AVX2 and AVX-512 too and picked at run time: the same operations in the
+/// same order on wider vectors, so the result is identical (AVX-512 halves it on a Zen 4 VM:
+/// 0.095 → 0.05 s for GA-Net-1 at 1000×300; the target features need Rust 1.89).
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512dq+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
 fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], k: usize, start: usize, out: &mut [f32]) {
     let len = out.len();
     // The block's planes, built once (D × 1024 values: in L2), their minimum and where it is.
     let mut v = vec![0.0f32; planes.len() * len];
-    let (mut lowest, mut at) = (vec![f32::INFINITY; len], vec![0usize; len]);
+    // Plane numbers as f32 (exact below 2^24) and selects, not branches, so that these loops
+    // vectorize: with a usize index and an `if` they ran scalar, 5× slower (GA-Net-1 at 1000×300).
+    let (mut lowest, mut at) = (vec![f32::INFINITY; len], vec![0.0f32; len]);
     for (d, row) in v.chunks_exact_mut(len).enumerate() {
         for &(i, f) in &planes[d] {
             let src = &x[i * plane + start..][..len];
             row.iter_mut().zip(src).for_each(|(v, &s)| *v += f * s);
         }
         for ((l, a), &x) in lowest.iter_mut().zip(at.iter_mut()).zip(&*row) {
-            if x < *l {
-                (*l, *a) = (x, d);
-            }
+            let lower = x < *l;
+            *a = if lower { d as f32 } else { *a };
+            *l = if lower { x } else { *l };
         }
     }
+    let k = k as f32;
     let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
     for (d, row) in v.chunks_exact(len).enumerate() {
+        let d = d as f32;
         for ((((t, s), &l), &a), &x) in total.iter_mut().zip(weighted.iter_mut()).zip(&lowest).zip(&at).zip(row) {
-            let e = if d.abs_diff(a) <= k { exp_nonpositive(l - x) } else { 0.0 };
+            let e = exp_nonpositive(l - x);
+            let e = if (d - a).abs() <= k { e } else { 0.0 };
             *t += e;
-            *s += d as f32 * e;
+            *s += d * e;
         }
     }
     for ((o, &s), &t) in out.iter_mut().zip(&weighted).zip(&total) {
