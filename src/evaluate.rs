@@ -1,56 +1,26 @@
 //! `gastereo eval`: a model's metrics over a list of pairs with ground truth or held-out synthetic
 //! scenes.
 
-use gastereo::engine::{executor, Device, Engine};
-use gastereo::regression::{self, Window};
-use gastereo::scale::Range;
-use gastereo::{border, weighted_median};
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::{ListFile, Synthetic};
 use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
 use gastereo_io::{colormap, disparity};
-use gastereo_models::Arch;
 use gastereo_train::checkpoint::parse_size;
 use gastereo_train::metrics::{frame_mean, sums, Metrics, Sums};
 use std::path::{Path, PathBuf};
 
+use crate::setup::{setup, ModelArgs, Setup};
+
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// Weights (safetensors or .pth); by default the built-in model.
-    #[arg(long)]
-    model: Option<PathBuf>,
     /// A list file of `LEFT RIGHT DISP` lines, a SceneFlow, KITTI or Middlebury 2014 folder, or
     /// `synthetic` (with --count, --size, --seed).
     #[arg(long)]
     data: String,
-    /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
-    /// weights.
-    #[arg(long)]
-    arch: Option<Arch>,
-    /// Maximum disparity of the pairs; by default the one recorded in the weights, else 192 (as
-    /// in `infer`, a smaller one may up-sample the pairs).
-    #[arg(long)]
-    max_disp: Option<usize>,
-    /// Resize each pair by this factor before the model; by default as --max-disp says (`infer`).
-    #[arg(long)]
-    scale: Option<f32>,
-    /// Planes on either side of the most probable one that the disparity averages, or `all`; by
-    /// default as the weights say (`infer`).
-    #[arg(long)]
-    window: Option<Window>,
-    /// The weighted median's radius (0: none); by default as the weights say (`infer`).
-    #[arg(long)]
-    median: Option<usize>,
-    /// The left border's fit, in matchable pixels of each row (0: none); by default as the
-    /// weights say (`infer`).
-    #[arg(long)]
-    border: Option<usize>,
-    #[arg(long, value_enum, default_value = "auto")]
-    device: Device,
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
+    #[command(flatten)]
+    run: ModelArgs,
     /// Writes the figures as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -95,19 +65,8 @@ fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Resu
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
-    let (ckpt, model) = crate::weights(args.model.as_deref())?;
-    let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
-    let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
+    let Setup { mut engine, range, arch, name: model, settings, .. } = setup(&args.run)?;
     let max_disp = range.max_disp;
-    let (exec, _) = executor(args.device, args.threads)?;
-    let window = regression::window(&ckpt, args.window)?;
-    let median = weighted_median::radius(&ckpt, args.median)?;
-    let fit = border::fit(&ckpt, args.border)?;
-    let mut engine = Engine::new(&ckpt, arch, range.planes, exec)?
-        .with_scale(range.scale)
-        .with_regression_window(window)
-        .with_border_fit(fit, range.max_disp)
-        .with_weighted_median(median);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
@@ -131,13 +90,6 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e))?;
     }
-    let settings = format!(
-        "{}{}{}{}",
-        range.describe(),
-        regression::describe(window),
-        border::describe(fit),
-        weighted_median::describe(median)
-    );
     eprintln!("evaluating {arch} ({model}, {settings}) on {} with {}", ds.describe(), engine.device_name());
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =

@@ -2,21 +2,21 @@
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use gastereo::default_model;
-use gastereo::engine::{executor, Device, Engine};
-use gastereo::regression::{self, Window};
 use gastereo::scale::Range;
-use gastereo::{border, weighted_median};
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_io::images::{self, RgbImage};
 use gastereo_io::{colormap, disparity};
-use gastereo_models::weights::{load_pth, load_safetensors, save_safetensors, Checkpoint};
+use gastereo_models::weights::{load_pth, save_safetensors};
 use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use setup::{setup, ModelArgs, Setup};
+
 mod bench;
 mod curves;
 mod evaluate;
+mod setup;
 mod training;
 
 #[derive(Parser)]
@@ -83,45 +83,8 @@ struct InferArgs {
     /// Also writes a colorized PNG (KITTI colormap).
     #[arg(long)]
     color: Option<PathBuf>,
-    /// Weights (safetensors; `gastereo convert` makes them from an official .pth); by default the
-    /// built-in model (GA-Net-1r trained by gastereo on synthetic scenes; `gastereo --version` names it).
-    #[arg(long)]
-    model: Option<PathBuf>,
-    /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
-    /// weights.
-    #[arg(long)]
-    arch: Option<Arch>,
-    /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192
-    /// for the built-in model), else 192. Raise it for pairs with larger disparities: `infer` warns
-    /// when many pixels reach it. Below the model's, the built-in model up-samples the pair (by at
-    /// most the factor its metadata records, 1.75) so that its range covers the pair's more
-    /// finely: slower, and more accurate.
-    #[arg(long)]
-    max_disp: Option<usize>,
-    /// Resize the pair by this factor before the model (the disparity comes back at its size):
-    /// above 1 for accuracy, below 1 for speed on large pairs; by default as --max-disp says.
-    #[arg(long)]
-    scale: Option<f32>,
-    /// The disparity is averaged over the planes this near the most probable one (sharper depth
-    /// edges), or over `all` of them as the official GA-Net does; by default as the weights'
-    /// metadata says (6 for the built-in model), else all.
-    #[arg(long)]
-    window: Option<Window>,
-    /// The radius, in pixels, of a weighted median of the disparity guided by the left image's
-    /// colours (cleaner surfaces, sharper depth edges); 0 for none; by default as the weights'
-    /// metadata says (6 for the built-in model), else none.
-    #[arg(long)]
-    median: Option<usize>,
-    /// The left border, which the right image never shows, continues the surface beside it: each
-    /// row's border takes the line fitted to its first this many matchable pixels; 0 leaves the
-    /// network's guess; by default as the weights' metadata says (48 for the built-in model), else 0.
-    #[arg(long)]
-    border: Option<usize>,
-    #[arg(long, value_enum, default_value = "auto")]
-    device: Device,
-    /// Threads of the native CPU backend (0: one per core).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
+    #[command(flatten)]
+    run: ModelArgs,
     /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder; a third column,
     /// as in `eval` lists, is ignored); outputs go to --out-dir, named after the left image.
     #[arg(long, requires = "out_dir", conflicts_with_all = ["left", "right", "output"])]
@@ -147,61 +110,6 @@ fn parse_shard(s: &str) -> std::result::Result<(usize, usize), String> {
         return Err(format!("shard {i}/{n}: need 1 ≤ I ≤ N"));
     }
     Ok((i, n))
-}
-
-fn open_weights(path: &Path) -> Result<Checkpoint> {
-    if !path.exists() {
-        return Err(Error::file(path, "no such file"));
-    }
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("pth") | Some("pt") | Some("tar") => load_pth(path),
-        _ => load_safetensors(path),
-    }
-}
-
-/// The weights of `model`, else the built-in model; and how a summary names them.
-fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
-    match model {
-        Some(path) => Ok((open_weights(path)?, path.display().to_string())),
-        None => {
-            let ckpt = default_model::load()?;
-            let name = format!("the built-in {}", ckpt.meta.get("name").map_or("model", String::as_str));
-            Ok((ckpt, name))
-        }
-    }
-}
-
-/// What `infer` runs: the engine and how to describe it.
-struct Setup {
-    engine: Engine,
-    range: Range,
-    /// "the built-in … (ganet-1r, max disparity 192)" or the weights' path.
-    model: String,
-    /// Why `auto` passed over an adapter, if it did.
-    note: Option<String>,
-}
-
-fn engine(args: &InferArgs) -> Result<Setup> {
-    let (ckpt, name) = weights(args.model.as_deref())?;
-    let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
-    let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
-    let (executor, note) = executor(args.device, args.threads)?;
-    let window = regression::window(&ckpt, args.window)?;
-    let median = weighted_median::radius(&ckpt, args.median)?;
-    let fit = border::fit(&ckpt, args.border)?;
-    let engine = Engine::new(&ckpt, arch, range.planes, executor)?
-        .with_scale(range.scale)
-        .with_regression_window(window)
-        .with_border_fit(fit, range.max_disp)
-        .with_weighted_median(median);
-    let model = format!(
-        "{name} ({arch}, {}{}{}{})",
-        range.describe(),
-        regression::describe(window),
-        border::describe(fit),
-        weighted_median::describe(median)
-    );
-    Ok(Setup { engine, range, model, note })
 }
 
 /// A warning when the disparity map presses against its ceiling: the pair likely has larger
@@ -279,7 +187,9 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let Setup { mut engine, range, model, note } = engine(&args)?;
+    let s = setup(&args.run)?;
+    let model = s.model();
+    let Setup { mut engine, range, note, .. } = s;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -358,7 +268,9 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let Setup { mut engine, range, model, .. } = engine(args)?;
+    let s = setup(&args.run)?;
+    let model = s.model();
+    let Setup { mut engine, range, .. } = s;
     let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
     let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
     let started = std::time::Instant::now();
