@@ -32,7 +32,7 @@ pub fn describe(fit: Option<usize>) -> String {
 pub fn extrapolate(disp: &Tensor<f32>, fit: usize, max_disp: f32) -> Tensor<f32> {
     let [h, w] = *disp.shape() else { unreachable!("a disparity map is (H, W)") };
     let mut out = disp.data().to_vec();
-    out.par_chunks_mut(w).take(h).for_each(|row| {
+    out.par_chunks_mut(w).for_each(|row| {
         let Some(x0) = row.iter().enumerate().position(|(x, &d)| x as f32 - d >= 0.0) else { return };
         if x0 == 0 {
             return;

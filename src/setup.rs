@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 /// The flags that choose the model and how it runs, the same for `infer` and `eval`.
 #[derive(clap::Args)]
 pub struct ModelArgs {
-    /// Weights (safetensors; `gastereo convert` makes them from an official .pth); by default the
-    /// built-in model (GA-Net-1r trained by gastereo on synthetic scenes; `gastereo --version` names it).
+    /// Weights (safetensors, or an official .pth: `gastereo convert` makes safetensors of it); by
+    /// default the built-in model (GA-Net-1r trained by gastereo on synthetic scenes; `gastereo
+    /// --version` names it).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
@@ -55,7 +56,7 @@ pub struct ModelArgs {
     pub threads: usize,
 }
 
-pub fn open_weights(path: &Path) -> Result<Checkpoint> {
+fn open_weights(path: &Path) -> Result<Checkpoint> {
     if !path.exists() {
         return Err(Error::file(path, "no such file"));
     }

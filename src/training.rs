@@ -286,7 +286,7 @@ pub struct SynthArgs {
     /// `train --zoom` makes them).
     #[arg(long, default_value_t = 1.0)]
     zoom: f32,
-    /// As `train` makes them.
+    // The shares as `train` takes them.
     #[command(flatten)]
     mix: MixArgs,
 }

@@ -667,6 +667,7 @@ mod tests {
         let (without, with) = (share_near(0.0), share_near(1.0));
         assert!(with > 1.5 * without, "near half: {without:.3} of the pixels without plants, {with:.3} with");
     }
+
     /// In perspective the nearer half of a scene's objects is larger and steeper than the farther
     /// half; otherwise sizes and slants do not depend on the disparity.
     #[test]
