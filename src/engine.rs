@@ -1,8 +1,9 @@
 //! From a stereo pair to a disparity map: preprocessing, the model's graph for the padded size, the
 //! executor of the chosen backend, cropping, and the model's filter of the map if it has one.
 
+use crate::auto_range::{self, Found};
 use crate::border;
-use crate::scale::{restore, scaled_size};
+use crate::scale::{restore, scaled_size, Range};
 use crate::weighted_median::weighted_median;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
@@ -51,37 +52,90 @@ pub fn executor(device: Device, threads: usize) -> Result<(Box<dyn Executor>, Op
     })
 }
 
+/// How each pair's range and scale are set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Planning {
+    /// The same for every pair (`--max-disp`, `--scale`); `range.planes` is the model's.
+    Fixed(Range),
+    /// Found for each pair by a first pass (see [`crate::auto_range`]), up-sampling by at most
+    /// `max_scale`.
+    Auto { max_scale: f32 },
+}
+
+/// A disparity map and how it was made.
+#[derive(Clone, Debug)]
+pub struct Inferred {
+    /// The left view's disparity (H × W), in pixels of the pair.
+    pub disparity: Tensor<f32>,
+    /// The pair's range and the factor it ran at.
+    pub range: Range,
+    /// How the range was set.
+    pub found: Found,
+}
+
+impl Inferred {
+    /// "max disparity 112, run at 1.71× (192 there)", or with a range found, what was found.
+    pub fn describe(&self) -> String {
+        match self.found {
+            Found::Given => self.range.describe(),
+            found => format!("{}, {}", found.describe(&self.range), self.range.describe_factor()),
+        }
+    }
+}
+
+/// The largest up-sampling `planning` allows.
+fn max_scale_of(planning: Planning) -> f32 {
+    match planning {
+        Planning::Fixed(range) => range.scale,
+        Planning::Auto { max_scale } => max_scale,
+    }
+}
+
 /// A model with its weights on a device, ready for pairs of any size.
 pub struct Engine {
     arch: Arch,
-    max_disp: usize,
+    /// The model's planes.
+    planes: usize,
     executor: Box<dyn Executor>,
-    graph: Option<((usize, usize), Graph)>,
-    /// Pairs are resized by this factor before the model (see [`crate::scale`]).
-    scale: f32,
+    /// The graphs of the last two sizes and plane counts (a pair's first pass and its second).
+    graphs: Vec<((usize, usize, usize), Graph)>,
+    planning: Planning,
     /// See [`crate::regression`].
     window: Option<usize>,
     /// The radius of the weighted median (see [`crate::weighted_median`]), if any.
     median: Option<usize>,
-    /// The length of the left border's fit (see [`crate::border`]) and the largest disparity it
-    /// may give, if any.
-    border: Option<(usize, f32)>,
+    /// The length of the left border's fit (see [`crate::border`]), if any.
+    border: Option<usize>,
 }
 
 impl Engine {
-    /// Binds `ckpt` strictly to `arch` and puts the weights on `executor`'s device.
-    pub fn new(ckpt: &Checkpoint, arch: Arch, max_disp: usize, mut executor: Box<dyn Executor>) -> Result<Engine> {
+    /// Binds `ckpt` strictly to `arch` and puts the weights on `executor`'s device; every pair runs
+    /// at its size with `planes` disparity planes until [`Engine::with_range`] or
+    /// [`Engine::with_auto_range`] says otherwise.
+    pub fn new(ckpt: &Checkpoint, arch: Arch, planes: usize, mut executor: Box<dyn Executor>) -> Result<Engine> {
         let m = arch.multiple();
-        let probe = ganet::build(arch, max_disp, 1, m, m)?;
+        let probe = ganet::build(arch, planes, 1, m, m)?;
         let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
         executor.load(&weights)?;
-        Ok(Engine { arch, max_disp, executor, graph: None, scale: 1.0, window: None, median: None, border: None })
+        let planning = Planning::Fixed(Range { max_disp: planes, scale: 1.0, planes });
+        Ok(Engine { arch, planes, executor, graphs: Vec::new(), planning, window: None, median: None, border: None })
     }
 
-    /// Runs pairs at `scale` times their size (the model's `max_disp` applies there); their
-    /// disparities come back at their size.
-    pub fn with_scale(mut self, scale: f32) -> Engine {
-        self.scale = scale;
+    /// Runs every pair at `range.scale` times its size with `range.planes` planes; disparities
+    /// come back at the pair's size.
+    pub fn with_range(mut self, range: Range) -> Engine {
+        if range.planes != self.planes {
+            self.graphs.clear();
+        }
+        self.planes = range.planes;
+        self.planning = Planning::Fixed(range);
+        self
+    }
+
+    /// Finds each pair's range by a first pass and runs it at the factor that fits the range into
+    /// the model's planes, up-sampled by at most `max_scale` (see [`crate::auto_range`]).
+    pub fn with_auto_range(mut self, max_scale: f32) -> Engine {
+        self.planning = Planning::Auto { max_scale };
         self
     }
 
@@ -89,7 +143,7 @@ impl Engine {
     /// (see [`crate::regression`]); `None`, the official regression over all of them.
     pub fn with_regression_window(mut self, window: Option<usize>) -> Engine {
         self.window = window;
-        self.graph = None;
+        self.graphs.clear();
         self
     }
 
@@ -101,10 +155,10 @@ impl Engine {
     }
 
     /// Extrapolates each row's left border from the line through its first `fit` matchable
-    /// pixels, up to the pair's `max_disp`, before the weighted median (see [`crate::border`]);
-    /// `None`, the network's guess.
-    pub fn with_border_fit(mut self, fit: Option<usize>, max_disp: usize) -> Engine {
-        self.border = fit.map(|n| (n, max_disp as f32));
+    /// pixels, up to the pair's maximum disparity, before the weighted median (see
+    /// [`crate::border`]); `None`, the network's guess.
+    pub fn with_border_fit(mut self, fit: Option<usize>) -> Engine {
+        self.border = fit;
         self
     }
 
@@ -119,7 +173,7 @@ impl Engine {
     }
 
     /// The disparity of `left` (H × W) against `right`, which must be the same size.
-    pub fn infer(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Tensor<f32>> {
+    pub fn infer(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Inferred> {
         self.run(left, right, None)
     }
 
@@ -129,49 +183,148 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         progress: &mut dyn FnMut(f64),
-    ) -> Result<Tensor<f32>> {
+    ) -> Result<Inferred> {
         self.run(left, right, Some(progress))
     }
 
-    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut dyn FnMut(f64)>) -> Result<Tensor<f32>> {
+    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut dyn FnMut(f64)>) -> Result<Inferred> {
         if (left.width, left.height) != (right.width, right.height) {
             return Err(Error::Invalid(format!(
                 "left image is {}×{} but right image is {}×{}",
                 left.width, left.height, right.width, right.height
             )));
         }
-        let (width, height) = scaled_size(left.width, left.height, self.scale);
-        let disp = if (width, height) != (left.width, left.height) {
-            let disp = self.run_at_size(&left.resized(width, height), &right.resized(width, height), progress)?;
-            restore(&disp, left.width, left.height)
-        } else {
-            self.run_at_size(left, right, progress)?
+        let mut progress = progress;
+        let (range, found) = match self.planning {
+            Planning::Fixed(range) => (range, Found::Given),
+            Planning::Auto { max_scale } => {
+                // The first pass is about a tenth of the work: it gets that share of the bar.
+                let mut first = progress.as_mut().map(|p| move |f: f64| p(0.1 * f));
+                let first = first.as_mut().map(|p| p as &mut dyn FnMut(f64));
+                self.find_range(left, right, max_scale, first)?
+            }
         };
+        let mut second = progress.map(|p| {
+            let offset = if found == Found::Given { 0.0 } else { 0.1 };
+            move |f: f64| p(offset + (1.0 - offset) * f)
+        });
+        let mut disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
+        let (mut range, mut found) = (range, found);
+        // A range found too small clips the nearest surfaces at its ceiling: the pair runs once more
+        // with a wider one.
+        if let Found::Estimated { percentile, first_scale, .. } = found {
+            if auto_range::clipped(&disp, &range) && std::env::var("GASTEREO_NOWIDEN").is_err() {
+                let wider = auto_range::WIDEN * percentile;
+                range = auto_range::plan(
+                    wider,
+                    first_scale,
+                    self.planes,
+                    max_scale_of(self.planning),
+                    self.arch.max_disp_multiple(),
+                );
+                found = Found::Estimated { percentile, first_scale, widened: true };
+                disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
+            }
+        }
         let disp = match self.border {
-            Some((fit, max_disp)) => border::extrapolate(&disp, fit, max_disp),
+            Some(fit) => border::extrapolate(&disp, fit, range.max_disp as f32),
             None => disp,
         };
-        match self.median {
-            Some(radius) => weighted_median(&disp, left, radius),
-            None => Ok(disp),
+        let disparity = match self.median {
+            Some(radius) => weighted_median(&disp, left, radius)?,
+            None => disp,
+        };
+        Ok(Inferred { disparity, range, found })
+    }
+
+    /// The range of a pair from first passes at small factors (halved while one may be clipped),
+    /// or the model's full range at the pair's size where too little of it is textured.
+    fn find_range(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        max_scale: f32,
+        mut progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<(Range, Found)> {
+        let trusted = auto_range::trusted_mask(left);
+        let mut first_scale = auto_range::first_pass_scale(left.width);
+        loop {
+            // Each view's pass gets half of the bar's share (a reborrow for that pass alone).
+            let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 * f));
+            let disp = self.run_scaled(
+                left,
+                right,
+                first_scale,
+                self.planes,
+                pass.as_mut().map(|p| p as &mut dyn FnMut(f64)),
+            )?;
+            // The right view's disparity: the mirrored pair's left view is the right view mirrored.
+            let (l, r) = (auto_range::mirrored(right), auto_range::mirrored(left));
+            let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 + 0.5 * f));
+            let of_right =
+                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut dyn FnMut(f64)))?;
+            let of_right = auto_range::mirrored_map(&of_right);
+            match auto_range::percentile(&disp, &of_right, &trusted, first_scale) {
+                Err(trusted) => {
+                    let full = Range { max_disp: self.planes, scale: 1.0, planes: self.planes };
+                    return Ok((full, Found::Untrusted { trusted }));
+                }
+                Ok(p) if auto_range::saturated(p, first_scale, self.planes) && first_scale > 0.05 => first_scale /= 2.0,
+                Ok(percentile) => {
+                    let range = auto_range::plan(
+                        percentile,
+                        first_scale,
+                        self.planes,
+                        max_scale,
+                        self.arch.max_disp_multiple(),
+                    );
+                    return Ok((range, Found::Estimated { percentile, first_scale, widened: false }));
+                }
+            }
         }
+    }
+
+    /// The model's disparity of the pair run at `scale` times its size with `planes` planes, back
+    /// at its size.
+    fn run_scaled(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        scale: f32,
+        planes: usize,
+        progress: Option<&mut dyn FnMut(f64)>,
+    ) -> Result<Tensor<f32>> {
+        let (width, height) = scaled_size(left.width, left.height, scale);
+        if (width, height) == (left.width, left.height) {
+            return self.run_at_size(left, right, planes, progress);
+        }
+        let disp = self.run_at_size(&left.resized(width, height), &right.resized(width, height), planes, progress)?;
+        Ok(restore(&disp, left.width, left.height))
     }
 
     fn run_at_size(
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
+        planes: usize,
         progress: Option<&mut dyn FnMut(f64)>,
     ) -> Result<Tensor<f32>> {
         let m = self.arch.multiple();
         let l = prepare(&left.planes, left.height, left.width, m)?;
         let r = prepare(&right.planes, right.height, right.width, m)?;
-        let size = (l.tensor.dim(2), l.tensor.dim(3));
-        if self.graph.as_ref().map(|(s, _)| *s) != Some(size) {
-            self.graph =
-                Some((size, ganet::build_with_window(self.arch, self.max_disp, 1, size.0, size.1, self.window)?));
-        }
-        let graph = &self.graph.as_ref().unwrap().1;
+        let key = (l.tensor.dim(2), l.tensor.dim(3), planes);
+        let k = match self.graphs.iter().position(|(s, _)| *s == key) {
+            Some(k) => k,
+            None => {
+                if self.graphs.len() == 2 {
+                    self.graphs.remove(0);
+                }
+                let graph = ganet::build_with_window(self.arch, planes, 1, key.0, key.1, self.window)?;
+                self.graphs.push((key, graph));
+                self.graphs.len() - 1
+            }
+        };
+        let graph = &self.graphs[k].1;
         let inputs = HashMap::from([("left".to_string(), l.tensor.clone()), ("right".to_string(), r.tensor)]);
         let disp = self.executor.run(graph, &inputs, progress)?.remove(0);
         Ok(l.crop(&disp))

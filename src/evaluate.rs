@@ -65,8 +65,9 @@ fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Resu
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
-    let Setup { mut engine, range, arch, name: model, settings, .. } = setup(&args.run)?;
-    let max_disp = range.max_disp;
+    let Setup { mut engine, range, planes, arch, name: model, settings, .. } = setup(&args.run)?;
+    // Synthetic scenes reach the pair's range where one is given, else the model's.
+    let max_disp = range.map_or(planes, |r| r.max_disp);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
         let (height, width) = parse_size(&args.size)?;
         let names = (0..args.count).map(|i| format!("scene {i} (seed {})", args.seed)).collect();
@@ -93,20 +94,29 @@ pub fn run(args: EvalArgs) -> Result<()> {
     eprintln!("evaluating {arch} ({model}, {settings}) on {} with {}", ds.describe(), engine.device_name());
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =
-        (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1\n"));
+        (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1,max_disp,scale\n"));
     for (i, name) in items.iter().enumerate() {
         let s = ds.get(i as u64)?;
-        let disp = engine.infer(&rgb(&s, &s.left), &rgb(&s, &s.right))?;
+        let inferred = engine.infer(&rgb(&s, &s.left), &rgb(&s, &s.right))?;
+        let disp = &inferred.disparity;
         let f = sums(disp.data(), &s.disp);
         let m = f.metrics();
         total.add(&f);
         frames.push(m);
         csv.push_str(&format!(
-            "{name},{},{:.4},{:.3},{:.3},{:.3},{:.3}\n",
-            f.pixels, m.epe, m.bad1, m.bad2, m.bad3, m.d1
+            "{name},{},{:.4},{:.3},{:.3},{:.3},{:.3},{},{}\n",
+            f.pixels, m.epe, m.bad1, m.bad2, m.bad3, m.d1, inferred.range.max_disp, inferred.range.scale
         ));
+        if range.is_none() {
+            let line = format!("{name}: {}", inferred.describe());
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
+        }
         if let Some(dir) = &args.save {
-            save(dir, i, &s, disp.data(), max_disp)?;
+            save(dir, i, &s, disp.data(), inferred.range.max_disp)?;
         }
         bar.inc(1);
     }

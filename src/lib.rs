@@ -5,6 +5,7 @@
 //! (architectures, weights, preprocessing), `gastereo-io` (files); this package adds the
 //! inference engine and the `gastereo` command.
 
+pub mod auto_range;
 pub mod border;
 pub mod default_model;
 pub mod engine;

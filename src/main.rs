@@ -187,16 +187,14 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let s = setup(&args.run)?;
-    let model = s.model();
-    let Setup { mut engine, range, note, .. } = s;
+    let mut s = setup(&args.run)?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
     let bar = indicatif::ProgressBar::new(1000).with_style(
         indicatif::ProgressStyle::with_template(&format!(
             "{{bar:40}} {{percent:>3}}% on {}, {{elapsed}} elapsed, about {{left}} left",
-            engine.device_name()
+            s.engine.device_name()
         ))
         .expect("valid template")
         .with_key("left", time_left),
@@ -204,25 +202,27 @@ fn infer(args: InferArgs) -> Result<()> {
     let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
     let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
     let (l, r) = read_pair(left, right)?;
-    let disp = match progress {
-        Some(p) => engine.infer_with_progress(&l, &r, p)?,
-        None => engine.infer(&l, &r)?,
+    let inferred = match progress {
+        Some(p) => s.engine.infer_with_progress(&l, &r, p)?,
+        None => s.engine.infer(&l, &r)?,
     };
-    write_outputs(&disp, &args.output, args.color.as_deref(), range.max_disp)?;
+    let disp = &inferred.disparity;
+    write_outputs(disp, &args.output, args.color.as_deref(), inferred.range.max_disp)?;
     bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
-    let peak = engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
+    let peak = s.engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
-        "{} written in {:.2} s by {model} on {}{}",
+        "{} written in {:.2} s by {} on {}{}",
         written.join(", "),
         started.elapsed().as_secs_f64(),
-        engine.device_name(),
+        s.model(&inferred),
+        s.engine.device_name(),
         peak.unwrap_or_default(),
     );
-    if let Some(n) = note {
+    if let Some(n) = &s.note {
         eprintln!("note: {n}");
     }
-    if let Some(w) = saturation_warning(&disp, &range) {
+    if let Some(w) = saturation_warning(disp, &inferred.range) {
         eprintln!("{w}");
     }
     Ok(())
@@ -269,8 +269,8 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         disparity::Format::of(first)?;
     }
     let s = setup(&args.run)?;
-    let model = s.model();
-    let Setup { mut engine, range, .. } = s;
+    let model = format!("{} ({}, {})", s.name, s.arch, s.settings);
+    let Setup { mut engine, .. } = s;
     let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
     let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
     let started = std::time::Instant::now();
@@ -290,7 +290,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
         let done = pair
             .and_then(|(l, r)| engine.infer(&l, &r))
-            .and_then(|d| write_outputs(&d, std::slice::from_ref(&outputs[k]), None, range.max_disp));
+            .and_then(|d| write_outputs(&d.disparity, std::slice::from_ref(&outputs[k]), None, d.range.max_disp));
         if let Err(e) = done {
             let message = format!("error: {} line {line}: {e}", list.display());
             if bar.is_hidden() {

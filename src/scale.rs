@@ -28,17 +28,12 @@ impl Range {
     /// `scale`, a pair whose `max_disp` is below the model's is up-sampled by their ratio, at most
     /// by the model's `max_scale`. Resized, the model keeps at least its own range.
     pub fn plan(ckpt: &Checkpoint, arch: Arch, max_disp: Option<usize>, scale: Option<f32>) -> Result<Range> {
-        let model = ckpt.max_disp.unwrap_or(192);
+        let model = model_planes(ckpt);
         let max_disp = max_disp.unwrap_or(model);
         if max_disp == 0 {
             return Err(Error::Invalid("--max-disp 0: the pair needs a positive maximum disparity".into()));
         }
-        let allowed = match ckpt.meta.get(MAX_SCALE_KEY) {
-            None => 1.0,
-            Some(s) => s.parse::<f32>().ok().filter(|s| s.is_finite() && *s >= 1.0).ok_or_else(|| {
-                Error::weights(&ckpt.path, format!("metadata {MAX_SCALE_KEY} {s:?} is not a number of at least 1"))
-            })?,
-        };
+        let allowed = max_scale(ckpt)?;
         let scale = match scale {
             Some(s) if !(0.1..=8.0).contains(&s) => {
                 return Err(Error::Invalid(format!("--scale {s}: the factor must lie between 0.1 and 8")))
@@ -60,9 +55,30 @@ impl Range {
         if self.scale == 1.0 {
             return format!("max disparity {}", self.max_disp);
         }
-        let factor = format!("{:.2}", self.scale);
-        let factor = factor.trim_end_matches('0').trim_end_matches('.');
-        format!("max disparity {}, run at {factor}× ({} there)", self.max_disp, self.planes)
+        format!("max disparity {}, {}", self.max_disp, self.describe_factor())
+    }
+
+    /// "run at 1.71× (192 there)", or "run at its size with 192 planes".
+    pub fn describe_factor(&self) -> String {
+        if self.scale == 1.0 {
+            return format!("run at its size with {} planes", self.planes);
+        }
+        format!("run at {}× ({} there)", crate::auto_range::trim(self.scale), self.planes)
+    }
+}
+
+/// The model's own planes: its recorded maximum disparity, else 192.
+pub fn model_planes(ckpt: &Checkpoint) -> usize {
+    ckpt.max_disp.unwrap_or(192)
+}
+
+/// The largest up-sampling the weights choose by themselves (1 where their metadata says none).
+pub fn max_scale(ckpt: &Checkpoint) -> Result<f32> {
+    match ckpt.meta.get(MAX_SCALE_KEY) {
+        None => Ok(1.0),
+        Some(s) => s.parse::<f32>().ok().filter(|s| s.is_finite() && *s >= 1.0).ok_or_else(|| {
+            Error::weights(&ckpt.path, format!("metadata {MAX_SCALE_KEY} {s:?} is not a number of at least 1"))
+        }),
     }
 }
 

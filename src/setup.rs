@@ -2,9 +2,9 @@
 //! device, and the settings from the flags or the weights' metadata, with one description of them.
 
 use gastereo::default_model;
-use gastereo::engine::{executor, Device, Engine};
+use gastereo::engine::{executor, Device, Engine, Inferred, Planning};
 use gastereo::regression::{self, Window};
-use gastereo::scale::Range;
+use gastereo::scale::{self, Range};
 use gastereo::{border, weighted_median};
 use gastereo_core::{Error, Result};
 use gastereo_models::weights::{load_pth, load_safetensors, Checkpoint};
@@ -23,15 +23,16 @@ pub struct ModelArgs {
     /// weights.
     #[arg(long)]
     pub arch: Option<Arch>,
-    /// Maximum disparity, in pixels of the input; by default the one recorded in the weights (192
-    /// for the built-in model), else 192. Raise it for pairs with larger disparities: `infer` warns
-    /// when many pixels reach it. Below the model's, the built-in model up-samples the pair (by at
-    /// most the factor its metadata records, 1.75) so that its range covers the pair's more
-    /// finely: slower, and more accurate.
+    /// Maximum disparity, in pixels of the input. By default the built-in model finds each pair's
+    /// range by a first pass at a small size (the summary says what it found) and other weights
+    /// take the one they record, else 192. Below the model's 192, the built-in model up-samples the
+    /// pair (by at most the factor its metadata records, 1.75) so that its planes cover the pair's
+    /// range more finely; with --scale, it is the number of planes, as in the official code.
     #[arg(long)]
     pub max_disp: Option<usize>,
     /// Resize the pair by this factor before the model (the disparity comes back at its size):
-    /// above 1 for accuracy, below 1 for speed on large pairs; by default as --max-disp says.
+    /// above 1 for accuracy, below 1 for speed on large pairs; by default as the pair's range
+    /// (found, or --max-disp) says.
     #[arg(long)]
     pub scale: Option<f32>,
     /// The disparity is averaged over the planes this near the most probable one (sharper depth
@@ -80,42 +81,57 @@ fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
 
 pub struct Setup {
     pub engine: Engine,
-    pub range: Range,
+    /// The range of every pair, or `None` where each pair's is found by a first pass.
+    pub range: Option<Range>,
+    /// The model's planes (its maximum disparity at the size it runs at).
+    pub planes: usize,
     pub arch: Arch,
     /// "the built-in gastereo-…" or the weights' path.
     pub name: String,
-    /// "max disparity 192, regression over ±6 planes, …".
+    /// "max disparity 192, regression over ±6 planes, …" ("range found for each pair, …").
     pub settings: String,
+    /// ", regression over ±6 planes, …": the settings without the range.
+    pub filters: String,
     /// Why `auto` passed over an adapter, if it did.
     pub note: Option<String>,
 }
 
 impl Setup {
-    /// "the built-in … (ganet-1r, max disparity 192, …)".
-    pub fn model(&self) -> String {
-        format!("{} ({}, {})", self.name, self.arch, self.settings)
+    /// "the built-in … (ganet-1r, max disparity 192, …)" with the range a pair ran at.
+    pub fn model(&self, inferred: &Inferred) -> String {
+        format!("{} ({}, {}{})", self.name, self.arch, inferred.describe(), self.filters)
     }
 }
 
 pub fn setup(args: &ModelArgs) -> Result<Setup> {
     let (ckpt, name) = weights(args.model.as_deref())?;
     let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
-    let range = Range::plan(&ckpt, arch, args.max_disp, args.scale)?;
+    // Without a hint, each pair's range is found by a first pass, for weights that choose their
+    // own scale (the built-in model); the official checkpoints keep the official semantics.
+    let own_scale = ckpt.meta.contains_key(scale::MAX_SCALE_KEY);
+    let planning = match (args.max_disp, args.scale) {
+        (None, None) if own_scale => Planning::Auto { max_scale: scale::max_scale(&ckpt)? },
+        _ => Planning::Fixed(Range::plan(&ckpt, arch, args.max_disp, args.scale)?),
+    };
     let (executor, note) = executor(args.device, args.threads)?;
     let window = regression::window(&ckpt, args.window)?;
     let median = weighted_median::radius(&ckpt, args.median)?;
     let fit = border::fit(&ckpt, args.border)?;
-    let engine = Engine::new(&ckpt, arch, range.planes, executor)?
-        .with_scale(range.scale)
-        .with_regression_window(window)
-        .with_border_fit(fit, range.max_disp)
-        .with_weighted_median(median);
-    let settings = format!(
-        "{}{}{}{}",
-        range.describe(),
-        regression::describe(window),
-        border::describe(fit),
-        weighted_median::describe(median)
-    );
-    Ok(Setup { engine, range, arch, name, settings, note })
+    let planes = scale::model_planes(&ckpt);
+    let mut engine = Engine::new(&ckpt, arch, planes, executor)?;
+    let (range, range_text) = match planning {
+        Planning::Fixed(range) => {
+            engine = engine.with_range(range);
+            (Some(range), range.describe())
+        }
+        Planning::Auto { max_scale } => {
+            engine = engine.with_auto_range(max_scale);
+            (None, "range found for each pair".to_string())
+        }
+    };
+    let engine = engine.with_regression_window(window).with_border_fit(fit).with_weighted_median(median);
+    let filters =
+        format!("{}{}{}", regression::describe(window), border::describe(fit), weighted_median::describe(median));
+    let planes = range.map_or(planes, |r| r.planes);
+    Ok(Setup { engine, range, planes, arch, name, settings: format!("{range_text}{filters}"), filters, note })
 }

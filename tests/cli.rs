@@ -220,8 +220,11 @@ fn cli_infers_with_the_built_in_model() {
         gastereo::border::describe(fit),
         gastereo::weighted_median::describe(median)
     );
-    let says = format!("by the built-in {name} ({arch}, max disparity 192{filters})");
-    assert!(stderr(&o).contains(&says), "{}", stderr(&o));
+    // No range given: the summary says the range a first pass found and the factor it ran at.
+    let err = stderr(&o);
+    let says = format!("by the built-in {name} ({arch}, range found 0–");
+    assert!(err.contains(&says) && err.contains("px in a first pass at 1×), run at "), "{err}");
+    assert!(err.contains(&format!("{filters}) on native CPU")), "{err}");
     let d = disparity::read(&out).unwrap();
     assert_eq!(d.shape(), &[40, 72]);
     assert!(d.data().iter().all(|v| v.is_finite()));
@@ -243,7 +246,7 @@ fn cli_infers_with_the_built_in_model() {
         "--median",
         "0",
     ];
-    let o = gastereo(&args);
+    let o = gastereo(&[&args[..], &["--max-disp", "192", "--scale", "1"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("({arch}, max disparity 192)")), "{}", stderr(&o));
     assert_ne!(disparity::read(&plain).unwrap(), d);

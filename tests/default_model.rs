@@ -1,6 +1,7 @@
 //! The built-in model: what its metadata says, that it beats a trivial guess on held-out
 //! synthetic scenes (seeds no training run uses), and that it behaves on awkward inputs.
 
+use gastereo::auto_range::Found;
 use gastereo::default_model;
 use gastereo::engine::Engine;
 use gastereo::scale::Range;
@@ -20,7 +21,7 @@ fn engine(max_disp: usize) -> Engine {
     Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0)))
         .unwrap()
         .with_regression_window(window)
-        .with_border_fit(fit, max_disp)
+        .with_border_fit(fit)
         .with_weighted_median(median)
 }
 
@@ -55,7 +56,7 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     for i in 0..8 {
         let s = scenes.get(i).unwrap();
         let (l, r) = images(&s);
-        let disp = engine.infer(&l, &r).unwrap();
+        let disp = engine.infer(&l, &r).unwrap().disparity;
         let mut gt: Vec<f32> = s.disp.iter().copied().filter(|d| *d > 0.0).collect();
         gt.sort_by(f32::total_cmp);
         let guess = vec![gt[gt.len() / 2]; s.disp.len()];
@@ -76,17 +77,17 @@ fn built_in_model_up_samples_pairs_with_small_disparities() {
     let max_scale: f32 = ckpt.meta[gastereo::scale::MAX_SCALE_KEY].parse().unwrap();
     assert!(max_scale > 1.0);
     assert_eq!((range.scale, range.planes), (max_scale, 192));
-    let mut up = engine(range.planes).with_scale(range.scale);
+    let mut up = engine(range.planes).with_range(range);
     let mut plain = engine(192);
     let scenes = Synthetic { seed: 7_000_003, height: 93, width: 251, max_disp: 64.0, zoom: 1.0, mix: Mix::default() };
     let (mut at_size, mut up_sampled) = (0.0, 0.0);
     for i in 0..8 {
         let s = scenes.get(i).unwrap();
         let (l, r) = images(&s);
-        let disp = up.infer(&l, &r).unwrap();
+        let disp = up.infer(&l, &r).unwrap().disparity;
         assert_eq!(disp.shape(), [s.height, s.width]);
         up_sampled += sums(disp.data(), &s.disp).metrics().epe / 8.0;
-        at_size += sums(plain.infer(&l, &r).unwrap().data(), &s.disp).metrics().epe / 8.0;
+        at_size += sums(plain.infer(&l, &r).unwrap().disparity.data(), &s.disp).metrics().epe / 8.0;
     }
     eprintln!("DEFAULTMODEL range 64: EPE {at_size:.2} px at the pair's size, {up_sampled:.2} px at {max_scale}×");
     assert!(up_sampled < at_size, "EPE {up_sampled} at {max_scale}× against {at_size}");
@@ -113,7 +114,7 @@ fn built_in_model_behaves_on_awkward_pairs() {
     ];
     for (what, sample, textured) in cases {
         let (l, r) = images(&sample);
-        let disp = engine.infer(&l, &r).unwrap();
+        let disp = engine.infer(&l, &r).unwrap().disparity;
         assert_eq!(disp.numel(), sample.height * sample.width, "{what}");
         let (lo, hi) = disp.data().iter().fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
         assert!(disp.data().iter().all(|d| d.is_finite() && (0.0..=192.0).contains(d)), "{what}: {lo}…{hi}");
@@ -123,4 +124,77 @@ fn built_in_model_behaves_on_awkward_pairs() {
             eprintln!("DEFAULTMODEL {what}: EPE {epe:.2} px");
         }
     }
+}
+
+/// The first scene of `scenes` whose ground truth reaches past `at_least` px, and its largest
+/// disparity.
+fn scene_reaching(scenes: &Synthetic, at_least: f32) -> (Sample, f32) {
+    (0..32)
+        .map(|i| scenes.get(i).unwrap())
+        .map(|s| {
+            let top = s.disp.iter().copied().filter(|d| d.is_finite()).fold(0.0, f32::max);
+            (s, top)
+        })
+        .find(|(_, top)| *top > at_least)
+        .expect("a scene reaching that far")
+}
+
+/// Without a range given, a pair whose disparities pass the model's 192 planes gets a range that
+/// covers them (more planes at its size), and comes out better than with the model's own range.
+#[test]
+fn built_in_model_finds_a_range_past_its_planes() {
+    let ckpt = default_model::load().unwrap();
+    let max_scale: f32 = ckpt.meta[gastereo::scale::MAX_SCALE_KEY].parse().unwrap();
+    let scenes = Synthetic { seed: 7_000_004, height: 96, width: 400, max_disp: 260.0, zoom: 1.0, mix: Mix::default() };
+    let (s, top) = scene_reaching(&scenes, 200.0);
+    let (l, r) = images(&s);
+    let found = engine(192).with_auto_range(max_scale).infer(&l, &r).unwrap();
+    let fixed = engine(192).infer(&l, &r).unwrap();
+    let (a, b) = (sums(found.disparity.data(), &s.disp).metrics(), sums(fixed.disparity.data(), &s.disp).metrics());
+    eprintln!(
+        "DEFAULTMODEL range to {top:.0} px: {} — bad-2 {:.1} % against {:.1} % at 192",
+        found.describe(),
+        a.bad2,
+        b.bad2
+    );
+    assert!(matches!(found.found, Found::Estimated { .. }), "{:?}", found.found);
+    assert!(found.range.max_disp as f32 >= 0.9 * top && found.range.max_disp as f32 <= 1.6 * top, "{:?}", found.range);
+    assert!(found.range.planes as f32 / found.range.scale >= 0.9 * top, "{:?}", found.range);
+    assert!(a.bad2 < b.bad2 && a.epe < b.epe, "found: {a:?}; the model's range: {b:?}");
+}
+
+/// Without a range given, a pair whose disparities stay under 30 px is up-sampled as far as the
+/// weights allow, and comes out better than at its size with the model's 192 planes.
+#[test]
+fn built_in_model_finds_a_small_range_and_up_samples() {
+    let ckpt = default_model::load().unwrap();
+    let max_scale: f32 = ckpt.meta[gastereo::scale::MAX_SCALE_KEY].parse().unwrap();
+    let scenes = Synthetic { seed: 7_000_005, height: 96, width: 256, max_disp: 28.0, zoom: 1.0, mix: Mix::default() };
+    let mut auto = engine(192).with_auto_range(max_scale);
+    let mut plain = engine(192);
+    let (mut found, mut at_size) = (0.0, 0.0);
+    for i in 0..4 {
+        let s = scenes.get(i).unwrap();
+        let (l, r) = images(&s);
+        let inferred = auto.infer(&l, &r).unwrap();
+        assert_eq!(inferred.range.scale, max_scale, "{}", inferred.describe());
+        assert!(inferred.range.max_disp < 60, "{}", inferred.describe());
+        found += sums(inferred.disparity.data(), &s.disp).metrics().bad2 / 4.0;
+        at_size += sums(plain.infer(&l, &r).unwrap().disparity.data(), &s.disp).metrics().bad2 / 4.0;
+    }
+    eprintln!("DEFAULTMODEL range under 28 px: bad-2 {found:.1} % found, {at_size:.1} % at the pair's size");
+    assert!(found < at_size, "bad-2 {found} with the range found against {at_size}");
+}
+
+/// A pair with no texture has no range to find: the model's full range at its size, and a
+/// summary that says so.
+#[test]
+fn built_in_model_falls_back_to_its_full_range_on_a_flat_pair() {
+    let ckpt = default_model::load().unwrap();
+    let (w, h) = (160, 64);
+    let flat = RgbImage { width: w, height: h, planes: vec![0.4; 3 * w * h] };
+    let inferred = engine(192).with_auto_range(2.0).infer(&flat, &flat).unwrap();
+    assert!(matches!(inferred.found, Found::Untrusted { .. }), "{:?}", inferred.found);
+    assert_eq!((inferred.range.scale, inferred.range.planes), (1.0, ckpt.max_disp.unwrap()));
+    assert!(inferred.describe().contains("no range found"), "{}", inferred.describe());
 }

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The held-out synthetic sets that choose the built-in model's checkpoints and settings (seeds no
+# training run uses; docs/model-card.md lists them), made once under DIR, then evaluated with the
+# model and flags given after DIR (for example `--model runs/run11/model.safetensors`) three
+# times: at the pair's size with the model's own range (`--scale 1`), with the range given (each
+# set's ceiling as --max-disp), and with none (the range found for each pair). Prints bad-2.0
+# (frame means) and EPE (all pixels) of each set. MODES="found" runs only the last.
+#
+#     bash scripts/heldout.sh DIR [EVAL FLAGS...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+dir="$1"
+shift
+gastereo=${GASTEREO:-target/release/gastereo}
+# name seed size max-disp synth-flags
+sets=(
+    "A 1000000 192x448 192"
+    "B 2000000 192x448 128"
+    "C 3000000 192x448 96"
+    "D 4000000 192x448 64"
+    "E 5000000 192x448 128 --near 1"
+    "F 6000000 192x448 128 --perspective 1"
+    "G 7000000 192x448 64 --perspective 1"
+    "H 8000000 192x704 320"
+    "I 9000000 192x448 24"
+)
+for s in "${sets[@]}"; do
+    read -r name seed size max extra <<<"$s $(true)"
+    flags=$(echo "$s" | cut -d' ' -f5-)
+    if [ ! -f "$dir/$name/list.txt" ]; then
+        # shellcheck disable=SC2086
+        "$gastereo" synth --out "$dir/$name" --count 16 --seed "$seed" --size "$size" --max-disp "$max" $flags 2>/dev/null
+    fi
+done
+for s in "${sets[@]}"; do
+    read -r name seed size max _ <<<"$s"
+    for mode in ${MODES:-size given found}; do
+        range=()
+        [ "$mode" = size ] && range=(--scale 1)
+        [ "$mode" = given ] && range=(--max-disp "$max")
+        line=$("$gastereo" eval --data "$dir/$name/list.txt" "${range[@]}" "$@" 2>/dev/null | tail -1)
+        bad2=$(echo "$line" | sed -E 's/.*frame means: EPE [0-9.]+ px, bad-2 ([0-9.]+) %.*/\1/')
+        epe=$(echo "$line" | sed -E 's/.*pixels with ground truth: EPE ([0-9.]+) px.*/\1/')
+        echo "$name (up to $max px) range $mode: bad-2 $bad2 %, EPE $epe px"
+    done
+done
