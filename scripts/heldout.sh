@@ -23,6 +23,8 @@ sets=(
     "G 7000000 192x448 64 --perspective 1"
     "H 8000000 192x704 320"
     "I 9000000 192x448 24"
+    "J 10000000 192x448 128 --solid 1"
+    "K 11000000 192x704 256 --solid 1"
 )
 for s in "${sets[@]}"; do
     read -r name seed size max extra <<<"$s $(true)"

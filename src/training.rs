@@ -90,17 +90,21 @@ pub struct MixArgs {
     /// disparities, and most near objects are narrower than their disparity).
     #[arg(long, default_value_t = 0.0)]
     perspective: f32,
+    /// Synthetic scenes only: the share of scenes (0…1) built in 3D (a stereo rig, solid objects
+    /// at depths drawn in disparity, lit, ray cast in each view) instead of painted in layers.
+    #[arg(long, default_value_t = 0.0)]
+    solid: f32,
 }
 
 impl MixArgs {
     /// The mix, refused unless each share lies in 0…1.
     fn mix(self) -> Result<Mix> {
-        for (flag, share) in [("--near", self.near), ("--perspective", self.perspective)] {
+        for (flag, share) in [("--near", self.near), ("--perspective", self.perspective), ("--solid", self.solid)] {
             if !(0.0..=1.0).contains(&share) {
                 return Err(Error::Invalid(format!("{flag} {share}: a share of the scenes, 0 to 1")));
             }
         }
-        Ok(Mix { near: self.near, perspective: self.perspective })
+        Ok(Mix { near: self.near, perspective: self.perspective, solid: self.solid })
     }
 }
 
@@ -138,7 +142,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     let mix = args.mix.mix()?;
     if mix != Mix::default() && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid(
-            "--near and --perspective change synthetic scenes; they need --data synthetic".into(),
+            "--near, --perspective and --solid change synthetic scenes; they need --data synthetic".into(),
         ));
     }
     let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;

@@ -132,6 +132,7 @@ fn cli_train_and_eval_errors_name_the_problem() {
     );
     run(with("--near", s(&short)), "they need --data synthetic");
     run(with("--perspective", s(&short)), "they need --data synthetic");
+    run(with("--solid", s(&short)), "they need --data synthetic");
     fails_with(&["synth", "--out", s(&dir.join("none")), "--near=-1"], "--near -1: a share");
     assert!(!dir.join("none").exists(), "a refused synth made its folder");
     fails_with(&["train", "--resume", s(&dir), "--steps", "2"], "no checkpoint");

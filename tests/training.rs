@@ -266,7 +266,7 @@ mod runs {
             save_every: 100,
             augment: true,
             zoom: 1.5,
-            mix: Mix { near: 0.25, perspective: 0.5 },
+            mix: Mix { near: 0.25, perspective: 0.5, solid: 0.25 },
         }
     }
 

@@ -42,11 +42,14 @@ impl Dataset for Synthetic {
 
     fn describe(&self) -> String {
         let mut zoom = if self.zoom > 1.0 { format!(", zoomed up to {}×", self.zoom) } else { String::new() };
-        if self.mix.near > 0.0 {
-            zoom += &format!(", {} % with a near plant", 100.0 * self.mix.near);
-        }
-        if self.mix.perspective > 0.0 {
-            zoom += &format!(", {} % in perspective", 100.0 * self.mix.perspective);
+        for (share, what) in [
+            (self.mix.solid, "built in 3D"),
+            (self.mix.near, "with a near plant"),
+            (self.mix.perspective, "in perspective"),
+        ] {
+            if share > 0.0 {
+                zoom += &format!(", {:.0} % {what}", 100.0 * share);
+            }
         }
         format!("synthetic scenes {}×{} (seed {}{zoom})", self.height, self.width, self.seed)
     }

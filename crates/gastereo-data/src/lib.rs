@@ -5,6 +5,8 @@ pub mod dataset;
 pub mod layouts;
 pub mod loader;
 pub mod sample;
+mod solid;
+mod supersample;
 pub mod synth;
 mod textures;
 

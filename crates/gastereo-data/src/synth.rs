@@ -13,7 +13,8 @@
 //! training to real pairs).
 
 use crate::sample::Sample;
-use crate::textures::{images, Image};
+use crate::solid;
+use crate::textures::{images, random_background_texture, random_texture, rotate, Texture};
 use gastereo_core::SeededRng;
 use gastereo_io::images::RgbImage;
 
@@ -96,10 +97,6 @@ impl Shape {
     }
 }
 
-fn rotate(x: f32, y: f32, cos: f32, sin: f32) -> (f32, f32) {
-    (x * cos + y * sin, -x * sin + y * cos)
-}
-
 /// Disparity as a smooth function of the left-image position.
 #[derive(Clone, Copy, Debug)]
 struct Surface {
@@ -165,72 +162,6 @@ impl Surface {
 }
 
 #[derive(Clone, Debug)]
-enum Pattern {
-    Image { index: usize, scale: f32, cos: f32, sin: f32, ox: f32, oy: f32 },
-    Noise { freq: f32, octaves: u32, seed: u32 },
-    Stripes { freq: f32, cos: f32, sin: f32 },
-    Checker { size: f32, cos: f32, sin: f32 },
-    Flat,
-}
-
-/// A pattern between two colours (image textures keep their own colours, tinted).
-#[derive(Clone, Debug)]
-struct Texture {
-    pattern: Pattern,
-    a: [f32; 3],
-    b: [f32; 3],
-}
-
-impl Texture {
-    fn color(&self, x: f32, y: f32, images: &[Image]) -> [f32; 3] {
-        let t = match &self.pattern {
-            Pattern::Image { index, scale, cos, sin, ox, oy } => {
-                let (u, v) = rotate(x, y, *cos, *sin);
-                let c = images[*index].sample(u * scale + ox, v * scale + oy);
-                return [0, 1, 2].map(|k| c[k] * self.a[k] * 2.0);
-            }
-            Pattern::Noise { freq, octaves, seed } => fbm(x * freq, y * freq, *octaves, *seed),
-            Pattern::Stripes { freq, cos, sin } => 0.5 + 0.5 * (rotate(x, y, *cos, *sin).0 * freq).sin(),
-            Pattern::Checker { size, cos, sin } => {
-                let (u, v) = rotate(x, y, *cos, *sin);
-                (((u / size).floor() + (v / size).floor()) as i64).rem_euclid(2) as f32
-            }
-            Pattern::Flat => 0.0,
-        };
-        [0, 1, 2].map(|k| self.a[k] * (1.0 - t) + self.b[k] * t)
-    }
-}
-
-fn hash(x: i32, y: i32, seed: u32) -> f32 {
-    let mut h =
-        (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
-    h ^= h >> 13;
-    h = h.wrapping_mul(0x5bd1_e995);
-    h ^= h >> 15;
-    (h & 0xffff) as f32 / 65535.0
-}
-
-/// Value noise, smoothly interpolated, summed over octaves; in [0, 1].
-fn fbm(x: f32, y: f32, octaves: u32, seed: u32) -> f32 {
-    let (mut sum, mut amp, mut norm, mut f) = (0.0, 1.0, 0.0, 1.0);
-    for o in 0..octaves {
-        let (px, py) = (x * f, y * f);
-        let (ix, iy) = (px.floor() as i32, py.floor() as i32);
-        let (fx, fy) = (px - ix as f32, py - iy as f32);
-        let s = |t: f32| t * t * (3.0 - 2.0 * t);
-        let (sx, sy) = (s(fx), s(fy));
-        let seed = seed.wrapping_add(o * 101);
-        let top = hash(ix, iy, seed) * (1.0 - sx) + hash(ix + 1, iy, seed) * sx;
-        let bottom = hash(ix, iy + 1, seed) * (1.0 - sx) + hash(ix + 1, iy + 1, seed) * sx;
-        sum += amp * (top * (1.0 - sy) + bottom * sy);
-        norm += amp;
-        amp *= 0.5;
-        f *= 2.0;
-    }
-    sum / norm
-}
-
-#[derive(Clone, Debug)]
 struct Layer {
     shape: Shape,
     surface: Surface,
@@ -257,41 +188,6 @@ impl Layer {
     }
 }
 
-fn random_color(rng: &mut SeededRng) -> [f32; 3] {
-    let base = rng.between(0.05, 0.95);
-    [0, 1, 2].map(|_| (base + rng.between(-0.25, 0.25)).clamp(0.0, 1.0))
-}
-
-fn random_texture(rng: &mut SeededRng, size: f32) -> Texture {
-    let angle = rng.between(0.0, std::f32::consts::TAU);
-    let (cos, sin) = (angle.cos(), angle.sin());
-    let n_images = images().len();
-    let pattern = match rng.usize(0..=9) {
-        0..=3 => Pattern::Image {
-            index: rng.usize(0..=n_images - 1),
-            scale: rng.between(0.3, 2.5),
-            cos,
-            sin,
-            ox: rng.between(0.0, 1000.0),
-            oy: rng.between(0.0, 1000.0),
-        },
-        4..=6 => {
-            Pattern::Noise { freq: rng.between(0.02, 0.5), octaves: rng.usize(1..=5) as u32, seed: rng.u64() as u32 }
-        }
-        7 => Pattern::Stripes { freq: rng.between(0.2, 2.0), cos, sin },
-        8 => Pattern::Checker { size: rng.between(2.0, size.max(3.0) / 4.0), cos, sin },
-        _ => Pattern::Flat,
-    };
-    let (a, mut b) = (random_color(rng), random_color(rng));
-    if matches!(pattern, Pattern::Image { .. }) {
-        // A tint around grey: the image's own colours, lighter or darker.
-        let gain = rng.between(0.6, 1.4) * 0.5;
-        b = [0, 1, 2].map(|k| gain * (0.8 + 0.4 * a[k]));
-        return Texture { pattern, a: b, b };
-    }
-    Texture { pattern, a, b }
-}
-
 /// A surface around disparity `d0` at (cx, cy), tilted by at most `tilt` pixels of disparity per
 /// pixel, sometimes curved.
 fn random_surface(
@@ -305,22 +201,6 @@ fn random_surface(
 ) -> Surface {
     let curve = if curved { rng.between(-1.0, 1.0) * tilt / size.max(1.0) } else { 0.0 };
     Surface { d0, gx: rng.between(-tilt, tilt), gy: rng.between(-tilt, tilt), curve, cx, cy, max }
-}
-
-/// What backgrounds and floors wear: a photograph or fine multi-octave noise, never a flat,
-/// striped or checked surface. Those cover most of a scene, and a scene that cannot be matched
-/// teaches nothing (`reference/synthetic-stereo.md`: too-ambiguous samples hurt).
-fn random_background_texture(rng: &mut SeededRng, size: f32) -> Texture {
-    loop {
-        let t = random_texture(rng, size);
-        match t.pattern {
-            Pattern::Image { .. } => return t,
-            Pattern::Noise { freq, octaves, seed } if freq >= 0.08 => {
-                return Texture { pattern: Pattern::Noise { freq, octaves: octaves.max(3), seed }, ..t }
-            }
-            _ => {}
-        }
-    }
 }
 
 fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32, mix: Mix) -> Vec<Layer> {
@@ -457,6 +337,14 @@ pub struct Mix {
     /// The share of scenes in perspective: objects sized ([`in_perspective`]) and surfaces slanted
     /// ([`Surface::steepened`]) as their disparity says.
     pub perspective: f32,
+    /// The share of scenes built in 3D and ray cast (`solid.rs`) instead of painted in layers.
+    pub solid: f32,
+}
+
+/// A scene painted in disparity layers, or built in 3D.
+enum Scene {
+    Layers(Vec<Layer>),
+    Solid(solid::Scene),
 }
 
 /// The scene of `seed`: an `height × width` pair and its left disparity in [0, `max_disp`), images
@@ -474,8 +362,17 @@ pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom:
     let (h, w) = (small(height), small(width));
     let (sy, sx) = (height as f32 / h as f32, width as f32 / w as f32);
     // Disparities scale with the width: the scene's range is `max_disp` at the full size.
-    let layers = random_layers(&mut rng, h, w, max_disp / sx - 1.0, mix);
-    let (mut left, mut right) = render(&layers, h, w);
+    let range = max_disp / sx - 1.0;
+    // No draw at all without 3D scenes, so that the scenes of a seed stay what they were.
+    let scene = if mix.solid > 0.0 && rng.chance(mix.solid) {
+        Scene::Solid(solid::random_scene(&mut rng, h, w, range))
+    } else {
+        Scene::Layers(random_layers(&mut rng, h, w, range, mix))
+    };
+    let (mut left, mut right) = match &scene {
+        Scene::Layers(layers) => render(layers, h, w),
+        Scene::Solid(s) => s.render(h, w),
+    };
     let dark = rng.chance(0.1).then(|| rng.between(0.15, 0.5));
     views_apart(&mut left, &mut right, h, w, dark, &mut rng);
     if (h, w) != (height, width) {
@@ -486,7 +383,11 @@ pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom:
     for y in 0..height {
         for x in 0..width {
             let (lx, ly) = ((x as f32 + 0.5) / sx, (y as f32 + 0.5) / sy);
-            disp[y * width + x] = sx * visible_left(&layers, lx, ly).1;
+            disp[y * width + x] = sx
+                * match &scene {
+                    Scene::Layers(layers) => visible_left(layers, lx, ly).1,
+                    Scene::Solid(s) => s.disparity(lx, ly),
+                };
         }
     }
     Sample { height, width, left, right, disp }
@@ -495,32 +396,11 @@ pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom:
 /// Both views (RGB planes), each pixel the mean of 2×2 samples.
 fn render(layers: &[Layer], height: usize, width: usize) -> (Vec<f32>, Vec<f32>) {
     let images = images();
-    let hw = height * width;
-    let (mut left, mut right) = (vec![0.0; 3 * hw], vec![0.0; 3 * hw]);
-    let offsets = [0.25f32, 0.75];
-    for y in 0..height {
-        for x in 0..width {
-            let (mut cl, mut cr) = ([0.0f32; 3], [0.0f32; 3]);
-            for oy in offsets {
-                for ox in offsets {
-                    let (sx, sy) = (x as f32 + ox, y as f32 + oy);
-                    let (i, _) = visible_left(layers, sx, sy);
-                    let c = layers[i].texture.color(sx, sy, images);
-                    let (j, lx) = visible_right(layers, sx, sy);
-                    let d = layers[j].texture.color(lx, sy, images);
-                    for k in 0..3 {
-                        cl[k] += c[k] / 4.0;
-                        cr[k] += d[k] / 4.0;
-                    }
-                }
-            }
-            for k in 0..3 {
-                left[k * hw + y * width + x] = cl[k];
-                right[k * hw + y * width + x] = cr[k];
-            }
-        }
-    }
-    (left, right)
+    crate::supersample::both_views(height, width, |x, y| {
+        let (i, _) = visible_left(layers, x, y);
+        let (j, lx) = visible_right(layers, x, y);
+        (layers[i].texture.color(x, y, images), layers[j].texture.color(lx, y, images))
+    })
 }
 
 /// Photometric augmentation for real pairs (`train --augment`): what [`scene`] does to its views,
@@ -588,7 +468,7 @@ mod tests {
         let (mut seen, mut hidden) = (0, 0);
         for seed in 0..50 {
             // Half the scenes with a near plant, whose leaves overlap each other, half in perspective.
-            let mix = Mix { near: 0.5, perspective: 0.5 };
+            let mix = Mix { near: 0.5, perspective: 0.5, solid: 0.0 };
             let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0, mix);
             for y in 0..h {
                 for x in 0..w {

@@ -28,8 +28,8 @@ pub struct Settings {
     pub augment: bool,
     /// Synthetic scenes rendered smaller by up to this factor and up-sampled back (`--zoom`).
     pub zoom: f32,
-    /// The shares of synthetic scenes with a near plant and in perspective (`--near`,
-    /// `--perspective`).
+    /// The shares of synthetic scenes with a near plant, in perspective and built in 3D (`--near`,
+    /// `--perspective`, `--solid`).
     pub mix: Mix,
 }
 
@@ -55,6 +55,7 @@ impl Settings {
             ("zoom", self.zoom.to_string()),
             ("near", self.mix.near.to_string()),
             ("perspective", self.mix.perspective.to_string()),
+            ("solid", self.mix.solid.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -90,6 +91,7 @@ impl Settings {
             mix: Mix {
                 near: ckpt.meta.get("train.near").map_or(Ok(0.0), |_| num("near"))? as f32,
                 perspective: ckpt.meta.get("train.perspective").map_or(Ok(0.0), |_| num("perspective"))? as f32,
+                solid: ckpt.meta.get("train.solid").map_or(Ok(0.0), |_| num("solid"))? as f32,
             },
         })
     }
