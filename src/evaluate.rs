@@ -2,7 +2,7 @@
 //! scenes.
 
 use gastereo_core::{Error, Result, Tensor};
-use gastereo_data::dataset::{ListFile, Synthetic};
+use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
@@ -19,6 +19,10 @@ pub struct EvalArgs {
     /// `synthetic` (with --count, --size, --seed).
     #[arg(long)]
     data: String,
+    /// With a dataset folder that holds several splits with ground truth (MiddEval3's trainingF,
+    /// trainingH, trainingQ), the subfolder to evaluate.
+    #[arg(long)]
+    split: Option<String>,
     #[command(flatten)]
     run: ModelArgs,
     /// Writes the figures as JSON here.
@@ -65,6 +69,13 @@ fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Resu
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
+    // Outputs are checked before the model loads.
+    if let Some(dir) = &args.save {
+        gastereo_io::outputs::check_folder("--save", dir)?;
+    }
+    if let Some(path) = &args.json {
+        gastereo_io::outputs::check_file("--json", path)?;
+    }
     let Setup { mut engine, range, planes, arch, name: model, settings, .. } = setup(&args.run)?;
     // Synthetic scenes reach the pair's range where one is given, else the model's.
     let max_disp = range.map_or(planes, |r| r.max_disp);
@@ -83,8 +94,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             }),
         )
     } else {
-        let path = std::path::Path::new(&args.data);
-        let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
+        let list = gastereo_data::layouts::open_data(Path::new(&args.data), args.split.as_deref())?;
         let names = list.entries.iter().map(|e| e.left.display().to_string()).collect();
         (names, Box::new(list))
     };

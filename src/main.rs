@@ -5,7 +5,7 @@ use gastereo::default_model;
 use gastereo::scale::Range;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_io::images::{self, RgbImage};
-use gastereo_io::{colormap, disparity};
+use gastereo_io::{colormap, disparity, outputs};
 use gastereo_models::weights::{load_pth, save_safetensors};
 use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
@@ -178,9 +178,13 @@ fn infer(args: InferArgs) -> Result<()> {
     if args.output.is_empty() {
         return Err(Error::Invalid("infer needs -o OUTPUT (.exr, .pfm, .png or .npy)".into()));
     }
-    // Bad arguments fail before the weights load.
+    // Bad arguments and outputs that cannot be written fail before the weights load.
     for o in &args.output {
+        outputs::check_file("-o", o)?;
         disparity::Format::of(o)?;
+    }
+    if let Some(c) = &args.color {
+        outputs::check_file("--color", c)?;
     }
     for p in [left, right] {
         if !p.exists() {
@@ -209,7 +213,7 @@ fn infer(args: InferArgs) -> Result<()> {
     let disp = &inferred.disparity;
     write_outputs(disp, &args.output, args.color.as_deref(), inferred.range.max_disp)?;
     bar.finish_and_clear();
-    let written: Vec<String> = args.output.iter().map(|o| o.display().to_string()).collect();
+    let written: Vec<String> = args.output.iter().chain(&args.color).map(|o| o.display().to_string()).collect();
     let peak = s.engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
         "{} written in {:.2} s by {} on {}{}",
@@ -241,24 +245,11 @@ fn time_left(state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write) {
 }
 
 fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(list).map_err(|e| Error::file(list, e))?;
-    let base = list.parent().unwrap_or(Path::new("."));
-    let mut pairs = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let fields: Vec<&str> = line.split_whitespace().collect();
-        match fields.as_slice() {
-            [] => continue,
-            // A third column, the ground truth of `synth` and `eval` lists, is not needed here.
-            [l, r] | [l, r, _] => pairs.push((n + 1, base.join(l), base.join(r))),
-            _ => {
-                return Err(Error::file(list, format!("line {}: expected \"LEFT RIGHT [DISP]\", got {line:?}", n + 1)))
-            }
-        }
-    }
+    let pairs = gastereo_data::dataset::pairs(list)?;
     let (i, n) = args.shard.unwrap_or((1, 1));
     let mine: Vec<_> = pairs.into_iter().enumerate().filter(|(k, _)| k % n == i - 1).map(|(_, p)| p).collect();
     let out_dir = args.out_dir.as_ref().expect("clap requires it");
-    std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
+    outputs::check_folder("--out-dir", out_dir)?;
     let outputs: Vec<PathBuf> = mine
         .iter()
         .map(|(_, l, _)| {
@@ -269,6 +260,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         disparity::Format::of(first)?;
     }
     let s = setup(&args.run)?;
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
     let model = format!("{} ({}, {})", s.name, s.arch, s.settings);
     let Setup { mut engine, .. } = s;
     let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
@@ -389,6 +381,7 @@ fn private_runtime_dir() -> Option<PathBuf> {
 }
 
 fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize) -> Result<()> {
+    outputs::check_file("-o", output)?;
     let mut ckpt = load_pth(checkpoint)?;
     // Check now that the weights fit the architecture, not at the first `infer`.
     let fits = |arch: Arch| -> Result<()> {
@@ -421,6 +414,7 @@ fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize
 }
 
 fn colorize(disp: &Path, output: &Path, max_disp: Option<f32>, gt: Option<&Path>, threshold: f32) -> Result<()> {
+    outputs::check_file("-o", output)?;
     let d = disparity::read(disp)?;
     match gt {
         Some(gt) => colormap::write_error_png(output, &d, &disparity::read(gt)?, threshold),

@@ -2,7 +2,7 @@
 
 use gastereo::engine::{executor, Device};
 use gastereo_core::{Error, Result};
-use gastereo_data::dataset::{ListFile, Synthetic};
+use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::Dataset;
 use gastereo_io::disparity;
@@ -26,6 +26,10 @@ pub struct TrainArgs {
     /// SceneFlow, KITTI 2012/2015 or Middlebury 2014 folder.
     #[arg(long, required_unless_present = "resume")]
     data: Option<String>,
+    /// With a dataset folder that holds several splits with ground truth (MiddEval3's trainingF,
+    /// trainingH, trainingQ), the subfolder to train on.
+    #[arg(long, requires = "data")]
+    split: Option<String>,
     /// Crop HxW (multiples of the architecture's 16 or 48).
     #[arg(long, default_value = "240x576")]
     crop: String,
@@ -121,13 +125,26 @@ fn dataset(spec: &str, s: &Settings) -> Result<Arc<dyn Dataset>> {
             mix: s.mix,
         }));
     }
-    let path = Path::new(spec);
-    let list = if path.is_dir() { gastereo_data::layouts::open_folder(path)? } else { ListFile::open(path)? };
+    let list = gastereo_data::layouts::open_data(Path::new(spec), None)?;
     list.check_crop(s.crop)?;
     Ok(Arc::new(list))
 }
 
+/// `--data`, with `--split` the split's folder (so that `--resume` finds it again), checked.
+fn data_spec(args: &TrainArgs) -> Result<String> {
+    let data = args.data.clone().expect("clap requires it");
+    match &args.split {
+        None => Ok(data),
+        Some(split) => {
+            gastereo_data::layouts::open_data(Path::new(&data), Some(split))?;
+            Ok(Path::new(&data).join(split).display().to_string())
+        }
+    }
+}
+
 fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
+    // Where the run goes is checked before anything is built or read.
+    gastereo_io::outputs::check_folder("--out", args.out.as_deref().expect("clap requires it"))?;
     let crop = parse_size(&args.crop)?;
     let m = args.arch.multiple();
     if crop.0 % m != 0 || crop.1 % m != 0 {
@@ -150,7 +167,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     let settings = Settings {
         arch: args.arch,
         max_disp: args.max_disp,
-        data: args.data.clone().expect("clap requires it"),
+        data: data_spec(args)?,
         crop,
         batch: args.batch.max(1),
         accumulate: args.accumulate.max(1),
@@ -299,6 +316,7 @@ pub struct SynthArgs {
 pub fn synth_cmd(args: SynthArgs) -> Result<()> {
     let (height, width) = parse_size(&args.size)?;
     let mix = args.mix.mix()?;
+    gastereo_io::outputs::check_folder("--out", &args.out)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, e))?;
     let ds = Synthetic { seed: args.seed, height, width, max_disp: args.max_disp as f32, zoom: args.zoom, mix };
     let mut list = String::new();

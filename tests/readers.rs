@@ -78,7 +78,7 @@ fn dataset_layouts_are_found() {
     for (dir, layout, pairs) in
         [(&kitti, "KITTI 2015", 2), (&k2012, "KITTI 2012", 1), (&sf, "SceneFlow", 1), (&mb, "Middlebury 2014", 1)]
     {
-        let list = open_folder(dir).unwrap();
+        let list = open_folder(dir, None).unwrap();
         assert!(list.describe().contains(layout), "{}", list.describe());
         assert_eq!(list.pairs(), Some(pairs));
         let s = list.get(0).unwrap();
@@ -86,7 +86,7 @@ fn dataset_layouts_are_found() {
         assert_eq!(s.disp, d.data(), "{layout}: the ground truth read back");
     }
     let empty = scratch("empty");
-    let err = open_folder(&empty).err().expect("an empty folder is an error").to_string();
+    let err = open_folder(&empty, None).err().expect("an empty folder is an error").to_string();
     assert!(err.contains("no known dataset layout"), "{err}");
     for dir in [kitti, k2012, sf, mb, empty] {
         let _ = std::fs::remove_dir_all(dir);

@@ -55,6 +55,35 @@ impl Dataset for Synthetic {
     }
 }
 
+/// The lines of a list file that name files, with their line numbers: blank lines and `#`
+/// comments skipped, each field a path relative to the list's folder.
+fn lines(path: &Path) -> Result<Vec<(usize, Vec<PathBuf>)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    Ok(text
+        .lines()
+        .enumerate()
+        .map(|(i, line)| (i + 1, line.split_whitespace().collect::<Vec<_>>()))
+        .filter(|(_, fields)| !fields.is_empty() && !fields[0].starts_with('#'))
+        .map(|(n, fields)| (n, fields.iter().map(|f| dir.join(f)).collect()))
+        .collect())
+}
+
+/// The pairs of a list of `LEFT RIGHT` lines for inference (a third column, the ground truth of
+/// `eval` lists, is allowed and ignored), with their line numbers.
+pub fn pairs(path: &Path) -> Result<Vec<(usize, PathBuf, PathBuf)>> {
+    lines(path)?
+        .into_iter()
+        .map(|(line, fields)| match &fields[..] {
+            [l, r] | [l, r, _] => Ok((line, l.clone(), r.clone())),
+            _ => Err(Error::file(
+                path,
+                format!("line {line}: expected \"LEFT RIGHT [DISP]\", got {} fields", fields.len()),
+            )),
+        })
+        .collect()
+}
+
 /// One pair of a list file and the line it is on.
 #[derive(Clone, Debug)]
 pub struct Entry {
@@ -72,22 +101,15 @@ pub struct ListFile {
 impl ListFile {
     /// Reads a list: `LEFT RIGHT DISP` per line, blank lines and `#` comments skipped.
     pub fn open(path: &Path) -> Result<ListFile> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
-        let dir = path.parent().unwrap_or(Path::new("."));
         let mut entries = Vec::new();
-        for (i, line) in text.lines().enumerate() {
-            let line_no = i + 1;
-            let fields: Vec<&str> = line.split_whitespace().collect();
-            if fields.is_empty() || fields[0].starts_with('#') {
-                continue;
-            }
-            let [left, right, disp] = fields[..] else {
+        for (line, fields) in lines(path)? {
+            let [left, right, disp] = &fields[..] else {
                 return Err(Error::file(
                     path,
-                    format!("line {line_no}: expected LEFT RIGHT DISP, got {} fields", fields.len()),
+                    format!("line {line}: expected LEFT RIGHT DISP, got {} fields", fields.len()),
                 ));
             };
-            entries.push(Entry { left: dir.join(left), right: dir.join(right), disp: dir.join(disp), line: line_no });
+            entries.push(Entry { left: left.clone(), right: right.clone(), disp: disp.clone(), line });
         }
         if entries.is_empty() {
             return Err(Error::file(path, "the list names no pair"));

@@ -66,31 +66,106 @@ fn middlebury(root: &Path) -> Result<Vec<Entry>> {
         .collect())
 }
 
-/// The pairs of a dataset folder, as a list (each entry's `line` is its index + 1).
-pub fn open_folder(root: &Path) -> Result<ListFile> {
+/// The layout of `root` and its pairs, if it has a known one with ground truth.
+fn layout(root: &Path) -> Result<Option<(&'static str, Vec<Entry>)>> {
     let has = |d: &str| root.join(d).is_dir();
-    let (layout, mut entries) = if has("frames_finalpass") && has("disparity") {
-        ("SceneFlow", sceneflow(root)?)
+    Ok(if has("frames_finalpass") && has("disparity") {
+        Some(("SceneFlow", sceneflow(root)?))
     } else if has("image_2") && has("image_3") && has("disp_occ_0") {
-        ("KITTI 2015", kitti(root, "image_2", "image_3", "disp_occ_0")?)
+        Some(("KITTI 2015", kitti(root, "image_2", "image_3", "disp_occ_0")?))
     } else if has("colored_0") && has("colored_1") && has("disp_occ") {
-        ("KITTI 2012", kitti(root, "colored_0", "colored_1", "disp_occ")?)
+        Some(("KITTI 2012", kitti(root, "colored_0", "colored_1", "disp_occ")?))
     } else {
         let m = middlebury(root)?;
-        if m.is_empty() {
-            return Err(Error::file(
-                root,
-                "no known dataset layout (SceneFlow, KITTI 2012 or 2015, Middlebury 2014) and no pairs: \
-                 give a list file of LEFT RIGHT DISP lines",
-            ));
+        (!m.is_empty()).then_some(("Middlebury 2014", m))
+    })
+}
+
+/// The subfolders of `dir`, sorted.
+fn subfolders(dir: &Path) -> Vec<PathBuf> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|r| r.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect())
+        .unwrap_or_default();
+    found.sort();
+    found
+}
+
+/// The pairs of a dataset folder, as a list (each entry's `line` is its index + 1). The folder
+/// may be the layout itself or hold it a level or two down, as the archives unpack (KITTI's
+/// `data_scene_flow/training`, Middlebury's `MiddEval3/trainingQ`): the one split with ground
+/// truth is taken; with several, `split` names one (a subfolder's path), else the error lists them.
+pub fn open_folder(root: &Path, split: Option<&str>) -> Result<ListFile> {
+    let (dir, layout_name, mut entries) = match split {
+        Some(split) => {
+            let dir = root.join(split);
+            if !dir.is_dir() {
+                return Err(Error::file(root, format!("has no split {split:?} (--split names a subfolder)")));
+            }
+            let (name, entries) =
+                layout(&dir)?.ok_or_else(|| Error::file(&dir, "no known dataset layout with ground truth"))?;
+            (dir, name, entries)
         }
-        ("Middlebury 2014", m)
+        None => match layout(root)? {
+            Some((name, entries)) => (root.to_path_buf(), name, entries),
+            None => {
+                let mut found = Vec::new();
+                for sub in subfolders(root) {
+                    match layout(&sub)? {
+                        Some((name, entries)) => found.push((sub, name, entries)),
+                        None => {
+                            for subsub in subfolders(&sub) {
+                                if let Some((name, entries)) = layout(&subsub)? {
+                                    found.push((subsub, name, entries));
+                                }
+                            }
+                        }
+                    }
+                }
+                match found.len() {
+                    0 => {
+                        return Err(Error::file(
+                            root,
+                            "no known dataset layout (SceneFlow, KITTI 2012 or 2015, Middlebury 2014) with ground \
+                             truth here or two levels down: give a list file of LEFT RIGHT DISP lines",
+                        ))
+                    }
+                    1 => found.remove(0),
+                    _ => {
+                        let splits: Vec<String> = found
+                            .iter()
+                            .map(|(dir, name, entries)| {
+                                let rel = dir.strip_prefix(root).unwrap_or(dir).display();
+                                format!("{rel} ({name}, {} pairs)", entries.len())
+                            })
+                            .collect();
+                        return Err(Error::file(
+                            root,
+                            format!(
+                                "holds several splits with ground truth: {}; choose one with --split",
+                                splits.join(", ")
+                            ),
+                        ));
+                    }
+                }
+            }
+        },
     };
     if entries.is_empty() {
-        return Err(Error::file(root, format!("looks like {layout} but holds no pair")));
+        return Err(Error::file(&dir, format!("looks like {layout_name} but holds no pair")));
     }
     for (i, e) in entries.iter_mut().enumerate() {
         e.line = i + 1;
     }
-    Ok(ListFile { path: root.join(format!("({layout})")), entries })
+    Ok(ListFile { path: dir.join(format!("({layout_name})")), entries })
+}
+
+/// What `--data` names: a dataset folder (with `split`, see [`open_folder`]) or a list file.
+pub fn open_data(spec: &Path, split: Option<&str>) -> Result<ListFile> {
+    if spec.is_dir() {
+        return open_folder(spec, split);
+    }
+    if split.is_some() {
+        return Err(Error::file(spec, "--split chooses a subfolder of a dataset folder, not of a list file"));
+    }
+    ListFile::open(spec)
 }

@@ -3,3 +3,4 @@
 pub mod colormap;
 pub mod disparity;
 pub mod images;
+pub mod outputs;
