@@ -11,7 +11,8 @@ use gastereo_train::checkpoint::parse_size;
 use gastereo_train::metrics::{frame_mean, sums, Metrics, Sums};
 use std::path::{Path, PathBuf};
 
-use crate::setup::{setup, ModelArgs, Setup};
+use crate::setup::ModelArgs;
+use gastereo_infer::Model;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -76,7 +77,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(path) = &args.json {
         gastereo_io::outputs::check_file("--json", path)?;
     }
-    let Setup { mut engine, range, planes, arch, name: model, settings, .. } = setup(&args.run)?;
+    let Model { mut engine, range, planes, arch, name: model, settings, .. } = args.run.open()?;
     // Synthetic scenes reach the pair's range where one is given, else the model's.
     let max_disp = range.map_or(planes, |r| r.max_disp);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {

@@ -11,7 +11,8 @@ use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use setup::{setup, ModelArgs, Setup};
+use gastereo_infer::Model;
+use setup::ModelArgs;
 
 mod bench;
 mod curves;
@@ -191,7 +192,7 @@ fn infer(args: InferArgs) -> Result<()> {
             return Err(Error::file(p, "no such file"));
         }
     }
-    let mut s = setup(&args.run)?;
+    let mut s = args.run.open()?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -259,10 +260,10 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let s = setup(&args.run)?;
+    let s = args.run.open()?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
     let model = format!("{} ({}, {})", s.name, s.arch, s.settings);
-    let Setup { mut engine, .. } = s;
+    let Model { mut engine, .. } = s;
     let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
     let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
     let started = std::time::Instant::now();

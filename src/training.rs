@@ -49,7 +49,8 @@ pub struct TrainArgs {
     init: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    #[arg(long, value_enum, default_value = "auto")]
+    /// auto (a real GPU, else the native CPU backend), gpu, cpu or ref (the CPU reference).
+    #[arg(long, default_value = "auto")]
     device: Device,
     #[arg(long, default_value_t = 0)]
     threads: usize,

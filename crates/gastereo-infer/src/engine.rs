@@ -17,10 +17,11 @@ use gastereo_ref::executor::RefExecutor;
 use std::collections::HashMap;
 
 /// Where the model runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Device {
     /// A real GPU if one opens, else the native CPU backend (also in place of an adapter that
     /// emulates a GPU on the CPU, such as lavapipe).
+    #[default]
     Auto,
     /// wgpu, on whatever adapter opens (lavapipe counts).
     Gpu,
@@ -28,6 +29,23 @@ pub enum Device {
     Cpu,
     /// The CPU reference: plain single-threaded loops, for checking the others.
     Ref,
+}
+
+impl Device {
+    pub const NAMES: [&str; 4] = ["auto", "gpu", "cpu", "ref"];
+}
+
+impl std::str::FromStr for Device {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Device, String> {
+        match s {
+            "auto" => Ok(Device::Auto),
+            "gpu" => Ok(Device::Gpu),
+            "cpu" => Ok(Device::Cpu),
+            "ref" => Ok(Device::Ref),
+            _ => Err(format!("{s:?}: one of {}", Device::NAMES.join(", "))),
+        }
+    }
 }
 
 /// The executor for `device`; `threads` for the native CPU backend (0: one per core). Also says

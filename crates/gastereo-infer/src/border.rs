@@ -6,7 +6,7 @@
 //! fitted to the first `fit` matchable pixels to its right. The fit is Theil–Sen (the median of
 //! the slopes between every two samples, then the median intercept), so a few wrong disparities
 //! among the samples (a thin object's edge) do not tilt it. On held-out scenes this lowered bad-2
-//! on six sets of seven (README, "The built-in model").
+//! on six sets of seven (docs/model-card.md).
 
 use gastereo_core::{Result, Tensor};
 use gastereo_models::weights::Checkpoint;

@@ -17,27 +17,27 @@ use gastereo_io::images::RgbImage;
 /// The first pass's factor: the pair at 0.3× covers disparities up to 640 px with 192 planes.
 pub const FIRST_PASS_SCALE: f32 = 0.3;
 /// The first pass runs on at least this many columns (small pairs are shrunk less).
-const FIRST_PASS_MIN_WIDTH: usize = 96;
+pub const FIRST_PASS_MIN_WIDTH: usize = 96;
 /// The share of the trusted disparities below the estimate.
-const PERCENTILE: f64 = 0.99;
+pub const PERCENTILE: f64 = 0.99;
 /// The range is the percentile times this, plus [`MARGIN_PX`] pixels of the first pass: its
 /// planes lie 4 px of its size apart.
-const MARGIN: f32 = 1.1;
-const MARGIN_PX: f32 = 4.0;
+pub const MARGIN: f32 = 1.1;
+pub const MARGIN_PX: f32 = 4.0;
 /// On held-out scenes with disparities to 320 px, a pair run at its size with more planes than the
 /// model was trained with came out better than one shrunk into them (bad-2 16.2 against 19.0 %):
 /// up to this many times the model's planes, a large range gets more planes instead.
-const MAX_PLANES: f32 = 2.0;
+pub const MAX_PLANES: f32 = 2.0;
 /// A pixel is trusted where the left image's gray level changes by more than this (in 0…1) to its
 /// right or lower neighbour: on a flat surface any disparity matches as well as another.
-const TEXTURE: f32 = 2.0 / 255.0;
+pub const TEXTURE: f32 = 2.0 / 255.0;
 /// The two views' disparities agree within this many pixels of the first pass.
-const AGREE: f32 = 2.0;
+pub const AGREE: f32 = 2.0;
 /// Below this share of trusted pixels, the first pass says nothing about the range.
-const MIN_TRUSTED: f64 = 0.02;
+pub const MIN_TRUSTED: f64 = 0.02;
 /// A pass whose estimate reaches this share of its own range may have been clipped: it is run
 /// again at half the factor.
-const SATURATED: f32 = 0.9;
+pub const SATURATED: f32 = 0.9;
 
 /// How a pair's range was set.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -147,8 +147,9 @@ pub fn percentile(left: &Tensor<f32>, right: &Tensor<f32>, trusted: &[bool], fir
 
 /// A map reaching its ceiling (at least [`CEILING`] of it) at more than this share of its pixels
 /// was clipped by a range found too small.
-const CLIPPED: f64 = 0.01;
-const CEILING: f32 = 0.97;
+pub const CLIPPED: f64 = 0.01;
+/// The share of the planes' ceiling a pixel must reach to count as at it.
+pub const CEILING: f32 = 0.97;
 /// A clipped pair runs again with its percentile taken this much larger.
 pub const WIDEN: f32 = 1.5;
 

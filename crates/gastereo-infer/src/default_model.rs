@@ -1,11 +1,11 @@
-//! The built-in model: GA-Net-1r trained by gastereo on its own synthetic scenes (the README's
-//! "The built-in model" says how), embedded so that `infer` and `eval` need no weights file.
+//! The built-in model: GA-Net-1r trained by gastereo on its own synthetic scenes
+//! (docs/model-card.md says how), embedded so that `infer` and `eval` need no weights file.
 
 use gastereo_core::{Error, Result};
 use gastereo_models::weights::{parse_safetensors, Checkpoint};
 use std::path::Path;
 
-const BYTES: &[u8] = include_bytes!("../assets/default-model/ganet1-synthetic.safetensors");
+const BYTES: &[u8] = include_bytes!("../../../assets/default-model/ganet1-synthetic.safetensors");
 
 /// What errors call the embedded weights.
 const SOURCE: &str = "built-in model";

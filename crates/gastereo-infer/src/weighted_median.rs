@@ -2,8 +2,8 @@
 //! the disparities around it, each weighed by how alike its colour is to the pixel's. Where the
 //! network's map is noisy or spills across a depth edge (the 1/4-resolution cost volume spreads
 //! the foreground a few pixels over the background), the pixels of the pixel's own surface outvote
-//! the others; on held-out synthetic scenes it lowers bad-2.0 by about a point (README, "The
-//! built-in model"). Models record the radius they were chosen with in their metadata; the official
+//! the others; on held-out synthetic scenes it lowers bad-2.0 by about a point
+//! (docs/model-card.md). Models record the radius they were chosen with in their metadata; the official
 //! checkpoints have none and get no filter.
 
 use gastereo_core::{Error, Result, Tensor};
