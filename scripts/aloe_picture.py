@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The README's Aloe picture from scripts/aloe_report.sh's folder: the left image and the ground
+"""The Aloe picture of docs/model-card.md from scripts/aloe_report.sh's folder: the left image and the ground
 truth, then gastereo's and SGBM's disparities and errors (blue within 2 px, red beyond; black:
 no ground truth), each panel at half the pair's size, as one JPEG."""
 import os

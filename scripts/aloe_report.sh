@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's Aloe figures: the built-in model (`gastereo eval`) and OpenCV's SGBM on the
+# The Aloe figures of docs/model-card.md: the built-in model (`gastereo eval`) and OpenCV's SGBM on the
 # half-resolution Aloe pair, scored alike, and the picture of both (assets/readme/aloe.jpg).
 #
 #     pip install opencv-python-headless numpy pillow   # for the SGBM baseline and the picture

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """OpenCV StereoSGBM on the Aloe pair at half resolution, scored as `gastereo eval` scores a model:
-the baseline of the README's table (issue 10's measure).
+the baseline of docs/model-card.md's table (issue 10's measure).
 
     pip install opencv-python-headless numpy pillow
     python3 scripts/sgbm_aloe.py --out sgbm.pfm   # then: gastereo colorize sgbm.pfm -o sgbm.png

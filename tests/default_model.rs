@@ -68,7 +68,7 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
 }
 
 /// A pair whose disparities reach 64 is run up-sampled by the model's `max_scale` with its 192
-/// planes, and comes back at its size more accurate than at its size (held-out D in the README).
+/// planes, and comes back at its size more accurate than at its size (held-out D in docs/model-card.md).
 #[test]
 fn built_in_model_up_samples_pairs_with_small_disparities() {
     let ckpt = default_model::load().unwrap();

@@ -265,7 +265,7 @@ fn random_layers(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32
 /// `d0 · S / 2B` for a physical size S drawn between 0.6 and 6 times the baseline B (within 1–80 %
 /// of the scene's size). A nearer object looks larger, so few near objects are narrower than their
 /// disparity; drawn at a size of their own, most are, which real objects seldom are. (Training on
-/// a share of such scenes did not help the held-out scenes: README, "Scenes in perspective".)
+/// a share of such scenes did not help the held-out scenes: docs/model-card.md, "Scenes in perspective".)
 fn in_perspective(rng: &mut SeededRng, shape: Shape, r: f32, d0: f32, size: f32) -> (Shape, f32) {
     let radius = (d0 * 0.3 * 10f32.powf(rng.between(0.0, 1.0))).clamp(0.01 * size, 0.8 * size);
     (shape.scaled(radius / r), radius)

@@ -36,7 +36,7 @@
 //! features of a disparity move with each batch's range of disparities, so at inference (running
 //! statistics) they would sit where training never saw them. With batch norms throughout, the
 //! refined head was worse than the unrefined one on held-out scenes (bad-2 28.5 % against 25.2 %
-//! after 500 steps, README "The built-in model") although better on the training batches.
+//! after 500 steps, docs/model-card.md) although better on the training batches.
 //!
 //! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
 //! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
