@@ -31,7 +31,8 @@ pub fn trainable(name: &str) -> bool {
     !name.ends_with("running_mean") && !name.ends_with("running_var")
 }
 
-/// The inputs of a forward node that a gradient flows to.
+/// The inputs of a forward node that a gradient flows to. Every op is named (no wildcard), so a new
+/// op does not compile until it says whether and how it is differentiated.
 fn differentiable(graph: &Graph, v: Value) -> Result<Vec<usize>> {
     let n = graph.node(v);
     Ok(match &n.op {
@@ -40,7 +41,38 @@ fn differentiable(graph: &Graph, v: Value) -> Result<Vec<usize>> {
         Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) => {
             return Err(Error::Invalid(format!("{} in inference mode in a training graph", n.op.family())))
         }
-        _ => (0..n.inputs.len()).collect(),
+        Op::Conv(_)
+        | Op::ConvTranspose(_)
+        | Op::Relu
+        | Op::Add
+        | Op::Scale(_)
+        | Op::Concat
+        | Op::Resize(_)
+        | Op::CostVolume(_)
+        | Op::L1Normalize(_)
+        | Op::SgaTrain
+        | Op::Lga
+        | Op::Softmin
+        | Op::DisparityRegression(None)
+        | Op::Reshape(_)
+        | Op::SmoothL1 { .. } => (0..n.inputs.len()).collect(),
+        Op::ConvBackwardInput(_)
+        | Op::ConvBackwardWeight(_)
+        | Op::ConvTransposeBackwardInput(_)
+        | Op::ConvTransposeBackwardWeight(_)
+        | Op::BatchNormTrainBackward(_)
+        | Op::ReluBackward
+        | Op::ConcatBackward
+        | Op::ResizeBackward
+        | Op::CostVolumeBackward
+        | Op::L1NormalizeBackward(_)
+        | Op::SgaBackward
+        | Op::LgaBackward
+        | Op::SoftminBackward
+        | Op::DisparityRegressionBackward
+        | Op::SmoothL1Backward { .. } => {
+            return Err(Error::Invalid(format!("{} backward in a forward graph: no second derivatives", n.op.family())))
+        }
     })
 }
 
@@ -136,7 +168,27 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
                 vec![(ins[0], g.gradient(Op::DisparityRegressionBackward, &[gy], vec![shape(&g, ins[0])])[0])]
             }
             Op::Reshape(_) => vec![(ins[0], g.reshape(gy, &shape(&g, ins[0]))?)],
-            _ => vec![],
+            // No inputs to differentiate; the loss's own gradient is seeded above.
+            Op::Input(_) | Op::Param(_) | Op::Output(_) | Op::SmoothL1 { .. } => vec![],
+            // Refused by `differentiable` before any gradient is made.
+            Op::BatchNorm(_)
+            | Op::Sga
+            | Op::DisparityRegression(Some(_))
+            | Op::ConvBackwardInput(_)
+            | Op::ConvBackwardWeight(_)
+            | Op::ConvTransposeBackwardInput(_)
+            | Op::ConvTransposeBackwardWeight(_)
+            | Op::BatchNormTrainBackward(_)
+            | Op::ReluBackward
+            | Op::ConcatBackward
+            | Op::ResizeBackward
+            | Op::CostVolumeBackward
+            | Op::L1NormalizeBackward(_)
+            | Op::SgaBackward
+            | Op::LgaBackward
+            | Op::SoftminBackward
+            | Op::DisparityRegressionBackward
+            | Op::SmoothL1Backward { .. } => unreachable!("differentiable() refuses {}", node.op.family()),
         };
         for (u, gu) in made {
             if needs[u] {
