@@ -476,3 +476,40 @@ fn accumulating_a_batch_twice_is_one_step_of_it() {
         }
     }
 }
+
+/// The official model calls its shared feature extractor once per view, so each of its batch
+/// norms updates the running statistics twice a step, left then right: 0.81·old + 0.09·left +
+/// 0.1·right (each view normalized by its own batch statistics). A batch norm used once updates
+/// them to 0.9·old + 0.1·batch. Both are linear in the old statistics, which the batch's do not
+/// depend on, so the slope between two runs from old statistics 0 and 1 tells which rule ran.
+#[test]
+fn shared_feature_batch_norms_update_their_statistics_once_per_view() {
+    for arch in [Arch::Ganet11, Arch::Ganet1] {
+        let t = tiny(arch, 2, 48, 48);
+        let tg = t.train_graph();
+        let mut exec = gastereo_cpu::CpuExecutor::new(0);
+        let run = |old: f32, exec: &mut gastereo_cpu::CpuExecutor| {
+            let mut weights = t.weights.clone();
+            for (name, w) in weights.iter_mut() {
+                if name.ends_with("running_mean") || name.ends_with("running_var") {
+                    w.data_mut().iter_mut().for_each(|v| *v = old);
+                }
+            }
+            exec.load(&weights).unwrap();
+            let p = gastereo_train::step::pass(exec, &tg, &t.batch, t.max_disp as f64).unwrap();
+            p.running.into_iter().collect::<HashMap<String, Tensor<f32>>>()
+        };
+        let (from0, from1) = (run(0.0, &mut exec), run(1.0, &mut exec));
+        let names: Vec<&String> = from0.keys().collect();
+        assert_eq!(names.len(), tg.running.len(), "{arch}: one update kept per statistic");
+        let mut shared = 0;
+        for name in names {
+            let slope = if name.starts_with("feature.") { 0.81 } else { 0.9 };
+            shared += usize::from(name.starts_with("feature."));
+            for (a, b) in from0[name].data().iter().zip(from1[name].data()) {
+                assert!(((b - a) - slope).abs() < 1e-5, "{arch}: {name} moved by {} per unit of old", b - a);
+            }
+        }
+        assert!(shared > 0, "{arch}: no batch norm of the shared feature extractor");
+    }
+}

@@ -106,9 +106,19 @@ impl Builder {
         if !self.training {
             return self.graph.batch_norm(x, stats, BatchNormParams::default());
         }
+        let (mean_name, var_name) = (self.full_name("running_mean"), self.full_name("running_var"));
+        let mut stats = stats;
+        // A module run again in the same pass (GA-Net's feature extractor, once per view): PyTorch
+        // updates its running statistics at each call in turn, so this update starts from the last
+        // one's (0.81·old + 0.09·left + 0.1·right after both views), and only the last is kept.
+        if let Some(k) = self.running.iter().position(|(n, _)| *n == mean_name) {
+            let earlier: Vec<(String, Value)> = self.running.drain(k..k + 2).collect();
+            debug_assert_eq!(earlier[1].0, var_name);
+            (stats[2], stats[3]) = (earlier[0].1, earlier[1].1);
+        }
         let [y, mean, var] = self.graph.batch_norm_train(x, stats, BatchNormParams::default())?;
-        self.running.push((self.full_name("running_mean"), mean));
-        self.running.push((self.full_name("running_var"), var));
+        self.running.push((mean_name, mean));
+        self.running.push((var_name, var));
         Ok(y)
     }
 
