@@ -3,6 +3,7 @@
 //! ceilings measured in the same run: a copy kernel's bandwidth and the matmul rate of gastereo's
 //! convolution kernel (a 1×1 convolution is a matmul).
 
+use gastereo_core::shapes::parse_size;
 use gastereo_core::{ConvParams, Error, Result, SeededRng, Tensor};
 use gastereo_gpu::{
     conv, conv_transpose, cost_volume, disparity_regression, elementwise, lga, matmul, resize, sga, softmin,
@@ -11,7 +12,6 @@ use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::weights::Checkpoint;
 use gastereo_models::{ganet, Arch};
-use gastereo_train::checkpoint::parse_size;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;

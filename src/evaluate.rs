@@ -1,13 +1,13 @@
 //! `gastereo eval`: a model's metrics over a list of pairs with ground truth or held-out synthetic
 //! scenes.
 
+use gastereo_core::shapes::parse_size;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
 use gastereo_io::{colormap, disparity};
-use gastereo_train::checkpoint::parse_size;
 use gastereo_train::metrics::{frame_mean, sums, Metrics, Sums};
 use std::path::{Path, PathBuf};
 

@@ -409,7 +409,7 @@ fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize
     };
     ckpt.arch = Some(arch);
     ckpt.max_disp = Some(max_disp);
-    gastereo_io::disparity::atomically(output, |tmp| save_safetensors(tmp, &ckpt))?;
+    gastereo_core::files::atomically(output, |tmp| save_safetensors(tmp, &ckpt))?;
     eprintln!("{} tensors for {arch} written to {}", ckpt.tensors.len(), output.display());
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `gastereo train` and `gastereo synth`.
 
 use gastereo::engine::{executor, Device};
+use gastereo_core::shapes::parse_size;
 use gastereo_core::{Error, Result};
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
@@ -8,7 +9,7 @@ use gastereo_data::Dataset;
 use gastereo_io::disparity;
 use gastereo_models::weights::load_safetensors;
 use gastereo_models::{ganet, Arch};
-use gastereo_train::checkpoint::{parse_drop, parse_size, Settings, State};
+use gastereo_train::checkpoint::{parse_drop, Settings, State};
 use gastereo_train::init::{bind_for_training, fresh_weights};
 use gastereo_train::optim::{Kind, Optimizer, Schedule};
 use gastereo_train::run::{train, Stop};
@@ -186,13 +187,7 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
         Some(path) => {
             let ckpt = load_safetensors(path)?;
             let what = path.display().to_string();
-            // What an inference export lacks (the training heads), or GA-Net-1 weights (the refinement).
-            let heads: &[&str] = match args.arch {
-                Arch::GanetDeep | Arch::Ganet11 => &["cost_agg.disp0.", "cost_agg.disp1."],
-                Arch::Ganet1 => &[],
-                Arch::Ganet1Refined => &["refine."],
-            };
-            bind_for_training(ckpt.tensors.into_iter().collect(), &graph, heads, args.seed, &what)?
+            bind_for_training(ckpt.tensors.into_iter().collect(), &graph, args.arch.training_only(), args.seed, &what)?
         }
     };
     let out = args.out.clone().expect("clap requires it");

@@ -5,6 +5,7 @@
 
 mod error;
 pub mod executor;
+pub mod files;
 pub mod graph;
 mod params;
 mod random;

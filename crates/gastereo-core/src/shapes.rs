@@ -100,3 +100,14 @@ pub fn matmul(a: &[usize], b: &[usize]) -> Result<[usize; 3]> {
         _ => Err(Error::shape("matmul", format!("A (M, K) and B (K, N); got {a:?} and {b:?}"))),
     }
 }
+
+/// `HxW`, e.g. `240x576`.
+pub fn parse_size(s: &str) -> Result<(usize, usize)> {
+    let bad = || Error::Invalid(format!("{s:?} is not a size HxW (e.g. 240x576)"));
+    let (h, w) = s.split_once(['x', '×']).ok_or_else(bad)?;
+    let (h, w) = (h.trim().parse().map_err(|_| bad())?, w.trim().parse().map_err(|_| bad())?);
+    if h == 0 || w == 0 {
+        return Err(bad());
+    }
+    Ok((h, w))
+}

@@ -72,7 +72,7 @@ fn save(path: &Path, h: usize, w: usize, pixel: impl Fn(usize) -> [u8; 3]) -> Re
     for (i, px) in img.pixels_mut().enumerate() {
         *px = image::Rgb(pixel(i));
     }
-    crate::disparity::atomically(path, |tmp| {
+    gastereo_core::files::atomically(path, |tmp| {
         img.save_with_format(tmp, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
     })
 }

@@ -35,7 +35,7 @@ fn dims(d: &Tensor<f32>) -> (usize, usize) {
 /// Writes `disp` (H × W), whole or not at all.
 pub fn write(path: &Path, disp: &Tensor<f32>) -> Result<()> {
     let format = Format::of(path)?;
-    atomically(path, |tmp| match format {
+    gastereo_core::files::atomically(path, |tmp| match format {
         Format::Exr => write_exr(tmp, disp),
         Format::Pfm => std::fs::write(tmp, pfm_bytes(disp)).map_err(|e| Error::file(path, e)),
         Format::Png => write_png16(tmp, disp),
@@ -201,16 +201,4 @@ fn check_exr_size(path: &Path) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// Runs `write` on a temporary next to `path`, then renames it: `path` is written whole or not at
-/// all.
-pub fn atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let ext = path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_extension(format!("partial.{ext}"));
-    if let Err(e) = write(&tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::file(path, e))
 }

@@ -39,6 +39,17 @@ impl Arch {
         }
     }
 
+    /// The prefixes of the tensors that training has and weights for inference may lack, so that
+    /// `train --init` makes them fresh: the official models' extra training heads (disp0, disp1),
+    /// and GA-Net-1r's refinement, when it starts from GA-Net-1 weights.
+    pub fn training_only(self) -> &'static [&'static str] {
+        match self {
+            Arch::GanetDeep | Arch::Ganet11 => &["cost_agg.disp0.", "cost_agg.disp1."],
+            Arch::Ganet1 => &[],
+            Arch::Ganet1Refined => &["refine."],
+        }
+    }
+
     /// The maximum disparity must be a multiple of this: the cost volume's scale (1/3, 1/4),
     /// times 4 where its disparity axis is halved twice.
     pub fn max_disp_multiple(self) -> usize {

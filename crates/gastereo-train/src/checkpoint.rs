@@ -4,6 +4,8 @@
 //! leaves a torn file.
 
 use crate::optim::{Kind, Optimizer, Schedule};
+use gastereo_core::files::atomically;
+use gastereo_core::shapes::parse_size;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::synth::Mix;
 use gastereo_models::weights::{load_safetensors, save_safetensors, Checkpoint};
@@ -97,17 +99,6 @@ impl Settings {
     }
 }
 
-/// `HxW`, e.g. `240x576`.
-pub fn parse_size(s: &str) -> Result<(usize, usize)> {
-    let bad = || Error::Invalid(format!("{s:?} is not a size HxW (e.g. 240x576)"));
-    let (h, w) = s.split_once(['x', '×']).ok_or_else(bad)?;
-    let (h, w) = (h.trim().parse().map_err(|_| bad())?, w.trim().parse().map_err(|_| bad())?);
-    if h == 0 || w == 0 {
-        return Err(bad());
-    }
-    Ok((h, w))
-}
-
 /// `STEP:FACTOR`, e.g. `400:0.1`: after STEP steps the rate is multiplied by FACTOR.
 pub fn parse_drop(s: &str) -> Result<(u64, f32)> {
     let bad = || Error::Invalid(format!("{s:?} is not a learning-rate drop STEP:FACTOR (e.g. 400:0.1)"));
@@ -127,13 +118,6 @@ const BUFFER: &str = "optimizer.";
 
 pub fn checkpoint_path(dir: &Path) -> PathBuf {
     dir.join("checkpoint.safetensors")
-}
-
-/// Writes `path` through a temporary file in the same folder and a rename.
-fn atomically(path: &Path, ckpt: &Checkpoint) -> Result<()> {
-    let tmp = path.with_extension("safetensors.tmp");
-    save_safetensors(&tmp, ckpt)?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::file(path, e))
 }
 
 impl State {
@@ -159,8 +143,8 @@ impl State {
         }
         let ckpt =
             Checkpoint { path: checkpoint_path(dir), tensors, arch: Some(s.arch), max_disp: Some(s.max_disp), meta };
-        atomically(&ckpt.path, &ckpt)?;
-        atomically(&model.path, &model)
+        atomically(&ckpt.path, |tmp| save_safetensors(tmp, &ckpt))?;
+        atomically(&model.path, |tmp| save_safetensors(tmp, &model))
     }
 
     /// The state saved in `dir`.
