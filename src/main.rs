@@ -2,21 +2,17 @@
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use gastereo::default_model;
-use gastereo::scale::Range;
-use gastereo_core::{Error, Result, Tensor};
-use gastereo_io::images::{self, RgbImage};
-use gastereo_io::{colormap, disparity, outputs};
-use gastereo_models::weights::{load_pth, save_safetensors};
 use gastereo_models::Arch;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use gastereo_infer::Model;
-use setup::ModelArgs;
-
 mod bench;
+mod colorize;
+mod convert;
 mod curves;
+mod devices;
 mod evaluate;
+mod infer;
 mod setup;
 mod training;
 
@@ -30,7 +26,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Computes the disparity of LEFT against RIGHT, or of every pair in a list (--list).
-    Infer(InferArgs),
+    Infer(infer::InferArgs),
     /// Lists where models can run: the GPU adapters wgpu finds and the CPU backends.
     Devices,
     /// Trains a model (from scratch, or from --init weights) on a list file or synthetic scenes.
@@ -70,297 +66,6 @@ enum Command {
     },
 }
 
-#[derive(clap::Args)]
-struct InferArgs {
-    /// Left (reference) image: PNG or JPEG, 8 or 16 bit, gray, RGB or RGBA. The disparity map is
-    /// the left image's: pixel (x, y) of LEFT shows what RIGHT shows at (x − d, y).
-    left: Option<PathBuf>,
-    /// Right image, the same size as the left.
-    right: Option<PathBuf>,
-    /// Output file; the format follows the extension: .exr, .pfm, .png (16-bit, d·256) or .npy.
-    /// Give -o several times to write several formats from one run.
-    #[arg(short, long)]
-    output: Vec<PathBuf>,
-    /// Also writes a colorized PNG (KITTI colormap).
-    #[arg(long)]
-    color: Option<PathBuf>,
-    #[command(flatten)]
-    run: ModelArgs,
-    /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder; a third column,
-    /// as in `eval` lists, is ignored); outputs go to --out-dir, named after the left image.
-    #[arg(long, requires = "out_dir", conflicts_with_all = ["left", "right", "output"])]
-    list: Option<PathBuf>,
-    #[arg(long)]
-    out_dir: Option<PathBuf>,
-    /// Output format in --list mode.
-    #[arg(long, default_value = "exr")]
-    format: String,
-    /// Process only shard I of N (1 ≤ I ≤ N) of the list, to spread one job over N machines.
-    #[arg(long, value_parser = parse_shard)]
-    shard: Option<(usize, usize)>,
-    /// In --list mode, skip pairs whose output already exists (to resume an interrupted job).
-    #[arg(long)]
-    skip_existing: bool,
-}
-
-fn parse_shard(s: &str) -> std::result::Result<(usize, usize), String> {
-    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 2/8")?;
-    let (i, n): (usize, usize) =
-        (i.parse().map_err(|_| "I is not a number")?, n.parse().map_err(|_| "N is not a number")?);
-    if n == 0 || i == 0 || i > n {
-        return Err(format!("shard {i}/{n}: need 1 ≤ I ≤ N"));
-    }
-    Ok((i, n))
-}
-
-/// A warning when the disparity map presses against its ceiling: the pair likely has larger
-/// disparities than the model's range covers (a wide image, a near object), which it cannot represent.
-fn saturation_warning(disp: &Tensor<f32>, range: &Range) -> Option<String> {
-    let max_disp = (range.planes as f32 / range.scale).floor();
-    let ceiling = 0.97 * max_disp;
-    let at = disp.data().iter().filter(|&&d| d >= ceiling).count() as f64 / disp.numel().max(1) as f64;
-    (at > 0.01).then(|| {
-        format!(
-            "warning: {:.1} % of the pixels are at the maximum disparity {max_disp}; if the pair has larger \
-             disparities, run again with a larger --max-disp",
-            100.0 * at
-        )
-    })
-}
-
-/// Both images of a pair, which must be the same size.
-fn read_pair(left: &Path, right: &Path) -> Result<(RgbImage, RgbImage)> {
-    let (l, r) = (images::read_rgb(left)?, images::read_rgb(right)?);
-    if (l.width, l.height) != (r.width, r.height) {
-        return Err(Error::Invalid(format!(
-            "{} is {}×{} but {} is {}×{}",
-            left.display(),
-            l.width,
-            l.height,
-            right.display(),
-            r.width,
-            r.height
-        )));
-    }
-    Ok((l, r))
-}
-
-/// Writes `disp` to every output, and its picture to `color`.
-fn write_outputs(disp: &Tensor<f32>, outputs: &[PathBuf], color: Option<&Path>, max_disp: usize) -> Result<()> {
-    for o in outputs {
-        disparity::write(o, disp)?;
-    }
-    if let Some(c) = color {
-        colormap::write_png(c, disp, max_disp as f32)?;
-    }
-    Ok(())
-}
-
-/// The pairs decoded on a thread of their own, in order, at most two ahead of the model.
-fn read_ahead(pairs: Vec<(PathBuf, PathBuf)>) -> std::sync::mpsc::Receiver<Result<(RgbImage, RgbImage)>> {
-    let (tx, rx) = std::sync::mpsc::sync_channel(2);
-    std::thread::spawn(move || {
-        for (l, r) in pairs {
-            if tx.send(read_pair(&l, &r)).is_err() {
-                break;
-            }
-        }
-    });
-    rx
-}
-
-fn infer(args: InferArgs) -> Result<()> {
-    if let Some(list) = &args.list {
-        return infer_list(&args, list);
-    }
-    let (Some(left), Some(right)) = (&args.left, &args.right) else {
-        return Err(Error::Invalid("infer needs LEFT RIGHT -o OUTPUT (or --list PAIRS --out-dir DIR)".into()));
-    };
-    if args.output.is_empty() {
-        return Err(Error::Invalid("infer needs -o OUTPUT (.exr, .pfm, .png or .npy)".into()));
-    }
-    // Bad arguments and outputs that cannot be written fail before the weights load.
-    for o in &args.output {
-        outputs::check_file("-o", o)?;
-        disparity::Format::of(o)?;
-    }
-    if let Some(c) = &args.color {
-        outputs::check_file("--color", c)?;
-    }
-    for p in [left, right] {
-        if !p.exists() {
-            return Err(Error::file(p, "no such file"));
-        }
-    }
-    let mut s = args.run.open()?;
-    let started = std::time::Instant::now();
-    // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
-    // and hours on the CPU reference).
-    let bar = indicatif::ProgressBar::new(1000).with_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{{bar:40}} {{percent:>3}}% on {}, {{elapsed}} elapsed, about {{left}} left",
-            s.engine.device_name()
-        ))
-        .expect("valid template")
-        .with_key("left", time_left),
-    );
-    let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
-    let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
-    let (l, r) = read_pair(left, right)?;
-    let inferred = match progress {
-        Some(p) => s.engine.infer_with_progress(&l, &r, p)?,
-        None => s.engine.infer(&l, &r)?,
-    };
-    let disp = &inferred.disparity;
-    write_outputs(disp, &args.output, args.color.as_deref(), inferred.range.max_disp)?;
-    bar.finish_and_clear();
-    let written: Vec<String> = args.output.iter().chain(&args.color).map(|o| o.display().to_string()).collect();
-    let peak = s.engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
-    eprintln!(
-        "{} written in {:.2} s by {} on {}{}",
-        written.join(", "),
-        started.elapsed().as_secs_f64(),
-        s.model(&inferred),
-        s.engine.device_name(),
-        peak.unwrap_or_default(),
-    );
-    if let Some(n) = &s.note {
-        eprintln!("note: {n}");
-    }
-    if let Some(w) = saturation_warning(disp, &inferred.range) {
-        eprintln!("{w}");
-    }
-    Ok(())
-}
-
-/// Time left at the whole run's average rate. Kernels differ several-fold in FLOP/s, so the
-/// recent rate that indicatif's `{eta}` uses swings (12 to 53 min within minutes on an 84-min run).
-fn time_left(state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write) {
-    let done = state.fraction() as f64;
-    if done > 0.0 {
-        let left = state.elapsed().mul_f64((1.0 - done) / done);
-        let _ = write!(w, "{:#}", indicatif::HumanDuration(left));
-    } else {
-        let _ = write!(w, "?");
-    }
-}
-
-fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
-    let pairs = gastereo_data::dataset::pairs(list)?;
-    let (i, n) = args.shard.unwrap_or((1, 1));
-    let mine: Vec<_> = pairs.into_iter().enumerate().filter(|(k, _)| k % n == i - 1).map(|(_, p)| p).collect();
-    let out_dir = args.out_dir.as_ref().expect("clap requires it");
-    outputs::check_folder("--out-dir", out_dir)?;
-    let outputs: Vec<PathBuf> = mine
-        .iter()
-        .map(|(_, l, _)| {
-            out_dir.join(format!("{}.{}", l.file_stem().unwrap_or_default().to_string_lossy(), args.format))
-        })
-        .collect();
-    if let Some(first) = outputs.first() {
-        disparity::Format::of(first)?;
-    }
-    let s = args.run.open()?;
-    std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
-    let model = format!("{} ({}, {})", s.name, s.arch, s.settings);
-    let Model { mut engine, .. } = s;
-    let todo: Vec<usize> = (0..mine.len()).filter(|&k| !(args.skip_existing && outputs[k].exists())).collect();
-    let decoded = read_ahead(todo.iter().map(|&k| (mine[k].1.clone(), mine[k].2.clone())).collect());
-    let started = std::time::Instant::now();
-    let bar = indicatif::ProgressBar::new(mine.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} pairs, {elapsed} elapsed, about {eta} left  {msg}",
-        )
-        .expect("valid template"),
-    );
-    // Without a terminal (a batch job's log) the bar is hidden: errors and a progress line now and
-    // then go to stderr as plain lines.
-    let mut log = PlainProgress::new(todo.len(), bar.is_hidden());
-    bar.inc((mine.len() - todo.len()) as u64);
-    let mut failed = Vec::new();
-    for (&k, pair) in todo.iter().zip(decoded) {
-        let (line, l, _) = &mine[k];
-        bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
-        let done = pair
-            .and_then(|(l, r)| engine.infer(&l, &r))
-            .and_then(|d| write_outputs(&d.disparity, std::slice::from_ref(&outputs[k]), None, d.range.max_disp));
-        if let Err(e) = done {
-            let message = format!("error: {} line {line}: {e}", list.display());
-            if bar.is_hidden() {
-                eprintln!("{message}");
-            } else {
-                bar.println(message);
-            }
-            failed.push(e);
-        }
-        bar.inc(1);
-        log.done(failed.len());
-    }
-    bar.finish_and_clear();
-    let seconds = started.elapsed().as_secs_f64();
-    let computed = todo.len() - failed.len();
-    eprintln!(
-        "{computed} of {} pairs computed in {seconds:.1} s ({:.2} pairs/s) by {model} on {}",
-        todo.len(),
-        computed as f64 / seconds.max(1e-9),
-        engine.device_name()
-    );
-    match failed.len() {
-        0 => Ok(()),
-        k => Err(Error::Invalid(format!("{k} of {} pairs failed (see above); the others were written", mine.len()))),
-    }
-}
-
-/// "120/400 pairs done, 2 failed, 3.1 pairs/s, about 1m 30s left" on stderr every 30 s and at the
-/// end, when no progress bar shows.
-struct PlainProgress {
-    total: usize,
-    done: usize,
-    started: std::time::Instant,
-    last: std::time::Instant,
-    enabled: bool,
-}
-
-impl PlainProgress {
-    fn new(total: usize, enabled: bool) -> PlainProgress {
-        let now = std::time::Instant::now();
-        PlainProgress { total, done: 0, started: now, last: now, enabled }
-    }
-
-    fn done(&mut self, failed: usize) {
-        self.done += 1;
-        if !self.enabled || (self.last.elapsed().as_secs() < 30 && self.done < self.total) {
-            return;
-        }
-        self.last = std::time::Instant::now();
-        let rate = self.done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
-        let left = std::time::Duration::from_secs_f64((self.total - self.done) as f64 / rate);
-        eprintln!(
-            "{}/{} pairs done, {failed} failed, {rate:.2} pairs/s, about {:#} left",
-            self.done,
-            self.total,
-            indicatif::HumanDuration(left)
-        );
-    }
-}
-
-fn devices() -> Result<()> {
-    let found = gastereo_gpu::adapters();
-    if found.is_empty() {
-        println!("no GPU adapter (on Linux without a GPU, mesa-vulkan-drivers adds lavapipe)");
-    }
-    for a in found {
-        println!(
-            "--device gpu   {}  ({:?}, {:?}, driver {} {})",
-            a.name, a.device_type, a.backend, a.driver, a.driver_info
-        );
-    }
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("--device cpu   native CPU backend, {threads} threads (--threads N for fewer)");
-    println!("--device ref   CPU reference, 1 thread (for checking the others; slow)");
-    Ok(())
-}
-
 /// Mesa prints "error: XDG_RUNTIME_DIR is invalid or not set" for every Vulkan instance made
 /// without one (a server shell, a container): give the process a private one, removed at exit.
 fn private_runtime_dir() -> Option<PathBuf> {
@@ -381,51 +86,6 @@ fn private_runtime_dir() -> Option<PathBuf> {
     None
 }
 
-fn convert(checkpoint: &Path, output: &Path, arch: Option<Arch>, max_disp: usize) -> Result<()> {
-    outputs::check_file("-o", output)?;
-    let mut ckpt = load_pth(checkpoint)?;
-    // Check now that the weights fit the architecture, not at the first `infer`.
-    let fits = |arch: Arch| -> Result<()> {
-        let probe = gastereo_models::ganet::build(arch, max_disp, 1, arch.multiple(), arch.multiple())?;
-        gastereo_models::weights::bind(&ckpt, &probe, arch).map(|_| ())
-    };
-    let arch = match arch {
-        Some(arch) => fits(arch).map(|_| arch)?,
-        None => {
-            let mut misfits = Vec::new();
-            let found = Arch::ALL.into_iter().find(|&a| match fits(a) {
-                Ok(()) => true,
-                Err(Error::Weights { detail, .. }) => {
-                    misfits.push(detail);
-                    false
-                }
-                Err(e) => {
-                    misfits.push(e.to_string());
-                    false
-                }
-            });
-            found.ok_or_else(|| Error::weights(checkpoint, format!("fits no architecture: {}", misfits.join("; "))))?
-        }
-    };
-    ckpt.arch = Some(arch);
-    ckpt.max_disp = Some(max_disp);
-    gastereo_core::files::atomically(output, |tmp| save_safetensors(tmp, &ckpt))?;
-    eprintln!("{} tensors for {arch} written to {}", ckpt.tensors.len(), output.display());
-    Ok(())
-}
-
-fn colorize(disp: &Path, output: &Path, max_disp: Option<f32>, gt: Option<&Path>, threshold: f32) -> Result<()> {
-    outputs::check_file("-o", output)?;
-    let d = disparity::read(disp)?;
-    match gt {
-        Some(gt) => colormap::write_error_png(output, &d, &disparity::read(gt)?, threshold),
-        None => {
-            let largest = d.data().iter().filter(|v| v.is_finite()).fold(0.0f32, |m, &v| m.max(v));
-            colormap::write_png(output, &d, max_disp.unwrap_or(largest).max(f32::MIN_POSITIVE))
-        }
-    }
-}
-
 fn main() -> ExitCode {
     let model = default_model::name().unwrap_or_else(|e| e.to_string());
     let version = format!("{} (built-in model: {model})", env!("CARGO_PKG_VERSION"));
@@ -433,15 +93,15 @@ fn main() -> ExitCode {
     let cli = Cli::from_arg_matches(&cli).unwrap_or_else(|e| e.exit());
     let runtime_dir = private_runtime_dir();
     let result = match cli.command {
-        Command::Infer(args) => infer(args),
-        Command::Devices => devices(),
+        Command::Infer(args) => infer::run(args),
+        Command::Devices => devices::run(),
         Command::Bench(args) => bench::run(args),
         Command::Train(args) => training::run(args),
         Command::Synth(args) => training::synth_cmd(args),
         Command::Eval(args) => evaluate::run(args),
-        Command::Convert { checkpoint, output, arch, max_disp } => convert(&checkpoint, &output, arch, max_disp),
+        Command::Convert { checkpoint, output, arch, max_disp } => convert::run(&checkpoint, &output, arch, max_disp),
         Command::Colorize { disparity, output, max_disp, gt, threshold } => {
-            colorize(&disparity, &output, max_disp, gt.as_deref(), threshold)
+            colorize::run(&disparity, &output, max_disp, gt.as_deref(), threshold)
         }
     };
     if let Some(dir) = runtime_dir {
@@ -453,24 +113,5 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn saturation_warns_when_over_a_percent_of_pixels_reach_the_maximum() {
-        let map = |at_max: usize| {
-            Tensor::from_vec(&[10, 100], (0..1000).map(|i| if i < at_max { 191.0 } else { 40.0 }).collect())
-        };
-        let range = |planes, scale| Range { max_disp: 192, scale, planes };
-        assert!(saturation_warning(&map(20), &range(192, 1.0))
-            .is_some_and(|w| w.contains("2.0 %") && w.contains("192") && w.contains("--max-disp")));
-        assert!(saturation_warning(&map(5), &range(192, 1.0)).is_none());
-        assert!(saturation_warning(&map(20), &range(256, 1.0)).is_none());
-        // At 1.5× the model's 288 planes are 192 pixels of the pair.
-        assert!(saturation_warning(&map(20), &range(288, 1.5)).is_some());
     }
 }

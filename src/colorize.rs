@@ -1,0 +1,17 @@
+//! `gastereo colorize`: a disparity map, or its errors against ground truth, as a picture.
+
+use gastereo_core::Result;
+use gastereo_io::{colormap, disparity, outputs};
+use std::path::Path;
+
+pub fn run(disp: &Path, output: &Path, max_disp: Option<f32>, gt: Option<&Path>, threshold: f32) -> Result<()> {
+    outputs::check_file("-o", output)?;
+    let d = disparity::read(disp)?;
+    match gt {
+        Some(gt) => colormap::write_error_png(output, &d, &disparity::read(gt)?, threshold),
+        None => {
+            let largest = d.data().iter().filter(|v| v.is_finite()).fold(0.0f32, |m, &v| m.max(v));
+            colormap::write_png(output, &d, max_disp.unwrap_or(largest).max(f32::MIN_POSITIVE))
+        }
+    }
+}
