@@ -101,14 +101,6 @@ impl Inferred {
     }
 }
 
-/// The largest up-sampling `planning` allows.
-fn max_scale_of(planning: Planning) -> f32 {
-    match planning {
-        Planning::Fixed(range) => range.scale,
-        Planning::Auto { max_scale } => max_scale,
-    }
-}
-
 /// A model with its weights on a device, ready for pairs of any size.
 pub struct Engine {
     arch: Arch,
@@ -213,7 +205,7 @@ impl Engine {
             )));
         }
         let mut progress = progress;
-        let (range, found) = match self.planning {
+        let (mut range, mut found) = match self.planning {
             Planning::Fixed(range) => (range, Found::Given),
             Planning::Auto { max_scale } => {
                 // The first pass is about a tenth of the work: it gets that share of the bar.
@@ -227,19 +219,13 @@ impl Engine {
             move |f: f64| p(offset + (1.0 - offset) * f)
         });
         let mut disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
-        let (mut range, mut found) = (range, found);
         // A range found too small clips the nearest surfaces at its ceiling: the pair runs once more
         // with a wider one.
-        if let Found::Estimated { percentile, first_scale, .. } = found {
-            if auto_range::clipped(&disp, &range) && std::env::var("GASTEREO_NOWIDEN").is_err() {
+        if let (Planning::Auto { max_scale }, Found::Estimated { percentile, first_scale, .. }) = (self.planning, found)
+        {
+            if auto_range::clipped(&disp, &range) {
                 let wider = auto_range::WIDEN * percentile;
-                range = auto_range::plan(
-                    wider,
-                    first_scale,
-                    self.planes,
-                    max_scale_of(self.planning),
-                    self.arch.max_disp_multiple(),
-                );
+                range = auto_range::plan(wider, first_scale, self.planes, max_scale, self.arch.max_disp_multiple());
                 found = Found::Estimated { percentile, first_scale, widened: true };
                 disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
             }
