@@ -9,9 +9,6 @@ pub fn run(disp: &Path, output: &Path, max_disp: Option<f32>, gt: Option<&Path>,
     let d = disparity::read(disp)?;
     match gt {
         Some(gt) => colormap::write_error_png(output, &d, &disparity::read(gt)?, threshold),
-        None => {
-            let largest = d.data().iter().filter(|v| v.is_finite()).fold(0.0f32, |m, &v| m.max(v));
-            colormap::write_png(output, &d, max_disp.unwrap_or(largest).max(f32::MIN_POSITIVE))
-        }
+        None => colormap::write_png(output, &d, colormap::top(max_disp, &d)),
     }
 }

@@ -1,20 +1,20 @@
 //! `gastereo devices`: where models can run.
 
 use gastereo_core::Result;
+use gastereo_infer::devices::devices;
+use gastereo_infer::Device;
 
 pub fn run() -> Result<()> {
-    let found = gastereo_gpu::adapters();
-    if found.is_empty() {
+    let found = devices();
+    if !found.iter().any(|d| d.device == Device::Gpu) {
         println!("no GPU adapter (on Linux without a GPU, mesa-vulkan-drivers adds lavapipe)");
     }
-    for a in found {
-        println!(
-            "--device gpu   {}  ({:?}, {:?}, driver {} {})",
-            a.name, a.device_type, a.backend, a.driver, a.driver_info
-        );
+    for d in found {
+        match (d.device, d.threads) {
+            (Device::Gpu, _) => println!("--device gpu   {}  ({}, {}, driver {})", d.name, d.kind, d.backend, d.driver),
+            (Device::Cpu, Some(n)) => println!("--device cpu   {}, {n} threads (--threads N for fewer)", d.name),
+            _ => println!("--device ref   {}, 1 thread (for checking the others; slow)", d.name),
+        }
     }
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("--device cpu   native CPU backend, {threads} threads (--threads N for fewer)");
-    println!("--device ref   CPU reference, 1 thread (for checking the others; slow)");
     Ok(())
 }

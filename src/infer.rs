@@ -127,7 +127,7 @@ pub fn run(args: InferArgs) -> Result<()> {
     }
     for p in [left, right] {
         if !p.exists() {
-            return Err(Error::file(p, "no such file"));
+            return Err(Error::missing(p));
         }
     }
     let mut s = args.run.open()?;

@@ -176,3 +176,30 @@ fn mutated_files_are_errors_not_panics() {
     let _ = std::panic::take_hook();
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn pixels_in_memory_are_read_as_their_png_file() {
+    use gastereo_io::images::{read_rgb, Pixels, RgbImage};
+    let (w, h) = (7, 5);
+    let mut rng = SeededRng::new(3);
+    let rgba: Vec<u8> = rng.uniform(&[w * h * 4], 0.0, 255.0).data().iter().map(|&v| v as u8).collect();
+    let gray: Vec<u16> = rng.uniform(&[w * h], 0.0, 65535.0).data().iter().map(|&v| v as u16).collect();
+    let dir = scratch("pixels");
+    let (rgba_png, gray_png) = (dir.join("rgba.png"), dir.join("gray16.png"));
+    image::RgbaImage::from_raw(w as u32, h as u32, rgba.clone()).unwrap().save(&rgba_png).unwrap();
+    let gray_img: image::ImageBuffer<image::Luma<u16>, Vec<u16>> =
+        image::ImageBuffer::from_raw(w as u32, h as u32, gray.clone()).unwrap();
+    gray_img.save(&gray_png).unwrap();
+    let from_u8 = RgbImage::from_pixels("left", w, h, 4, Pixels::U8(rgba.clone())).unwrap();
+    assert_eq!(from_u8, read_rgb(&rgba_png).unwrap());
+    assert_eq!(RgbImage::from_pixels("left", w, h, 1, Pixels::U16(gray)).unwrap(), read_rgb(&gray_png).unwrap());
+    // Floats of v / 255 are the 8-bit pixels exactly, alpha dropped.
+    let floats: Vec<f32> = rgba.iter().map(|&v| v as f32 / 255.0).collect();
+    assert_eq!(RgbImage::from_pixels("left", w, h, 4, Pixels::F32(floats)).unwrap(), from_u8);
+    let fail = |channels, pixels| RgbImage::from_pixels("right", w, h, channels, pixels).unwrap_err().to_string();
+    assert_eq!(fail(3, Pixels::U8(vec![0; 10])), "right: 10 values are not 5×7×3 pixels of 1 to 4 channels");
+    assert_eq!(fail(5, Pixels::U8(vec![0; w * h * 5])), "right: 175 values are not 5×7×5 pixels of 1 to 4 channels");
+    assert_eq!(fail(1, Pixels::F32(vec![1.5; w * h])), "right: the value 1.5 is outside [0, 1]");
+    let empty = RgbImage::from_pixels("left", 0, h, 3, Pixels::U8(vec![])).unwrap_err().to_string();
+    assert_eq!(empty, "left: an image of 0×5 pixels is empty");
+}

@@ -7,6 +7,9 @@ pub enum Error {
     Shape { op: &'static str, detail: String },
     #[error("GPU: {0}")]
     Gpu(String),
+    /// A file that is not there.
+    #[error("{path}: no such file")]
+    Missing { path: String },
     /// A file that cannot be read, written or understood.
     #[error("{path}: {detail}")]
     File { path: String, detail: String },
@@ -27,6 +30,10 @@ impl Error {
 
     pub fn file(path: impl AsRef<std::path::Path>, detail: impl std::fmt::Display) -> Self {
         Error::File { path: path.as_ref().display().to_string(), detail: detail.to_string() }
+    }
+
+    pub fn missing(path: impl AsRef<std::path::Path>) -> Self {
+        Error::Missing { path: path.as_ref().display().to_string() }
     }
 
     pub fn weights(path: impl AsRef<std::path::Path>, detail: impl std::fmt::Display) -> Self {

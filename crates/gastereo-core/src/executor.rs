@@ -5,7 +5,7 @@ use crate::graph::Graph;
 use crate::{Result, Tensor};
 use std::collections::HashMap;
 
-pub trait Executor {
+pub trait Executor: Send {
     /// Where it runs: "NVIDIA H100 …", "llvmpipe (…)", "native CPU (2 threads)", "CPU reference".
     fn name(&self) -> String;
 

@@ -26,6 +26,7 @@
 pub mod auto_range;
 pub mod border;
 pub mod default_model;
+pub mod devices;
 pub mod engine;
 pub mod metadata;
 pub mod model;

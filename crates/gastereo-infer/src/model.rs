@@ -10,6 +10,7 @@ use gastereo_core::{Error, Result};
 use gastereo_io::images::RgbImage;
 use gastereo_models::weights::{load_pth, load_safetensors, Checkpoint};
 use gastereo_models::Arch;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// What to run and how: the weights, and the settings that override what they record. The
@@ -38,7 +39,7 @@ pub struct Options {
 
 fn open_weights(path: &Path) -> Result<Checkpoint> {
     if !path.exists() {
-        return Err(Error::file(path, "no such file"));
+        return Err(Error::missing(path));
     }
     match path.extension().and_then(|e| e.to_str()) {
         Some("pth") | Some("pt") | Some("tar") => load_pth(path),
@@ -74,6 +75,8 @@ pub struct Model {
     pub filters: String,
     /// Why `auto` passed over an adapter, if it did.
     pub note: Option<String>,
+    /// What the weights record of themselves: name, architecture, training, settings.
+    pub metadata: BTreeMap<String, String>,
 }
 
 impl Model {
@@ -86,6 +89,12 @@ impl Model {
     /// CPU backend).
     pub fn builtin() -> Result<Model> {
         Model::open(&Options::default())
+    }
+
+    /// The largest disparity it covers, in the pair's pixels: the given range, else the model's
+    /// planes (a pair whose range is found may run with more).
+    pub fn max_disp(&self) -> usize {
+        self.range.map_or(self.planes, |r| r.max_disp)
     }
 
     /// The disparity of `left` against `right` (the same size), with how it was made.
@@ -124,6 +133,7 @@ impl Model {
         let filters =
             format!("{}{}{}", regression::describe(window), border::describe(fit), weighted_median::describe(median));
         let planes = range.map_or(planes, |r| r.planes);
-        Ok(Model { engine, range, planes, arch, name, settings: format!("{range_text}{filters}"), filters, note })
+        let settings = format!("{range_text}{filters}");
+        Ok(Model { engine, range, planes, arch, name, settings, filters, note, metadata: ckpt.meta })
     }
 }

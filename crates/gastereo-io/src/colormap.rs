@@ -35,6 +35,17 @@ pub fn color(d: f32, max_disp: f32) -> [u8; 3] {
     unreachable!("the last bin takes the rest")
 }
 
+/// The colour scale's top: `max_disp`, else the largest finite disparity of `disp` (above 0).
+pub fn top(max_disp: Option<f32>, disp: &Tensor<f32>) -> f32 {
+    let largest = || disp.data().iter().filter(|v| v.is_finite()).fold(0.0f32, |m, &v| m.max(v));
+    max_disp.unwrap_or_else(largest).max(f32::MIN_POSITIVE)
+}
+
+/// The colours of `disp` as RGB bytes, row by row.
+pub fn colorize(disp: &Tensor<f32>, max_disp: f32) -> Vec<u8> {
+    disp.data().iter().flat_map(|&d| color(d, max_disp)).collect()
+}
+
 /// Writes a colorized PNG of `disp` (H × W).
 pub fn write_png(path: &Path, disp: &Tensor<f32>, max_disp: f32) -> Result<()> {
     let [h, w] = *disp.shape() else { panic!("a disparity map is H × W") };

@@ -100,7 +100,11 @@ fn npy_bytes(disp: &Tensor<f32>) -> Vec<u8> {
 /// Reads a disparity map written by [`write`] (or any file of these formats with one channel).
 pub fn read(path: &Path) -> Result<Tensor<f32>> {
     let bad = |why: &str| Error::file(path, why);
-    match Format::of(path)? {
+    let format = Format::of(path)?;
+    if !path.exists() {
+        return Err(Error::missing(path));
+    }
+    match format {
         Format::Exr => {
             use exr::prelude::read_first_flat_layer_from_file;
             check_exr_size(path)?;

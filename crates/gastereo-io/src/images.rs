@@ -15,9 +15,14 @@ pub struct RgbImage {
 /// uses channels 0..2.
 pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     if !path.exists() {
-        return Err(Error::file(path, "no such file"));
+        return Err(Error::missing(path));
     }
     let img = image::open(path).map_err(|e| Error::file(path, format!("not a readable image: {e}")))?;
+    Ok(planar(&img))
+}
+
+/// The RGB planes of a decoded image, by the same conversion for files and for pixels in memory.
+fn planar(img: &image::DynamicImage) -> RgbImage {
     let rgb = img.to_rgb32f();
     let (width, height) = (rgb.width() as usize, rgb.height() as usize);
     let mut planes = vec![0.0; 3 * width * height];
@@ -26,10 +31,66 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
             planes[c * width * height + i] = px[c];
         }
     }
-    Ok(RgbImage { width, height, planes })
+    RgbImage { width, height, planes }
+}
+
+/// Pixels in memory, row-major and interleaved (`height × width × channels`): 8 or 16 bit over
+/// their full range, or floats in [0, 1].
+pub enum Pixels {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    F32(Vec<f32>),
 }
 
 impl RgbImage {
+    /// An image from pixels in memory with 1 (gray), 2 (gray, alpha), 3 (RGB) or 4 (RGBA)
+    /// channels, converted as [`read_rgb`] converts a file of the same pixels: `name` says which
+    /// image a bad size or value is in.
+    pub fn from_pixels(name: &str, width: usize, height: usize, channels: usize, pixels: Pixels) -> Result<RgbImage> {
+        let bad = |why: String| Error::Invalid(format!("{name}: {why}"));
+        if width == 0 || height == 0 {
+            return Err(bad(format!("an image of {width}×{height} pixels is empty")));
+        }
+        let len = match &pixels {
+            Pixels::U8(v) => v.len(),
+            Pixels::U16(v) => v.len(),
+            Pixels::F32(v) => v.len(),
+        };
+        if !(1..=4).contains(&channels) || len != width * height * channels {
+            return Err(bad(format!("{len} values are not {height}×{width}×{channels} pixels of 1 to 4 channels")));
+        }
+        let (w, h) = (width as u32, height as u32);
+        let size = || bad("too large".into());
+        use image::DynamicImage as D;
+        let img = match pixels {
+            Pixels::U8(v) => match channels {
+                1 => D::ImageLuma8(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                2 => D::ImageLumaA8(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                3 => D::ImageRgb8(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                _ => D::ImageRgba8(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+            },
+            Pixels::U16(v) => match channels {
+                1 => D::ImageLuma16(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                2 => D::ImageLumaA16(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                3 => D::ImageRgb16(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+                _ => D::ImageRgba16(image::ImageBuffer::from_raw(w, h, v).ok_or_else(size)?),
+            },
+            Pixels::F32(v) => {
+                if let Some(x) = v.iter().find(|x| !(0.0..=1.0).contains(*x)) {
+                    return Err(bad(format!("the value {x} is outside [0, 1]")));
+                }
+                // Gray floats as RGB (the image crate has no gray float image); alpha dropped.
+                let rgb: Vec<f32> = match channels {
+                    1 | 2 => v.chunks(channels).flat_map(|p| [p[0]; 3]).collect(),
+                    3 => v,
+                    _ => v.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+                };
+                D::ImageRgb32F(image::ImageBuffer::from_raw(w, h, rgb).ok_or_else(size)?)
+            }
+        };
+        Ok(planar(&img))
+    }
+
     /// Resized bicubically (Catmull-Rom, PIL's bicubic filter), values clamped to [0, 1].
     pub fn resized(&self, width: usize, height: usize) -> RgbImage {
         let hw = self.width * self.height;

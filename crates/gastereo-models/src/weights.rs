@@ -94,7 +94,7 @@ pub fn save_safetensors(path: &Path, ckpt: &Checkpoint) -> Result<()> {
 /// format.
 pub fn load_pth(path: &Path) -> Result<Checkpoint> {
     if !path.exists() {
-        return Err(Error::file(path, "no such file"));
+        return Err(Error::missing(path));
     }
     let open = |top: Option<&str>| match top {
         Some(k) => pytorch_reader::PytorchReader::with_top_level_key(path, k),

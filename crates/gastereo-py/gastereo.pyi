@@ -1,0 +1,100 @@
+"""GA-Net stereo matching on numpy arrays: a built-in model, any GPU (Vulkan, Metal, DX12) or the CPU.
+
+Images are paths (str or os.PathLike) or numpy arrays H×W (gray) or H×W×C (C = 1 to 4: gray,
+gray and alpha, RGB, RGBA; alpha is dropped). uint8 and uint16 span their type's range; float32
+and float64 are in 0–1, or in 0–255 where a value of either image of the pair exceeds 1.
+Disparities are float32 H×W, of the left view: pixel (x, y) of the left image shows what the
+right one shows at (x − d, y).
+
+Errors: a missing file raises FileNotFoundError; a bad image, array, argument or weights file
+ValueError; the GPU failing RuntimeError. Each names the file, the image or the size.
+"""
+
+import os
+from typing import Optional, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+BUILTIN_MODEL: str
+"""The built-in model's name, such as "gastereo-ganet1r-synthetic-8"."""
+
+Image = Union[str, os.PathLike, npt.NDArray[np.uint8], npt.NDArray[np.uint16], npt.NDArray[np.floating]]
+
+def infer(
+    left: Image,
+    right: Image,
+    *,
+    model: Optional[Union[str, os.PathLike]] = None,
+    max_disp: Optional[int] = None,
+    scale: Optional[float] = None,
+    device: str = "auto",
+    threads: Optional[int] = None,
+) -> npt.NDArray[np.float32]:
+    """The disparity of the left view, H×W float32.
+
+    model: weights (safetensors, or an official GA-Net .pth); None, the built-in model, which
+        finds each pair's disparity range itself.
+    max_disp: the pair's largest disparity in its pixels; overrides the range found (the built-in
+        model) or the weights' own (192 for the official checkpoints).
+    scale: the factor the pair is resized by before the model; None, as the range says.
+    device: "auto" (a real GPU, else the native CPU backend), "gpu", "cpu" or "ref".
+    threads: threads of the native CPU backend; None, one per core.
+
+    The model loaded for these settings is kept for later calls. The GIL is released while it
+    computes, so threads run pairs at once (each on its own gastereo.Model).
+    """
+
+class Model:
+    """A model loaded once and kept on its device, for many pairs.
+
+    path: None, the built-in model; else weights (safetensors, or an official GA-Net .pth).
+    The other arguments are those of gastereo.infer.
+    """
+
+    def __init__(
+        self,
+        path: Optional[Union[str, os.PathLike]] = None,
+        *,
+        max_disp: Optional[int] = None,
+        scale: Optional[float] = None,
+        device: str = "auto",
+        threads: Optional[int] = None,
+    ) -> None: ...
+    def infer(self, left: Image, right: Image) -> npt.NDArray[np.float32]:
+        """The disparity of the left view, H×W float32 (inputs as gastereo.infer takes them)."""
+    @property
+    def arch(self) -> str:
+        """"ganet-1r", "ganet-deep", "ganet11" or "ganet-1"."""
+    @property
+    def max_disp(self) -> int:
+        """The largest disparity it covers, in the pair's pixels (the built-in model may run a
+        pair whose range it finds with more)."""
+    @property
+    def device(self) -> str:
+        """Where it runs: the GPU adapter's name, "native CPU (N threads)" or "CPU reference"."""
+    @property
+    def metadata(self) -> dict[str, str]:
+        """What the weights record of themselves: name, training, settings."""
+    @property
+    def name(self) -> str:
+        """"the built-in gastereo-…" or the weights' path."""
+    @property
+    def last_run(self) -> Optional[str]:
+        """How the last pair ran, e.g. "range found 0–82 px (…), run at 1.75× (192 there)"."""
+
+def read_disparity(path: Union[str, os.PathLike]) -> npt.NDArray[np.float32]:
+    """A disparity map from .pfm, .exr, .png (KITTI: d·256, 0 = unknown, read as 0) or .npy."""
+
+def write_disparity(path: Union[str, os.PathLike], disparity: npt.NDArray[np.floating]) -> None:
+    """Writes an H×W map, whole or not at all; the format follows the extension (.pfm, .exr,
+    .png as KITTI's 16-bit d·256, .npy)."""
+
+def colorize(disparity: npt.NDArray[np.floating], max_disp: Optional[float] = None) -> npt.NDArray[np.uint8]:
+    """The map in the KITTI colours, H×W×3 uint8; max_disp tops the scale (None: the largest
+    finite disparity); non-finite disparities are black."""
+
+def devices() -> list[dict[str, object]]:
+    """Where models can run, best first: dicts with "device" ("gpu", "cpu" or "ref"), "name",
+    "type", "backend", "driver" and "threads" (the CPU backends')."""

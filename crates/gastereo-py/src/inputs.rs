@@ -1,0 +1,112 @@
+//! A stereo pair from Python: image files (str or os.PathLike) or numpy arrays, H×W (gray) or
+//! H×W×C (C = 1 to 4: gray, gray and alpha, RGB, RGBA).
+//!
+//! uint8 and uint16 arrays span their type's range. Float arrays (float32, float64) are in 0–1,
+//! or in 0–255 where a value of either image exceeds 1 (both are then divided by 255).
+
+use gastereo_core::{Error, Result};
+use gastereo_io::images::{read_rgb, Pixels, RgbImage};
+use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use std::path::PathBuf;
+
+/// One image as Python gave it, copied out of the array (so that it can be read without the GIL).
+enum Input {
+    File(PathBuf),
+    Pixels { height: usize, width: usize, channels: usize, pixels: Pixels },
+}
+
+/// The two images of a pair, ready to be decoded without the GIL.
+pub struct Pair {
+    left: Input,
+    right: Input,
+}
+
+/// (height, width, channels) of an array shaped H×W or H×W×C.
+fn layout(name: &str, shape: &[usize]) -> PyResult<(usize, usize, usize)> {
+    match *shape {
+        [h, w] => Ok((h, w, 1)),
+        [h, w, c] if (1..=4).contains(&c) => Ok((h, w, c)),
+        _ => Err(PyValueError::new_err(format!(
+            "{name}: an array of shape {shape:?} is not an image (H×W, or H×W×C with C = 1 to 4)"
+        ))),
+    }
+}
+
+fn input(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Input> {
+    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, u8>>() {
+        let (height, width, channels) = layout(name, array.shape())?;
+        let pixels = Pixels::U8(array.as_array().iter().copied().collect());
+        return Ok(Input::Pixels { height, width, channels, pixels });
+    }
+    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, u16>>() {
+        let (height, width, channels) = layout(name, array.shape())?;
+        let pixels = Pixels::U16(array.as_array().iter().copied().collect());
+        return Ok(Input::Pixels { height, width, channels, pixels });
+    }
+    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        let (height, width, channels) = layout(name, array.shape())?;
+        let pixels = Pixels::F32(array.as_array().iter().copied().collect());
+        return Ok(Input::Pixels { height, width, channels, pixels });
+    }
+    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
+        let (height, width, channels) = layout(name, array.shape())?;
+        let pixels = Pixels::F32(array.as_array().iter().map(|&v| v as f32).collect());
+        return Ok(Input::Pixels { height, width, channels, pixels });
+    }
+    if let Ok(dtype) = obj.getattr("dtype") {
+        return Err(PyValueError::new_err(format!(
+            "{name}: an array of {dtype} is not an image (uint8, uint16, float32 or float64)"
+        )));
+    }
+    match obj.extract::<PathBuf>() {
+        Ok(path) => Ok(Input::File(path)),
+        Err(_) => Err(PyValueError::new_err(format!(
+            "{name}: {} is neither an image file's path nor a numpy array",
+            obj.get_type().name()?
+        ))),
+    }
+}
+
+/// Float pixels in 0–255 brought to 0–1: checks each value, then divides by 255.
+fn from_255(name: &str, pixels: &mut Pixels) -> Result<()> {
+    if let Pixels::F32(values) = pixels {
+        if let Some(v) = values.iter().find(|v| !(0.0..=255.0).contains(*v)) {
+            return Err(Error::Invalid(format!("{name}: the value {v} is outside 0–255 (or 0–1)")));
+        }
+        values.iter_mut().for_each(|v| *v /= 255.0);
+    }
+    Ok(())
+}
+
+impl Input {
+    fn above_one(&self) -> bool {
+        matches!(self, Input::Pixels { pixels: Pixels::F32(v), .. } if v.iter().any(|&x| x > 1.0))
+    }
+
+    fn image(self, name: &str, in_255: bool) -> Result<RgbImage> {
+        match self {
+            Input::File(path) => read_rgb(&path),
+            Input::Pixels { height, width, channels, mut pixels } => {
+                if in_255 {
+                    from_255(name, &mut pixels)?;
+                }
+                RgbImage::from_pixels(name, width, height, channels, pixels)
+            }
+        }
+    }
+}
+
+impl Pair {
+    /// Copies the pair out of Python's objects (this needs the GIL).
+    pub fn of(left: &Bound<'_, PyAny>, right: &Bound<'_, PyAny>) -> PyResult<Pair> {
+        Ok(Pair { left: input("left", left)?, right: input("right", right)? })
+    }
+
+    /// Both images decoded, in [0, 1] (this does not need the GIL).
+    pub fn images(self) -> Result<(RgbImage, RgbImage)> {
+        let in_255 = self.left.above_one() || self.right.above_one();
+        Ok((self.left.image("left", in_255)?, self.right.image("right", in_255)?))
+    }
+}

@@ -1,0 +1,73 @@
+//! The `gastereo` Python module: GA-Net stereo matching on numpy arrays or image files, through
+//! the inference library's public API (`gastereo_infer`) and nothing else.
+
+mod errors;
+mod files;
+mod inputs;
+mod model;
+
+use gastereo_infer::devices::devices as places;
+use gastereo_infer::Device;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// The disparity of the left view, H×W float32, by `model` (None: the built-in model).
+///
+/// The loaded model is kept for later calls with the same `model`, `max_disp`, `scale`,
+/// `device` and `threads`; `gastereo.Model` holds one explicitly.
+#[pyfunction]
+#[pyo3(signature = (left, right, *, model=None, max_disp=None, scale=None, device="auto", threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn infer<'py>(
+    py: Python<'py>,
+    left: &Bound<'py, PyAny>,
+    right: &Bound<'py, PyAny>,
+    model: Option<std::path::PathBuf>,
+    max_disp: Option<usize>,
+    scale: Option<f32>,
+    device: &str,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
+    let options = model::options(model, max_disp, scale, device, threads)?;
+    let pair = inputs::Pair::of(left, right)?;
+    let shared = model::shared(py, options)?;
+    model::run(py, &shared, pair).map(|(disp, _)| files::to_numpy(py, disp))
+}
+
+/// Where models can run: a dict per place, GPU adapters first (as `device="auto"` prefers
+/// them), then the native CPU backend and the CPU reference.
+#[pyfunction]
+fn devices(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    places()
+        .into_iter()
+        .map(|d| {
+            let dict = PyDict::new(py);
+            let device = match d.device {
+                Device::Gpu => "gpu",
+                Device::Cpu => "cpu",
+                Device::Ref => "ref",
+                Device::Auto => "auto",
+            };
+            dict.set_item("device", device)?;
+            dict.set_item("name", d.name)?;
+            dict.set_item("type", d.kind)?;
+            dict.set_item("backend", d.backend)?;
+            dict.set_item("driver", d.driver)?;
+            dict.set_item("threads", d.threads)?;
+            Ok(dict)
+        })
+        .collect()
+}
+
+#[pymodule]
+fn gastereo(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("BUILTIN_MODEL", gastereo_infer::default_model::name().map_err(errors::to_py)?)?;
+    m.add_function(wrap_pyfunction!(infer, m)?)?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(files::read_disparity, m)?)?;
+    m.add_function(wrap_pyfunction!(files::write_disparity, m)?)?;
+    m.add_function(wrap_pyfunction!(files::colorize, m)?)?;
+    m.add_class::<model::Model>()?;
+    Ok(())
+}
