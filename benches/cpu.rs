@@ -152,9 +152,8 @@ fn ops(pool: &Cpu, only: Option<String>) -> Vec<Row> {
     });
     let (left, right) = (r(&[1, 32, h, w]), r(&[1, 32, h, w]));
     let w64 = r(&[32, 64, 3, 3, 3]);
-    let src = cpu::im2col::Source::CostVolume { left: &left, right: &right, planes: d };
     t.row("conv3d 64→32 of the cost volume (2D convs per kernel column; dense FLOPs)", 2.0 * f, 3, || {
-        cpu::conv::conv_of(&src, &w64, p1).unwrap()
+        cpu::cost_volume_conv::conv_of_cost_volume(&left, &right, d, &w64, p1, None).unwrap()
     });
     let w48 = r(&[48, 32, 3, 3, 3]);
     let half = [1, 48, 33, 64, 208];

@@ -3,7 +3,7 @@
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use gastereo::default_model;
 use gastereo_models::Arch;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod bench;
@@ -66,24 +66,12 @@ enum Command {
     },
 }
 
-/// Mesa prints "error: XDG_RUNTIME_DIR is invalid or not set" for every Vulkan instance made
-/// without one (a server shell, a container): give the process a private one, removed at exit.
+/// A private `XDG_RUNTIME_DIR` where there is none (see `gastereo_infer::runtime_dir`).
 fn private_runtime_dir() -> Option<PathBuf> {
-    let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_dir());
-    if !valid {
-        let dir = std::env::temp_dir().join(format!("gastereo-runtime-{}", std::process::id()));
-        if std::fs::create_dir_all(&dir).is_ok() {
-            #[cfg(unix)]
-            {
-                use std::os::unix::fs::PermissionsExt;
-                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
-            }
-            // Before any thread starts: nothing else reads the environment yet.
-            std::env::set_var("XDG_RUNTIME_DIR", &dir);
-            return Some(dir);
-        }
-    }
-    None
+    let dir = gastereo_infer::runtime_dir::needed()?;
+    // Before any thread starts: nothing else reads the environment yet.
+    std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    Some(dir)
 }
 
 fn main() -> ExitCode {

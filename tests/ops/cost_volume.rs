@@ -102,7 +102,6 @@ fn cost_volume_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
     use gastereo_core::ConvParams;
     use gastereo_cpu::cost_volume as c;
-    use gastereo_cpu::im2col::Source;
     use gastereo_ref::cost_volume as r;
     for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1), ([1, 3, 5, 11], 14)] {
         let (l, rt) = (uniform32(100, &shape, -1.0, 1.0), uniform32(101, &shape, -1.0, 1.0));
@@ -117,8 +116,9 @@ fn cost_volume_cpu_matches_ref() {
         let w = uniform32(105, &[5, 2 * shape[1], 3, 3, 3], -1.0, 1.0);
         let p = ConvParams::conv3d(1, 1);
         let want = gastereo_ref::conv::conv(&cv, &w, p).unwrap();
-        let src = Source::CostVolume { left: &l, right: &rt, planes };
-        let got = on_cpu(&name, || gastereo_cpu::conv::conv_of(&src, &w, p).unwrap());
+        let got = on_cpu(&name, || {
+            gastereo_cpu::cost_volume_conv::conv_of_cost_volume(&l, &rt, planes, &w, p, None).unwrap()
+        });
         assert_close_cpu(&format!("conv of {name}, never built"), &got, &want, 1e-4, 1e-4);
     }
 }

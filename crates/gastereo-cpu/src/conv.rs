@@ -2,12 +2,13 @@
 //! forward and the input gradient as gathers into GEMMs, the weight gradient as a GEMM reduction
 //! (see [`crate::im2col`]).
 
-use crate::cost_volume_conv;
 use crate::im2col::{self, Epilogue, Relation, Source};
 use gastereo_core::shapes::same_shape;
 use gastereo_core::{ConvGeometry, ConvParams, Result, Tensor};
 
-/// The convolution of a source that may be a fused cost volume or concatenation.
+/// The convolution of a source that may be a fused concatenation or cost volume, gathered by
+/// im2col (`cost_volume_conv::conv_of_cost_volume` computes the first layer of a cost volume's
+/// aggregation without it).
 pub fn conv_of(src: &Source, w: &Tensor, p: ConvParams) -> Result<Tensor> {
     conv_with(src, w, p, None)
 }
@@ -16,11 +17,6 @@ pub fn conv_of(src: &Source, w: &Tensor, p: ConvParams) -> Result<Tensor> {
 pub fn conv_with(src: &Source, w: &Tensor, p: ConvParams, epilogue: Option<&Epilogue>) -> Result<Tensor> {
     let shape = src.shape();
     let g = ConvGeometry::conv(&shape, w.shape(), p)?;
-    if let Source::CostVolume { left, right, planes } = src {
-        if cost_volume_conv::applies(w.shape(), p) {
-            return cost_volume_conv::conv3x3x3(left, right, *planes, w, epilogue);
-        }
-    }
     im2col::down(src, w.data(), g.out_channels, &Relation::of_conv(&g), &g.out_shape(shape.len()), epilogue)
 }
 

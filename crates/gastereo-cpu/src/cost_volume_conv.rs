@@ -10,8 +10,8 @@
 //! GA-Net-1 at 1000×300: 26 GFLOP of GEMM become 0.3 GFLOP of convolutions and 18 additions per
 //! output. The result equals the dense convolution up to the order of the sums.
 
-use crate::conv::conv;
-use crate::im2col::Epilogue;
+use crate::conv::{conv, conv_with};
+use crate::im2col::{Epilogue, Source};
 use crate::parallel::Shared;
 use gastereo_core::{ConvParams, Result, Tensor};
 use rayon::prelude::*;
@@ -19,6 +19,23 @@ use rayon::prelude::*;
 /// Whether [`conv3x3x3`] computes this convolution of a cost volume.
 pub fn applies(w: &[usize], p: ConvParams) -> bool {
     w.len() == 5 && w[2..] == [3, 3, 3] && p == ConvParams::conv3d(1, 1)
+}
+
+/// `conv(cost_volume(left, right, planes), w)` without the volume: by kernel columns where
+/// [`applies`], else gathered from the two views by im2col. `epilogue` is applied as it is written.
+pub fn conv_of_cost_volume(
+    left: &Tensor,
+    right: &Tensor,
+    planes: usize,
+    w: &Tensor,
+    p: ConvParams,
+    epilogue: Option<&Epilogue>,
+) -> Result<Tensor> {
+    if applies(w.shape(), p) {
+        conv3x3x3(left, right, planes, w, epilogue)
+    } else {
+        conv_with(&Source::CostVolume { left, right, planes }, w, p, epilogue)
+    }
 }
 
 /// The per-column weights of one view (channels `c0..c0 + c` of `w`, (O, 2C, 3, 3, 3)): a 2D

@@ -6,7 +6,9 @@
 use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::im2col::{Epilogue, Source};
 use crate::{batch_norm, resize, sga, smooth_l1, softmin, Cpu};
-use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{
+    conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize, lga,
+};
 use gastereo_core::graph::{fed, Graph, Op};
 use gastereo_core::{ConvGeometry, Error, Executor, Result, Tensor};
 use std::collections::HashMap;
@@ -375,11 +377,12 @@ fn eval<'a>(
             Held::Fused => {
                 let v = node.inputs[0];
                 let parts = from(v);
-                let src = match graph.node(v).op {
-                    Op::CostVolume(planes) => Source::CostVolume { left: parts[0], right: parts[1], planes },
-                    _ => Source::Concat(parts),
-                };
-                conv::conv_with(&src, a(1), *p, epilogue)?
+                match graph.node(v).op {
+                    Op::CostVolume(planes) => {
+                        cost_volume_conv::conv_of_cost_volume(parts[0], parts[1], planes, a(1), *p, epilogue)?
+                    }
+                    _ => conv::conv_with(&Source::Concat(parts), a(1), *p, epilogue)?,
+                }
             }
             _ => conv::conv_with(&Source::Dense(a(0)), a(1), *p, epilogue)?,
         }),

@@ -8,23 +8,25 @@
 //! big side (`conv_transpose_forward`) and the weight gradient (`conv_weight_grad`, or
 //! `conv_weight_grad_blocked` on CPU adapters).
 
-use crate::conv_transpose::to_big;
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel, Window};
 use crate::shader;
 use gastereo_core::{ConvGeometry, ConvParams, Error, Result};
 
 shader!("conv");
+// The phase gather to the big side, a transposed convolution's forward and a convolution's input
+// gradient.
+shader!(TRANSPOSE_SHADER, "conv_transpose");
 
 const WG: usize = 64;
 /// Output channels per invocation at most (the shaders' `OB` override, see [`block_override`]).
-pub(crate) const OB: usize = 8;
+const OB: usize = 8;
 const WB: usize = 8;
 /// Output channels and positions per workgroup of `conv_forward_tiled`.
 const TM: usize = 32;
 const TN: usize = 64;
 
 /// Channels per chunk rounded down to whole register blocks where a chunk holds more than one.
-pub(crate) fn whole_blocks(per_chunk: usize) -> usize {
+fn whole_blocks(per_chunk: usize) -> usize {
     if per_chunk > OB {
         per_chunk / OB * OB
     } else {
@@ -33,7 +35,7 @@ pub(crate) fn whole_blocks(per_chunk: usize) -> usize {
 }
 
 /// The register block of a chunk of `channels`: `OB`, or fewer where the chunk is smaller.
-pub(crate) fn block_override(channels: usize) -> (usize, [(&'static str, u32); 1]) {
+fn block_override(channels: usize) -> (usize, [(&'static str, u32); 1]) {
     let ob = channels.min(OB);
     (ob, [("OB", ob as u32)])
 }
@@ -145,17 +147,50 @@ impl ForwardVariant {
     }
 }
 
+/// `big[n,b,Q] = Σ_a Σ_{k in Q's phase} small[n,a,(Q+p−k)/s] · w[a,b,k]`.
+pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
+    let out = gpu.empty(&t.big_shape())?;
+    let (a_per, b_win) = t.chunk_plan(gpu, "conv_transpose")?;
+    // Output channels per dispatch: up to OUT_WINDOWS windows of b_win.
+    let b_per = whole_blocks(b_win * OUT_WINDOWS);
+    let (ss, bs, kv): (usize, usize, usize) = (t.small.iter().product(), t.big.iter().product(), t.kvol());
+    for n in 0..t.batch {
+        for (j, a) in pieces(t.a, a_per).enumerate() {
+            let (wx, base_x) = small.window(gpu, (n * t.a + a.0) * ss, a.1 * ss)?;
+            let (ww, base_w) = w.window(gpu, a.0 * t.b * kv, a.1 * t.b * kv)?;
+            for b in pieces(t.b, b_per) {
+                let wy = out_windows(gpu, &out, n * t.b + b.0, b.1, b_win, bs)?;
+                let per_phase = t.big[2].div_ceil(t.stride[2]).div_ceil(WB) * t.stride[2];
+                let (ob, overrides) = block_override(b.1);
+                let invocations = b.1.div_ceil(ob) * t.big[0] * t.big[1] * per_phase;
+                let mut p = t.words(a, b);
+                p.extend([base_x, base_w, wy[0].1, (j > 0) as u32, invocations as u32]);
+                p.extend([b_win as u32, wy[1].1, wy[2].1]);
+                let windows = [wx, ww, wy[0].0, wy[1].0, wy[2].0];
+                gpu.dispatch_with(
+                    Kernel { shader: &TRANSPOSE_SHADER, entry: "conv_transpose_forward" },
+                    &overrides,
+                    &p,
+                    &windows,
+                    grid(invocations.div_ceil(WG)),
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// `small[n,a] = Σ_b Σ_k w[a,b,k] · big[n,b]` (the `conv_forward` kernels).
 pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> Result<GpuTensor> {
     to_small_from(gpu, t, Big::Tensor(big), w, ForwardVariant::for_adapter(gpu))
 }
 
 /// Output windows one `conv_forward` or `conv_transpose_forward` dispatch writes through.
-pub(crate) const OUT_WINDOWS: usize = 3;
+const OUT_WINDOWS: usize = 3;
 
 /// The windows of channels `first..first + len` of `out` (slabs of `slab` elements), `per_window`
 /// channels each, with their element bases; those past the chunk repeat the first (never written).
-pub(crate) fn out_windows<'a>(
+fn out_windows<'a>(
     gpu: &Gpu,
     out: &'a GpuTensor,
     first: usize,

@@ -31,6 +31,7 @@ pub mod engine;
 pub mod metadata;
 pub mod model;
 pub mod regression;
+pub mod runtime_dir;
 pub mod scale;
 pub mod weighted_median;
 

@@ -219,4 +219,17 @@ impl Builder {
             Ok(b.graph.relu(y))
         })
     }
+
+    /// `Disp`, the official disparity head: one channel, trilinear to full resolution and
+    /// `max_disp + 1` bins, softmin, regression.
+    pub fn disp(&mut self, name: &str, x: Value, scale: usize, max_disp: usize) -> Result<Value> {
+        let [n, _, _, h, w] = *self.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+        self.module(name, |b| {
+            let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
+            let c = b.graph.resize(c, &[max_disp + 1, scale * h, scale * w])?;
+            let c = b.graph.reshape(c, &[n, max_disp + 1, scale * h, scale * w])?;
+            let p = b.graph.softmin(c)?;
+            b.graph.disparity_regression(p, b.regression_window)
+        })
+    }
 }

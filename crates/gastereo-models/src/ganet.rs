@@ -194,19 +194,6 @@ fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_d
     })
 }
 
-/// `Disp`, a training head: one channel, trilinear to full resolution and `max_disp + 1` bins,
-/// softmin, regression.
-pub(crate) fn disp(b: &mut Builder, name: &str, x: Value, scale: usize, max_disp: usize) -> Result<Value> {
-    let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
-    b.module(name, |b| {
-        let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
-        let c = b.graph.resize(c, &[max_disp + 1, scale * h, scale * w])?;
-        let c = b.graph.reshape(c, &[n, max_disp + 1, scale * h, scale * w])?;
-        let p = b.graph.softmin(c)?;
-        b.graph.disparity_regression(p, b.regression_window)
-    })
-}
-
 /// The official `CostAggregation`; its heads and their loss weights (training heads only when `b`
 /// trains).
 fn cost_aggregation(
@@ -222,7 +209,7 @@ fn cost_aggregation(
     let x = b.basic_conv("conv_start", cv, 32, Kind::Conv3d, k3, 1, 1, false)?;
     let x = b.sga_block("sga1", x, g.sg["sg1"], true)?;
     if b.training() {
-        heads.push((disp(b, "disp0", x, 3, max_disp)?, if deep { 0.2 } else { 0.4 }));
+        heads.push((b.disp("disp0", x, 3, max_disp)?, if deep { 0.2 } else { 0.4 }));
     }
     let rem0 = x;
     let x = b.basic_conv("conv1a", x, 48, Kind::Conv3d, k3, 2, 1, true)?;
@@ -240,7 +227,7 @@ fn cost_aggregation(
         return Ok(heads);
     }
     if b.training() {
-        heads.push((disp(b, "disp1", x, 3, max_disp)?, 0.6));
+        heads.push((b.disp("disp1", x, 3, max_disp)?, 0.6));
     }
     let rem0 = x;
     let x = b.conv2x("conv1b", x, rem1, 48, Kind::Conv3d, true)?;

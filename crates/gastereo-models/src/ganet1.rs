@@ -70,7 +70,7 @@ pub(crate) fn assemble(
     let disp = b.module("cost_agg", |b| {
         let x = b.basic_conv("conv_start", cv, 16, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
         let x = b.sga_block("sga1", x, sg, false)?;
-        crate::ganet::disp(b, "disp1", x, 4, max_disp)
+        b.disp("disp1", x, 4, max_disp)
     })?;
     if !refine {
         return Ok(vec![(disp, 1.0)]);

@@ -34,26 +34,26 @@ fn layout(name: &str, shape: &[usize]) -> PyResult<(usize, usize, usize)> {
     }
 }
 
+/// The pixels of `obj` if it is an array of `T`, copied in logical order (any strides).
+fn array<T: numpy::Element + Copy>(
+    name: &str,
+    obj: &Bound<'_, PyAny>,
+    pixels: fn(Vec<T>) -> Pixels,
+) -> Option<PyResult<Input>> {
+    let array = obj.extract::<PyReadonlyArrayDyn<'_, T>>().ok()?;
+    Some(layout(name, array.shape()).map(|(height, width, channels)| {
+        let pixels = pixels(array.as_array().iter().copied().collect());
+        Input::Pixels { height, width, channels, pixels }
+    }))
+}
+
 fn input(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Input> {
-    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, u8>>() {
-        let (height, width, channels) = layout(name, array.shape())?;
-        let pixels = Pixels::U8(array.as_array().iter().copied().collect());
-        return Ok(Input::Pixels { height, width, channels, pixels });
-    }
-    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, u16>>() {
-        let (height, width, channels) = layout(name, array.shape())?;
-        let pixels = Pixels::U16(array.as_array().iter().copied().collect());
-        return Ok(Input::Pixels { height, width, channels, pixels });
-    }
-    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, f32>>() {
-        let (height, width, channels) = layout(name, array.shape())?;
-        let pixels = Pixels::F32(array.as_array().iter().copied().collect());
-        return Ok(Input::Pixels { height, width, channels, pixels });
-    }
-    if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
-        let (height, width, channels) = layout(name, array.shape())?;
-        let pixels = Pixels::F32(array.as_array().iter().map(|&v| v as f32).collect());
-        return Ok(Input::Pixels { height, width, channels, pixels });
+    let found = array(name, obj, Pixels::U8)
+        .or_else(|| array(name, obj, Pixels::U16))
+        .or_else(|| array(name, obj, Pixels::F32))
+        .or_else(|| array::<f64>(name, obj, |v| Pixels::F32(v.into_iter().map(|x| x as f32).collect())));
+    if let Some(input) = found {
+        return input;
     }
     if let Ok(dtype) = obj.getattr("dtype") {
         return Err(PyValueError::new_err(format!(

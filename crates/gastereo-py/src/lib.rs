@@ -59,8 +59,21 @@ fn devices(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
         .collect()
 }
 
+/// A private `XDG_RUNTIME_DIR` where the process has none (see `gastereo_infer::runtime_dir`),
+/// set through `os.environ` so that Python sees it too, and removed at exit.
+fn private_runtime_dir(py: Python<'_>) -> PyResult<()> {
+    if let Some(dir) = gastereo_infer::runtime_dir::needed() {
+        let dir = dir.to_string_lossy().into_owned();
+        py.import("os")?.getattr("environ")?.set_item("XDG_RUNTIME_DIR", &dir)?;
+        let rmtree = py.import("shutil")?.getattr("rmtree")?;
+        py.import("atexit")?.call_method1("register", (rmtree, dir, true))?;
+    }
+    Ok(())
+}
+
 #[pymodule]
 fn gastereo(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    private_runtime_dir(m.py())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("BUILTIN_MODEL", gastereo_infer::default_model::name().map_err(errors::to_py)?)?;
     m.add_function(wrap_pyfunction!(infer, m)?)?;

@@ -1,6 +1,8 @@
 """gastereo.infer and gastereo.Model: the same maps as the command, from every kind of input."""
 
+import os
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -134,3 +136,17 @@ def test_the_gpu_gives_the_cpus_map(pair):
     assert model.device == gastereo.devices()[0]["name"]
     small = [v[:32, :64] for v in pair]
     assert np.abs(model.infer(*small) - gastereo.infer(*small, device="cpu")).max() < 1e-3
+
+
+def test_no_runtime_dir_complaints_without_one(pair_files):
+    # A server shell or a container has no XDG_RUNTIME_DIR; Mesa complains for each Vulkan instance.
+    env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
+    script = (
+        "import gastereo, os, sys; gastereo.devices(); "
+        f"gastereo.infer({str(pair_files[0])!r}, {str(pair_files[1])!r}); "
+        "print(os.environ['XDG_RUNTIME_DIR'])"
+    )
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert "XDG_RUNTIME_DIR" not in done.stderr, done.stderr
+    private = Path(done.stdout.strip())
+    assert private.name.startswith("gastereo-runtime-") and not private.exists()

@@ -143,11 +143,15 @@ impl Gpu {
     }
 }
 
-/// Declares the `SHADER` of an op module from `shaders/<name>.wgsl`.
+/// Declares the `SHADER` of an op module from `shaders/<name>.wgsl` (or another static's name,
+/// for a module that holds the kernels of two shaders).
 #[macro_export]
 macro_rules! shader {
     ($name:literal) => {
-        static SHADER: $crate::runtime::Shader = $crate::runtime::Shader {
+        $crate::shader!(SHADER, $name);
+    };
+    ($static:ident, $name:literal) => {
+        static $static: $crate::runtime::Shader = $crate::runtime::Shader {
             name: $name,
             source: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/", $name, ".wgsl")),
         };
