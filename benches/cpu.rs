@@ -11,6 +11,10 @@
 //!     cargo bench --bench cpu -- model ganet11 240 624
 //!     GASTEREO_THREADS=1 cargo bench --bench cpu  # fewer threads
 
+// The command's allocator, so that the figures are the ones `gastereo` gets.
+#[path = "../src/allocator.rs"]
+mod allocator;
+
 use gastereo_core::{BatchNormParams, ConvParams, SeededRng, Tensor};
 use gastereo_cpu::{self as cpu, Cpu};
 use gastereo_models::synthetic::synthetic_weights;

@@ -6,6 +6,7 @@ use gastereo_models::Arch;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod allocator;
 mod bench;
 mod colorize;
 mod convert;
