@@ -7,6 +7,7 @@ mod error;
 pub mod executor;
 pub mod files;
 pub mod graph;
+pub mod kernels;
 mod params;
 mod random;
 pub mod shapes;

@@ -3,13 +3,11 @@
 //! it starts, a run knows the memory it will need from the graph's liveness and refuses, in one
 //! line, a run the machine cannot hold.
 
-use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
 use crate::im2col::{Epilogue, Source};
-use crate::{batch_norm, resize, sga, smooth_l1, softmin, Cpu};
-use crate::{
-    conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize, lga,
-};
+use crate::kernels::CpuKernels;
+use crate::{conv, conv_transpose, cost_volume_conv, disparity_regression, elementwise, resize, sga, Cpu};
 use gastereo_core::graph::{fed, Graph, Op};
+use gastereo_core::kernels;
 use gastereo_core::{ConvGeometry, Error, Executor, Result, Tensor};
 use std::collections::HashMap;
 
@@ -368,12 +366,8 @@ fn eval<'a>(
 ) -> Result<Vec<Tensor>> {
     let node = graph.node(i);
     let a = |k: usize| args[k].get();
-    let bn =
-        |k: usize| BatchNormTensors { weight: a(k), bias: a(k + 1), running_mean: a(k + 2), running_var: a(k + 3) };
-    let one = |t: Tensor| vec![t];
-    let two = |(x, y): (Tensor, Tensor)| vec![x, y];
     Ok(match &node.op {
-        Op::Conv(p) => one(match args[0] {
+        Op::Conv(p) => vec![match args[0] {
             Held::Fused => {
                 let v = node.inputs[0];
                 let parts = from(v);
@@ -385,63 +379,13 @@ fn eval<'a>(
                 }
             }
             _ => conv::conv_with(&Source::Dense(a(0)), a(1), *p, epilogue)?,
-        }),
-        Op::ConvTranspose(p) => one(conv_transpose::conv_transpose_with(a(0), a(1), *p, epilogue)?),
-        Op::BatchNorm(p) => one(batch_norm_inference(a(0), &bn(1), *p)?),
-        Op::Relu => one(elementwise::relu(a(0))),
-        Op::Add if relu_after => one(elementwise::add_relu(a(0), a(1))?),
-        Op::Add => one(elementwise::add(a(0), a(1))?),
-        Op::Scale(f) => one(elementwise::scale(a(0), *f)),
-        Op::Concat => one(elementwise::concat(&(0..args.len()).map(a).collect::<Vec<_>>())?),
-        Op::Resize(size) => one(resize::resize(a(0), size)?),
-        Op::CostVolume(planes) => one(cost_volume::cost_volume(a(0), a(1), *planes)?),
-        Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(a(0), *axis)?),
-        Op::Sga => one(sga::sga_inference(a(0), a(1), epilogue)?),
-        Op::Lga => one(lga::lga(a(0), a(1))?),
-        Op::Softmin => one(softmin::softmin(a(0))?),
-        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(a(0))?),
-        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(a(0), *k)?),
-        Op::BatchNormTrain(p) => {
-            let (y, mean, var) = batch_norm::batch_norm_train(a(0), &bn(1), *p)?;
-            vec![y, mean, var]
+        }],
+        Op::ConvTranspose(p) if epilogue.is_some() => {
+            vec![conv_transpose::conv_transpose_with(a(0), a(1), *p, epilogue)?]
         }
-        Op::SgaTrain => {
-            let (y, mask) = sga::sga(a(0), a(1))?;
-            let directions = Tensor::from_vec(y.shape(), mask.iter().map(|&m| m as f32).collect());
-            vec![y, directions]
-        }
-        Op::SmoothL1 { max_disp } => {
-            let (loss, count) = smooth_l1::smooth_l1(a(0), a(1), *max_disp)?;
-            one(Tensor::from_vec(&[2], vec![loss, count as f32]))
-        }
-        Op::ConvBackwardInput(p) => one(conv::conv_backward_input(&node.shape, a(0), a(1), *p)?),
-        Op::ConvBackwardWeight(p) => one(conv::conv_backward_weight(a(0), a(1).shape(), a(2), *p)?),
-        Op::ConvTransposeBackwardInput(p) => {
-            one(conv_transpose::conv_transpose_backward_input(&node.shape, a(0), a(1), *p)?)
-        }
-        Op::ConvTransposeBackwardWeight(p) => {
-            one(conv_transpose::conv_transpose_backward_weight(a(0), a(1).shape(), a(2), *p)?)
-        }
-        Op::BatchNormTrainBackward(p) => {
-            let (gx, gg, gb) = batch_norm::batch_norm_train_backward(a(0), &bn(1), a(5), *p)?;
-            vec![gx, gg, gb]
-        }
-        Op::ReluBackward => one(elementwise::relu_backward(a(0), a(1))?),
-        Op::ConcatBackward => elementwise::concat_backward(a(0), &graph.part_channels(i))?,
-        Op::ResizeBackward => one(resize::resize_backward(&node.shape, a(0))?),
-        Op::CostVolumeBackward => two(cost_volume::cost_volume_backward(&node.shape, a(0))?),
-        Op::L1NormalizeBackward(axis) => one(l1_normalize::l1_normalize_backward(a(0), a(1), *axis)?),
-        Op::SgaBackward => {
-            let mask: sga::SgaMask = a(2).data().iter().map(|&d| d as u8).collect();
-            two(sga::sga_backward(a(0), a(1), &mask, a(3))?)
-        }
-        Op::LgaBackward => two(lga::lga_backward(a(0), a(1), a(2))?),
-        Op::SoftminBackward => one(softmin::softmin_backward(a(0), a(1))?),
-        Op::DisparityRegressionBackward => one(disparity_regression::disparity_regression_backward(&node.shape, a(0))?),
-        Op::SmoothL1Backward { max_disp, weight } => {
-            one(smooth_l1::smooth_l1_backward(a(0), a(1), *max_disp, *weight as f32)?)
-        }
-        Op::Input(_) | Op::Param(_) | Op::Reshape(_) | Op::Output(_) => unreachable!("handled by the caller"),
+        Op::Sga if epilogue.is_some() => vec![sga::sga_inference(a(0), a(1), epilogue)?],
+        Op::Add if relu_after => vec![elementwise::add_relu(a(0), a(1))?],
+        _ => kernels::eval(&mut CpuKernels, graph, i, &args.iter().map(|h| h.get()).collect::<Vec<_>>())?,
     })
 }
 

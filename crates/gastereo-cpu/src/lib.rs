@@ -15,6 +15,7 @@ pub mod disparity_regression;
 pub mod elementwise;
 pub mod executor;
 pub mod im2col;
+pub mod kernels;
 pub mod l1_normalize;
 pub mod lga;
 mod parallel;

@@ -3,11 +3,11 @@
 //! returns its buffer to the pool after its last use, so the pool's peak is the graph's peak memory
 //! for this input size.
 
-use crate::batch_norm::{batch_norm_inference, BatchNormTensors};
+use crate::kernels::{copy_of, GpuKernels};
 use crate::runtime::{Gpu, GpuTensor};
-use crate::{batch_norm, resize, sga, smooth_l1, softmin};
-use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{conv, cost_volume};
 use gastereo_core::graph::{fed, Graph, Op};
+use gastereo_core::kernels;
 use gastereo_core::{Executor, Result, Tensor};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -29,12 +29,6 @@ impl Held<'_> {
             Held::Deferred => unreachable!("a deferred cost volume is only read by its convolution"),
         }
     }
-}
-
-fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
-    let c = gpu.empty(shape)?;
-    gpu.copy(t, 0, &c, 0, t.numel());
-    Ok(c)
 }
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
@@ -161,7 +155,7 @@ fn record(
                     .iter()
                     .map(|&v| values[v].as_ref().expect("inputs are computed before use").get())
                     .collect();
-                let mut made = eval(gpu, graph, i, &args)?.into_iter();
+                let mut made = kernels::eval(&mut GpuKernels(gpu), graph, i, &args)?.into_iter();
                 let out = made.next().expect("a node makes a value");
                 // The extra values wait for their `Output` nodes.
                 extras.extend(graph.extras(i).into_iter().zip(made));
@@ -188,66 +182,6 @@ fn record(
             Held::Deferred => unreachable!("outputs are never deferred"),
         })
         .collect()
-}
-
-/// The values node `i` makes from its inputs `a`.
-fn eval(gpu: &Gpu, graph: &Graph, i: usize, a: &[&GpuTensor]) -> Result<Vec<GpuTensor>> {
-    let node = graph.node(i);
-    let bn =
-        |k: usize| BatchNormTensors { weight: a[k], bias: a[k + 1], running_mean: a[k + 2], running_var: a[k + 3] };
-    let one = |t: GpuTensor| vec![t];
-    let two = |(x, y): (GpuTensor, GpuTensor)| vec![x, y];
-    Ok(match &node.op {
-        Op::Conv(p) => one(conv::conv(gpu, a[0], a[1], *p)?),
-        Op::ConvTranspose(p) => one(conv_transpose::conv_transpose(gpu, a[0], a[1], *p)?),
-        Op::BatchNorm(p) => one(batch_norm_inference(gpu, a[0], &bn(1), *p)?),
-        Op::Relu => one(elementwise::relu(gpu, a[0])?),
-        Op::Add => one(elementwise::add(gpu, a[0], a[1])?),
-        Op::Scale(f) => one(elementwise::scale(gpu, a[0], *f)?),
-        Op::Concat => one(elementwise::concat(gpu, a)?),
-        Op::Resize(size) => one(resize::resize(gpu, a[0], size)?),
-        Op::CostVolume(planes) => one(cost_volume::cost_volume(gpu, a[0], a[1], *planes)?),
-        Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(gpu, a[0], *axis)?),
-        Op::Sga => one(sga::sga_max(gpu, a[0], a[1])?),
-        Op::Lga => one(lga::lga(gpu, a[0], a[1])?),
-        Op::Softmin => one(softmin::softmin(gpu, a[0])?),
-        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(gpu, a[0])?),
-        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(gpu, a[0], *k)?),
-        Op::Reshape(shape) => one(copy_of(gpu, a[0], shape)?),
-        Op::BatchNormTrain(p) => {
-            let (y, mean, var) = batch_norm::batch_norm_train(gpu, a[0], &bn(1), *p)?;
-            vec![y, mean, var]
-        }
-        Op::SgaTrain => two(sga::sga(gpu, a[0], a[1])?),
-        Op::SmoothL1 { max_disp } => one(smooth_l1::smooth_l1(gpu, a[0], a[1], *max_disp)?),
-        Op::ConvBackwardInput(p) => one(conv::conv_backward_input(gpu, &node.shape, a[0], a[1], *p)?),
-        Op::ConvBackwardWeight(p) => one(conv::conv_backward_weight(gpu, a[0], a[1], a[2], *p)?),
-        Op::ConvTransposeBackwardInput(p) => {
-            one(conv_transpose::conv_transpose_backward_input(gpu, &node.shape, a[0], a[1], *p)?)
-        }
-        Op::ConvTransposeBackwardWeight(p) => {
-            one(conv_transpose::conv_transpose_backward_weight(gpu, a[0], a[1], a[2], *p)?)
-        }
-        Op::BatchNormTrainBackward(p) => {
-            let (gx, gg, gb) = batch_norm::batch_norm_train_backward(gpu, a[0], &bn(1), a[5], *p)?;
-            vec![gx, gg, gb]
-        }
-        Op::ReluBackward => one(elementwise::relu_backward(gpu, a[0], a[1])?),
-        Op::ConcatBackward => elementwise::concat_backward(gpu, a[0], &graph.part_channels(i))?,
-        Op::ResizeBackward => one(resize::resize_backward(gpu, &node.shape, a[0])?),
-        Op::CostVolumeBackward => two(cost_volume::cost_volume_backward(gpu, &node.shape, a[0])?),
-        Op::L1NormalizeBackward(axis) => one(l1_normalize::l1_normalize_backward(gpu, a[0], a[1], *axis)?),
-        Op::SgaBackward => two(sga::sga_backward(gpu, a[0], a[1], a[2], a[3])?),
-        Op::LgaBackward => two(lga::lga_backward(gpu, a[0], a[1], a[2])?),
-        Op::SoftminBackward => one(softmin::softmin_backward(gpu, a[0], a[1])?),
-        Op::DisparityRegressionBackward => {
-            one(disparity_regression::disparity_regression_backward(gpu, &node.shape, a[0])?)
-        }
-        Op::SmoothL1Backward { max_disp, weight } => {
-            one(smooth_l1::smooth_l1_backward(gpu, a[0], a[1], a[2], *max_disp, *weight as f32)?)
-        }
-        Op::Input(_) | Op::Param(_) | Op::Output(_) => unreachable!("handled by the caller"),
-    })
 }
 
 /// The GPU behind the [`Executor`] interface: weights uploaded once, inputs with every run.

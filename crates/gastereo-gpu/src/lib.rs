@@ -23,4 +23,5 @@ pub mod conv_transpose;
 pub mod cost_volume;
 pub mod elementwise;
 pub mod executor;
+pub mod kernels;
 pub mod sga;

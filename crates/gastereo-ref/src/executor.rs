@@ -1,8 +1,8 @@
 //! Runs a [`Graph`] on the CPU reference, freeing every value after its last use.
 
-use crate::{batch_norm, conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{resize, sga, smooth_l1, softmin};
+use crate::kernels::RefKernels;
 use gastereo_core::graph::{fed, Graph, Op};
+use gastereo_core::kernels;
 use gastereo_core::{Executor, Real, Result, Tensor};
 use std::collections::HashMap;
 
@@ -30,7 +30,7 @@ pub fn run_with_progress<T: Real>(
         let mut out = match &node.op {
             Op::Input(name) | Op::Param(name) => vec![fed(feeds, name, &node.shape, Tensor::shape)?.clone()],
             Op::Output(_) => vec![extras.remove(&i).expect("made by its node")],
-            _ => eval(graph, i, &args)?,
+            _ => kernels::eval(&mut RefKernels::default(), graph, i, &args)?,
         };
         for (v, t) in graph.extras(i).into_iter().zip(out.drain(1..)) {
             extras.insert(v, t);
@@ -51,81 +51,6 @@ pub fn run_with_progress<T: Real>(
         }
     }
     Ok(graph.outputs().iter().map(|&o| values[o].clone().expect("outputs are kept")).collect())
-}
-
-/// The values node `i` makes from its inputs `a`.
-fn eval<T: Real>(graph: &Graph, i: usize, a: &[&Tensor<T>]) -> Result<Vec<Tensor<T>>> {
-    let node = graph.node(i);
-    let state = |k: usize| batch_norm::BatchNormState {
-        weight: a[k].clone(),
-        bias: a[k + 1].clone(),
-        running_mean: a[k + 2].clone(),
-        running_var: a[k + 3].clone(),
-    };
-    let one = |t: Tensor<T>| vec![t];
-    let two = |(x, y): (Tensor<T>, Tensor<T>)| vec![x, y];
-    Ok(match &node.op {
-        Op::Conv(p) => one(conv::conv(a[0], a[1], *p)?),
-        Op::ConvTranspose(p) => one(conv_transpose::conv_transpose(a[0], a[1], *p)?),
-        Op::BatchNorm(p) => one(batch_norm::batch_norm_inference(a[0], &state(1), *p)?),
-        Op::Relu => one(elementwise::relu(a[0])),
-        Op::Add => one(elementwise::add(a[0], a[1])?),
-        Op::Scale(f) => one(elementwise::scale(a[0], *f)),
-        Op::Concat => one(elementwise::concat(a)?),
-        Op::Resize(size) => one(resize::resize(a[0], size)?),
-        Op::CostVolume(planes) => one(cost_volume::cost_volume(a[0], a[1], *planes)?),
-        Op::L1Normalize(axis) => one(l1_normalize::l1_normalize(a[0], *axis)?),
-        Op::Sga => one(sga::sga(a[0], a[1])?.0),
-        Op::Lga => one(lga::lga(a[0], a[1])?),
-        Op::Softmin => one(softmin::softmin(a[0])?),
-        Op::DisparityRegression(None) => one(disparity_regression::disparity_regression(a[0])?),
-        Op::DisparityRegression(Some(k)) => one(disparity_regression::disparity_regression_window(a[0], *k)?),
-        Op::Reshape(shape) => one(a[0].clone().reshape(shape)),
-        Op::BatchNormTrain(p) => {
-            let r = batch_norm::batch_norm_train(a[0], &state(1), *p)?;
-            vec![r.y, r.running_mean, r.running_var]
-        }
-        Op::SgaTrain => {
-            let (y, mask) = sga::sga(a[0], a[1])?;
-            let directions = Tensor::from_vec(y.shape(), mask.iter().map(|&m| T::of(m as f64)).collect());
-            vec![y, directions]
-        }
-        Op::SmoothL1 { max_disp } => {
-            let loss = smooth_l1::smooth_l1(a[0], a[1], *max_disp)?;
-            let count = T::of(smooth_l1::count_valid(a[1], *max_disp) as f64);
-            one(Tensor::from_vec(&[2], vec![loss, count]))
-        }
-        Op::ConvBackwardInput(p) => one(conv::conv_backward_input(&node.shape, a[0], a[1], *p)?),
-        Op::ConvBackwardWeight(p) => one(conv::conv_backward_weight(a[0], a[1].shape(), a[2], *p)?),
-        Op::ConvTransposeBackwardInput(p) => {
-            one(conv_transpose::conv_transpose_backward_input(&node.shape, a[0], a[1], *p)?)
-        }
-        Op::ConvTransposeBackwardWeight(p) => {
-            one(conv_transpose::conv_transpose_backward_weight(a[0], a[1].shape(), a[2], *p)?)
-        }
-        Op::BatchNormTrainBackward(p) => {
-            let st = state(1);
-            let stats = batch_norm::batch_norm_train(a[0], &st, *p)?.stats;
-            let (gx, gg, gb) = batch_norm::batch_norm_train_backward(a[0], &st, &stats, a[5], *p)?;
-            vec![gx, gg, gb]
-        }
-        Op::ReluBackward => one(elementwise::relu_backward(a[0], a[1])?),
-        Op::ConcatBackward => elementwise::concat_backward(a[0], &graph.part_channels(i))?,
-        Op::ResizeBackward => one(resize::resize_backward(&node.shape, a[0])?),
-        Op::CostVolumeBackward => two(cost_volume::cost_volume_backward(&node.shape, a[0])?),
-        Op::L1NormalizeBackward(axis) => one(l1_normalize::l1_normalize_backward(a[0], a[1], *axis)?),
-        Op::SgaBackward => {
-            let mask: sga::SgaMask = a[2].data().iter().map(|d| d.to_u8().expect("a direction 0..4")).collect();
-            two(sga::sga_backward(a[0], a[1], &mask, a[3])?)
-        }
-        Op::LgaBackward => two(lga::lga_backward(a[0], a[1], a[2])?),
-        Op::SoftminBackward => one(softmin::softmin_backward(a[0], a[1])?),
-        Op::DisparityRegressionBackward => one(disparity_regression::disparity_regression_backward(&node.shape, a[0])?),
-        Op::SmoothL1Backward { max_disp, weight } => {
-            one(smooth_l1::smooth_l1_backward(a[0], a[1], *max_disp, T::of(*weight))?)
-        }
-        Op::Input(_) | Op::Param(_) | Op::Output(_) => unreachable!("handled by the caller"),
-    })
 }
 
 /// The reference behind the [`Executor`] interface, in f32 (for debugging another backend).

@@ -11,6 +11,7 @@ pub mod cost_volume;
 pub mod disparity_regression;
 pub mod elementwise;
 pub mod executor;
+pub mod kernels;
 pub mod l1_normalize;
 pub mod lga;
 pub mod matmul;
