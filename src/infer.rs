@@ -143,7 +143,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         .with_key("left", time_left),
     );
     let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
-    let progress: Option<&mut dyn FnMut(f64)> = if bar.is_hidden() { None } else { Some(&mut advance) };
+    let progress: Option<&mut (dyn FnMut(f64) + Send)> = if bar.is_hidden() { None } else { Some(&mut advance) };
     let (l, r) = read_pair(left, right)?;
     let inferred = match progress {
         Some(p) => s.engine.infer_with_progress(&l, &r, p)?,

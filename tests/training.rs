@@ -171,7 +171,7 @@ impl Executor for Ref64 {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor<f32>>,
-        _: Option<&mut dyn FnMut(f64)>,
+        _: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> gastereo_core::Result<Vec<Tensor<f32>>> {
         self.load(inputs)?;
         let out = gastereo_ref::executor::run(graph, &self.feeds)?;

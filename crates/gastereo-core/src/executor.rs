@@ -18,7 +18,7 @@ pub trait Executor: Send {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor>,
-        progress: Option<&mut dyn FnMut(f64)>,
+        progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Vec<Tensor>>;
 
     /// The most memory the runs have held at once so far, in bytes, where the backend knows it.

@@ -2,6 +2,7 @@
 //! reference or the GPU). Every node makes one value; node ids are value ids, in a valid order.
 //! Shapes are inferred when a node is added, so a graph that builds is a graph that runs.
 
+use crate::fusion::Fused;
 use crate::{shapes, BatchNormParams, ConvGeometry, ConvParams, Error, Result};
 use std::collections::HashMap;
 
@@ -105,6 +106,9 @@ pub enum Op {
         max_disp: f64,
         weight: f64,
     },
+
+    /// Several inference ops as one, made by a rewrite ([`crate::fusion`]).
+    Fused(Fused),
 }
 
 impl Op {
@@ -142,6 +146,7 @@ impl Op {
             Op::LgaBackward => "lga",
             Op::SoftminBackward => "softmin",
             Op::DisparityRegressionBackward => "disparity_regression",
+            Op::Fused(f) => f.family(),
         }
     }
 }
@@ -359,9 +364,14 @@ impl Graph {
         }
     }
 
-    fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {
-        self.nodes.push(Node { op, inputs: inputs.to_vec(), shape });
+    /// Appends `node` as it is (for rewrites, whose nodes were checked when first built).
+    pub(crate) fn push_node(&mut self, node: Node) -> Value {
+        self.nodes.push(node);
         self.nodes.len() - 1
+    }
+
+    fn push(&mut self, op: Op, inputs: &[Value], shape: Vec<usize>) -> Value {
+        self.push_node(Node { op, inputs: inputs.to_vec(), shape })
     }
 
     /// A node making one value per shape: the node itself, then an `Output(k)` node for each after

@@ -1,7 +1,9 @@
 //! The ops of a graph as one backend computes them: one method per [`Op`], with the same signature
-//! on every backend, and [`eval`], the one place that maps a graph node to its kernel. The
-//! executors walk the graph and call `eval` for every node they do not fuse.
+//! on every backend, and [`eval`], the one place that maps a graph node to its kernel. The fused
+//! ops ([`crate::fusion`]) have defaults that run the plain ones; so do the ops that may write
+//! into an operand the graph no longer needs.
 
+use crate::fusion::{Epilogue, Fused, Source};
 use crate::graph::{Graph, Op};
 use crate::{BatchNormParams, ConvParams, Result};
 
@@ -12,6 +14,88 @@ pub type Stats<'a, T> = [&'a T; 4];
 /// The inputs of each are those of its [`Op`], in the graph's order.
 pub trait Kernels {
     type Tensor;
+
+    fn shape(t: &Self::Tensor) -> &[usize];
+    /// The same values under another shape, without a copy.
+    fn reshape_owned(&mut self, x: Self::Tensor, shape: &[usize]) -> Self::Tensor;
+    /// `a + b` (and its ReLU), into `a`'s buffer where the backend can.
+    fn add_into(&mut self, a: Self::Tensor, b: &Self::Tensor, relu: bool) -> Result<Self::Tensor> {
+        let sum = self.add(&a, b)?;
+        if relu {
+            self.relu(&sum)
+        } else {
+            Ok(sum)
+        }
+    }
+
+    /// A convolution of `source` (`parts` are its inputs), then the epilogue.
+    fn fused_conv(
+        &mut self,
+        source: Source,
+        parts: &[&Self::Tensor],
+        w: &Self::Tensor,
+        p: ConvParams,
+        epilogue: Option<(Epilogue, Stats<Self::Tensor>)>,
+    ) -> Result<Self::Tensor> {
+        let x = match source {
+            Source::Dense => None,
+            Source::Concat(_) => Some(self.concat(parts)?),
+            Source::CostVolume(planes) => Some(self.cost_volume(parts[0], parts[1], planes)?),
+        };
+        let y = self.conv(x.as_ref().unwrap_or(parts[0]), w, p)?;
+        self.epilogue(y, epilogue)
+    }
+    fn fused_conv_transpose(
+        &mut self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        p: ConvParams,
+        epilogue: (Epilogue, Stats<Self::Tensor>),
+    ) -> Result<Self::Tensor> {
+        let y = self.conv_transpose(x, w, p)?;
+        self.epilogue(y, Some(epilogue))
+    }
+    fn fused_sga(
+        &mut self,
+        cost: &Self::Tensor,
+        guidance: &Self::Tensor,
+        epilogue: (Epilogue, Stats<Self::Tensor>),
+    ) -> Result<Self::Tensor> {
+        let y = self.sga(cost, guidance)?;
+        self.epilogue(y, Some(epilogue))
+    }
+    fn add_relu(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor> {
+        let sum = self.add(a, b)?;
+        self.relu(&sum)
+    }
+    /// See [`Fused::SoftArgmin`].
+    fn soft_argmin(
+        &mut self,
+        x: &Self::Tensor,
+        resize: Option<&[usize]>,
+        window: Option<usize>,
+    ) -> Result<Self::Tensor> {
+        let p = match resize {
+            Some(size) => {
+                let up = self.resize(x, size)?;
+                let [n, _, d, h, w] = *Self::shape(&up) else { unreachable!("a one-channel 5D up-sampling") };
+                let up = self.reshape_owned(up, &[n, d, h, w]);
+                self.softmin(&up)?
+            }
+            None => self.softmin(x)?,
+        };
+        self.disparity_regression(&p, window)
+    }
+    /// The batch norm and ReLU of an epilogue, applied after the op.
+    fn epilogue(&mut self, y: Self::Tensor, epilogue: Option<(Epilogue, Stats<Self::Tensor>)>) -> Result<Self::Tensor> {
+        let Some((e, stats)) = epilogue else { return Ok(y) };
+        let normed = self.batch_norm(&y, stats, e.bn)?;
+        if e.relu {
+            self.relu(&normed)
+        } else {
+            Ok(normed)
+        }
+    }
 
     fn conv(&mut self, x: &Self::Tensor, w: &Self::Tensor, p: ConvParams) -> Result<Self::Tensor>;
     fn conv_transpose(&mut self, x: &Self::Tensor, w: &Self::Tensor, p: ConvParams) -> Result<Self::Tensor>;
@@ -120,7 +204,7 @@ pub trait Kernels {
 /// the extra ones that its [`Op::Output`] nodes take.
 pub fn eval<K: Kernels + ?Sized>(k: &mut K, graph: &Graph, i: usize, a: &[&K::Tensor]) -> Result<Vec<K::Tensor>> {
     let node = graph.node(i);
-    let stats = |j: usize| [a[j], a[j + 1], a[j + 2], a[j + 3]];
+    let stats = |j: usize| stats(&a[j..j + 4]);
     let shape = node.shape.as_slice();
     Ok(match &node.op {
         Op::Conv(p) => vec![k.conv(a[0], a[1], *p)?],
@@ -156,6 +240,26 @@ pub fn eval<K: Kernels + ?Sized>(k: &mut K, graph: &Graph, i: usize, a: &[&K::Te
         Op::SoftminBackward => vec![k.softmin_backward(a[0], a[1])?],
         Op::DisparityRegressionBackward => vec![k.disparity_regression_backward(shape, a[0])?],
         Op::SmoothL1Backward { max_disp, weight } => vec![k.smooth_l1_backward(a[0], a[1], a[2], *max_disp, *weight)?],
+        Op::Fused(f) => vec![eval_fused(k, f, a)?],
         Op::Input(_) | Op::Param(_) | Op::Output(_) => unreachable!("the executor feeds inputs and hands out extras"),
     })
+}
+
+fn eval_fused<K: Kernels + ?Sized>(k: &mut K, f: &Fused, a: &[&K::Tensor]) -> Result<K::Tensor> {
+    // An epilogue's statistics are the node's last four inputs.
+    let tail = |e: Epilogue| (e, stats(&a[a.len() - 4..]));
+    match f {
+        Fused::Conv { conv, source, epilogue } => {
+            let n = source.inputs();
+            k.fused_conv(*source, &a[..n], a[n], *conv, epilogue.map(tail))
+        }
+        Fused::ConvTranspose { conv, epilogue } => k.fused_conv_transpose(a[0], a[1], *conv, tail(*epilogue)),
+        Fused::Sga { epilogue } => k.fused_sga(a[0], a[1], tail(*epilogue)),
+        Fused::AddRelu => k.add_relu(a[0], a[1]),
+        Fused::SoftArgmin { resize, window } => k.soft_argmin(a[0], resize.as_deref(), *window),
+    }
+}
+
+fn stats<'a, T>(a: &[&'a T]) -> Stats<'a, T> {
+    [a[0], a[1], a[2], a[3]]
 }

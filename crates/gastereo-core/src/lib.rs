@@ -6,7 +6,9 @@
 mod error;
 pub mod executor;
 pub mod files;
+pub mod fusion;
 pub mod graph;
+pub mod interpreter;
 pub mod kernels;
 mod params;
 mod random;

@@ -1,20 +1,87 @@
-//! The native CPU backend's kernels behind [`Kernels`] (run inside the backend's thread pool).
+//! The native CPU backend's kernels behind [`Kernels`] (run inside the backend's thread pool),
+//! every fused op computed as one: no cost volume, concatenation or probability volume is built.
 
 use crate::batch_norm::{self, BatchNormTensors};
-use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{resize, sga, smooth_l1, softmin};
+use crate::im2col::{self, Source as Read};
+use crate::{conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize};
+use crate::{lga, resize, sga, smooth_l1, softmin};
+use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Result, Tensor};
 
-/// The native CPU backend's ops, unfused (the executor fuses what it can around them).
+/// The native CPU backend's ops.
 pub struct CpuKernels;
 
 fn tensors<'a>([weight, bias, running_mean, running_var]: Stats<'a, Tensor>) -> BatchNormTensors<'a> {
     BatchNormTensors { weight, bias, running_mean, running_var }
 }
 
+/// An inference batch norm (and ReLU) as the per-channel `x·scale + shift` a kernel applies as
+/// it writes.
+fn epilogue_of((e, [g, b, m, v]): (Epilogue, Stats<Tensor>)) -> im2col::Epilogue {
+    let (g, b, m, v) = (g.data(), b.data(), m.data(), v.data());
+    let scale: Vec<f32> = (0..g.len()).map(|c| g[c] / batch_norm::inference_std(m[c], v[c], e.bn.eps)).collect();
+    let shift = (0..g.len()).map(|c| b[c] - m[c] * scale[c]).collect();
+    im2col::Epilogue { scale, shift, relu: e.relu }
+}
+
 impl Kernels for CpuKernels {
     type Tensor = Tensor;
+
+    fn shape(t: &Tensor) -> &[usize] {
+        t.shape()
+    }
+    fn reshape_owned(&mut self, x: Tensor, shape: &[usize]) -> Tensor {
+        x.reshape(shape)
+    }
+    fn add_into(&mut self, mut a: Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
+        elementwise::add_in_place(&mut a, b, relu)?;
+        Ok(a)
+    }
+    fn fused_conv(
+        &mut self,
+        source: Source,
+        parts: &[&Tensor],
+        w: &Tensor,
+        p: ConvParams,
+        epilogue: Option<(Epilogue, Stats<Tensor>)>,
+    ) -> Result<Tensor> {
+        let epilogue = epilogue.map(epilogue_of);
+        let epilogue = epilogue.as_ref();
+        match source {
+            Source::Dense => conv::conv_with(&Read::Dense(parts[0]), w, p, epilogue),
+            Source::Concat(_) => conv::conv_with(&Read::Concat(parts.to_vec()), w, p, epilogue),
+            Source::CostVolume(planes) => {
+                cost_volume_conv::conv_of_cost_volume(parts[0], parts[1], planes, w, p, epilogue)
+            }
+        }
+    }
+    fn fused_conv_transpose(
+        &mut self,
+        x: &Tensor,
+        w: &Tensor,
+        p: ConvParams,
+        epilogue: (Epilogue, Stats<Tensor>),
+    ) -> Result<Tensor> {
+        conv_transpose::conv_transpose_with(x, w, p, Some(&epilogue_of(epilogue)))
+    }
+    fn fused_sga(&mut self, cost: &Tensor, guidance: &Tensor, epilogue: (Epilogue, Stats<Tensor>)) -> Result<Tensor> {
+        sga::sga_inference(cost, guidance, Some(&epilogue_of(epilogue)))
+    }
+    fn add_relu(&mut self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+        elementwise::add_relu(a, b)
+    }
+    /// An up-sampling is done in H and W only, its D axis read plane by plane.
+    fn soft_argmin(&mut self, x: &Tensor, resize: Option<&[usize]>, window: Option<usize>) -> Result<Tensor> {
+        match resize {
+            Some(size) => {
+                let (planes, map) = resize::resize_but_depth(x, size)?;
+                let [n, _, d, h, w] = *planes.shape() else { unreachable!("one-channel 5D up-sampling") };
+                disparity_regression::soft_argmin(&planes.reshape(&[n, d, h, w]), Some(&map), window)
+            }
+            None => disparity_regression::soft_argmin(x, None, window),
+        }
+    }
 
     fn conv(&mut self, x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Tensor> {
         conv::conv(x, w, p)

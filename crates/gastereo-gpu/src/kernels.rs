@@ -4,6 +4,7 @@ use crate::batch_norm::{self, BatchNormTensors};
 use crate::runtime::{Gpu, GpuTensor};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
 use crate::{resize, sga, smooth_l1, softmin};
+use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Result};
 
@@ -11,7 +12,7 @@ use gastereo_core::{BatchNormParams, ConvParams, Result};
 pub struct GpuKernels<'a>(pub &'a Gpu);
 
 /// A copy of `t` under `shape`.
-pub(crate) fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
+fn copy_of(gpu: &Gpu, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
     let c = gpu.empty(shape)?;
     gpu.copy(t, 0, &c, 0, t.numel());
     Ok(c)
@@ -25,6 +26,30 @@ type T = GpuTensor;
 
 impl Kernels for GpuKernels<'_> {
     type Tensor = GpuTensor;
+
+    fn shape(t: &T) -> &[usize] {
+        t.shape()
+    }
+    fn reshape_owned(&mut self, x: T, shape: &[usize]) -> T {
+        x.reshape(shape)
+    }
+    /// The cost volume or concatenation read chunk by chunk (it never exists whole), then the
+    /// epilogue's plain ops.
+    fn fused_conv(
+        &mut self,
+        source: Source,
+        parts: &[&T],
+        w: &T,
+        p: ConvParams,
+        epilogue: Option<(Epilogue, Stats<T>)>,
+    ) -> Result<T> {
+        let y = match source {
+            Source::Dense => conv::conv(self.0, parts[0], w, p)?,
+            Source::Concat(_) => conv::conv_of_concat(self.0, parts, w, p)?,
+            Source::CostVolume(planes) => cost_volume::cost_volume_conv(self.0, (parts[0], parts[1]), planes, w, p)?,
+        };
+        self.epilogue(y, epilogue)
+    }
 
     fn conv(&mut self, x: &T, w: &T, p: ConvParams) -> Result<T> {
         conv::conv(self.0, x, w, p)

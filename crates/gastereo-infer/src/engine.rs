@@ -192,12 +192,17 @@ impl Engine {
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
-        progress: &mut dyn FnMut(f64),
+        progress: &mut (dyn FnMut(f64) + Send),
     ) -> Result<Inferred> {
         self.run(left, right, Some(progress))
     }
 
-    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut dyn FnMut(f64)>) -> Result<Inferred> {
+    fn run(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+    ) -> Result<Inferred> {
         if (left.width, left.height) != (right.width, right.height) {
             return Err(Error::Invalid(format!(
                 "left image is {}×{} but right image is {}×{}",
@@ -210,7 +215,7 @@ impl Engine {
             Planning::Auto { max_scale } => {
                 // The first pass is about a tenth of the work: it gets that share of the bar.
                 let mut first = progress.as_mut().map(|p| move |f: f64| p(0.1 * f));
-                let first = first.as_mut().map(|p| p as &mut dyn FnMut(f64));
+                let first = first.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send));
                 self.find_range(left, right, max_scale, first)?
             }
         };
@@ -248,7 +253,7 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         max_scale: f32,
-        mut progress: Option<&mut dyn FnMut(f64)>,
+        mut progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<(Range, Found)> {
         let trusted = auto_range::trusted_mask(left);
         let mut first_scale = auto_range::first_pass_scale(left.width);
@@ -260,13 +265,18 @@ impl Engine {
                 right,
                 first_scale,
                 self.planes,
-                pass.as_mut().map(|p| p as &mut dyn FnMut(f64)),
+                pass.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send)),
             )?;
             // The right view's disparity: the mirrored pair's left view is the right view mirrored.
             let (l, r) = (auto_range::mirrored(right), auto_range::mirrored(left));
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 + 0.5 * f));
-            let of_right =
-                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut dyn FnMut(f64)))?;
+            let of_right = self.run_scaled(
+                &l,
+                &r,
+                first_scale,
+                self.planes,
+                pass.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send)),
+            )?;
             let of_right = auto_range::mirrored_map(&of_right);
             match auto_range::percentile(&disp, &of_right, &trusted, first_scale) {
                 Err(trusted) => {
@@ -296,7 +306,7 @@ impl Engine {
         right: &RgbImage,
         scale: f32,
         planes: usize,
-        progress: Option<&mut dyn FnMut(f64)>,
+        progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Tensor<f32>> {
         let (width, height) = scaled_size(left.width, left.height, scale);
         if (width, height) == (left.width, left.height) {
@@ -311,7 +321,7 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         planes: usize,
-        progress: Option<&mut dyn FnMut(f64)>,
+        progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Tensor<f32>> {
         let m = self.arch.multiple();
         let l = prepare(&left.planes, left.height, left.width, m)?;

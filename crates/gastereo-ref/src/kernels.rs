@@ -23,6 +23,13 @@ fn directions<T: Real>(like: &Tensor<T>, mask: &sga::SgaMask) -> Tensor<T> {
 impl<T: Real> Kernels for RefKernels<T> {
     type Tensor = Tensor<T>;
 
+    fn shape(t: &Tensor<T>) -> &[usize] {
+        t.shape()
+    }
+    fn reshape_owned(&mut self, x: Tensor<T>, shape: &[usize]) -> Tensor<T> {
+        x.reshape(shape)
+    }
+
     fn conv(&mut self, x: &Tensor<T>, w: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
         conv::conv(x, w, p)
     }

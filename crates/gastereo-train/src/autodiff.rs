@@ -38,7 +38,7 @@ fn differentiable(graph: &Graph, v: Value) -> Result<Vec<usize>> {
     Ok(match &n.op {
         Op::Input(_) | Op::Param(_) | Op::Output(_) => vec![],
         Op::BatchNormTrain(_) => vec![0, 1, 2],
-        Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) => {
+        Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => {
             return Err(Error::Invalid(format!("{} in inference mode in a training graph", n.op.family())))
         }
         Op::Conv(_)
@@ -188,7 +188,8 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
             | Op::LgaBackward
             | Op::SoftminBackward
             | Op::DisparityRegressionBackward
-            | Op::SmoothL1Backward { .. } => unreachable!("differentiable() refuses {}", node.op.family()),
+            | Op::SmoothL1Backward { .. }
+            | Op::Fused(_) => unreachable!("differentiable() refuses {}", node.op.family()),
         };
         for (u, gu) in made {
             if needs[u] {
