@@ -6,7 +6,8 @@
 use gastereo_core::shapes::parse_size;
 use gastereo_core::{ConvParams, Error, Result, SeededRng, Tensor};
 use gastereo_gpu::{
-    conv, conv_transpose, cost_volume, disparity_regression, elementwise, lga, matmul, resize, sga, softmin,
+    conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, lga, matmul, resize, sga,
+    softmin,
 };
 use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
 use gastereo_models::synthetic::synthetic_weights;
@@ -242,7 +243,7 @@ fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()>
     })?;
     let wc = b.tensor(&[32, 32, 3, 3, 3], 0.1)?;
     b.run("conv3d_of_cost_volume_forward", &cv, (conv_flops, cv_bytes), Bound::Compute, |g| {
-        cost_volume::cost_volume_conv(g, (&fl, &fr), planes, &wc, p).map(drop)
+        cost_volume_conv::conv_of_cost_volume(g, (&fl, &fr), planes, &wc, p).map(drop)
     })?;
 
     let guidance = [1, 640, th, tw];

@@ -72,35 +72,10 @@ mod gpu {
     }
 }
 
-/// The convolution of a never-built volume: GA-Net's 3×3×3 by kernel columns (on the 2 KiB device
-/// one output channel per dispatch; more planes than columns; two samples), any other with the
-/// volume built per input-channel chunk (chunks straddle the left/right halves there). Tolerance
-/// 1e-4 + 1e-4 rel.
-#[test]
-fn cost_volume_gpu_conv_of_the_volume_matches_ref() {
-    use crate::common::{assert_close, gpus, uniform32};
-    use gastereo_core::ConvParams;
-    let cases = [([1, 3, 4, 9], 4, ConvParams::conv3d(1, 1)), ([2, 2, 3, 5], 7, ConvParams::conv3d(1, 1))];
-    let strided = ([1, 3, 4, 9], 4, ConvParams::conv3d(2, 1));
-    for (shape, planes, p) in cases.into_iter().chain([strided]) {
-        let (l, r) = (uniform32(103, &shape, -1.0, 1.0), uniform32(104, &shape, -1.0, 1.0));
-        let w = uniform32(105, &[5, 2 * shape[1], 3, 3, 3], -1.0, 1.0);
-        let want = gastereo_ref::conv::conv(&cost_volume(&l, &r, planes).unwrap(), &w, p).unwrap();
-        for gpu in gpus() {
-            let (ld, rd, wd) = (gpu.upload(&l).unwrap(), gpu.upload(&r).unwrap(), gpu.upload(&w).unwrap());
-            let got = gastereo_gpu::cost_volume::cost_volume_conv(gpu, (&ld, &rd), planes, &wd, p).unwrap();
-            let name = format!("conv {p:?} of the cost volume {shape:?} D={planes}");
-            assert_close(&name, gpu, &gpu.download(&got).unwrap(), &want, 1e-4, 1e-4);
-        }
-    }
-}
-
-/// The cost volume, its backward and the convolution of the never-built volume on the native
-/// CPU backend.
+/// The cost volume and its backward on the native CPU backend.
 #[test]
 fn cost_volume_cpu_matches_ref() {
     use crate::common::{assert_close_cpu, on_cpu, uniform32};
-    use gastereo_core::ConvParams;
     use gastereo_cpu::cost_volume as c;
     use gastereo_ref::cost_volume as r;
     for (shape, planes) in [([2, 3, 4, 9], 5), ([1, 2, 1, 7], 9), ([1, 4, 3, 5], 1), ([1, 3, 5, 11], 14)] {
@@ -113,12 +88,5 @@ fn cost_volume_cpu_matches_ref() {
         let (cgl, cgr) = on_cpu(&name, || c::cost_volume_backward(&shape, &gy).unwrap());
         assert_close_cpu(&format!("{name} left grad"), &cgl, &gl, 1e-5, 1e-5);
         assert_close_cpu(&format!("{name} right grad"), &cgr, &gr, 1e-5, 1e-5);
-        let w = uniform32(105, &[5, 2 * shape[1], 3, 3, 3], -1.0, 1.0);
-        let p = ConvParams::conv3d(1, 1);
-        let want = gastereo_ref::conv::conv(&cv, &w, p).unwrap();
-        let got = on_cpu(&name, || {
-            gastereo_cpu::cost_volume_conv::conv_of_cost_volume(&l, &rt, planes, &w, p, None).unwrap()
-        });
-        assert_close_cpu(&format!("conv of {name}, never built"), &got, &want, 1e-4, 1e-4);
     }
 }

@@ -8,6 +8,7 @@ mod binding_limit;
 mod conv;
 mod conv_transpose;
 mod cost_volume;
+mod cost_volume_conv;
 mod disparity_regression;
 mod elementwise;
 mod l1_normalize;

@@ -2,7 +2,9 @@
 
 use crate::batch_norm::{self, BatchNormTensors};
 use crate::runtime::{Gpu, GpuTensor};
-use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
+use crate::{
+    conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize, lga,
+};
 use crate::{resize, sga, smooth_l1, softmin};
 use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
@@ -46,7 +48,9 @@ impl Kernels for GpuKernels<'_> {
         let y = match source {
             Source::Dense => conv::conv(self.0, parts[0], w, p)?,
             Source::Concat(_) => conv::conv_of_concat(self.0, parts, w, p)?,
-            Source::CostVolume(planes) => cost_volume::cost_volume_conv(self.0, (parts[0], parts[1]), planes, w, p)?,
+            Source::CostVolume(planes) => {
+                cost_volume_conv::conv_of_cost_volume(self.0, (parts[0], parts[1]), planes, w, p)?
+            }
         };
         self.epilogue(y, epilogue)
     }

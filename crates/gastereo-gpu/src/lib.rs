@@ -21,6 +21,7 @@ pub mod batch_norm;
 pub mod conv;
 pub mod conv_transpose;
 pub mod cost_volume;
+pub mod cost_volume_conv;
 pub mod elementwise;
 pub mod executor;
 pub mod kernels;
