@@ -448,7 +448,29 @@ fn ganet11_training_pass_matches_pytorch() {
             st.names().iter().filter(|n| n.ends_with("/norm")).count(),
             "every gradient compared"
         );
-        println!("TORCHCHECK ganet11 training pass on {backend}: loss {:?} vs {terms:?}; smallest margin {margin:.1}× in {worst}", p.terms);
+        // The running statistics after the step, whole: the shared feature extractor's batch
+        // norms updated once per view, left then right, as the official model calls it.
+        let mut running_worst = (0.0f64, String::new());
+        for (name, r) in &p.running {
+            let (want, floor) = (f64s(&format!("{name}/after")), f64s(&format!("{name}/floor"))[0]);
+            assert_eq!(want.len(), r.numel(), "{backend}: {name}");
+            let norm = want.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let err = r.data().iter().zip(&want).map(|(&g, w)| (g as f64 - w).powi(2)).sum::<f64>().sqrt() / norm;
+            let tol = 1e-5 + 8.0 * floor;
+            assert!(
+                err <= tol,
+                "{backend}: running {name} is {err:.1e} of its norm from PyTorch (float32 floor {floor:.1e})"
+            );
+            if err > running_worst.0 {
+                running_worst = (err, name.clone());
+            }
+        }
+        assert_eq!(
+            p.running.len(),
+            st.names().iter().filter(|n| n.ends_with("/after")).count(),
+            "every running statistic compared"
+        );
+        println!("TORCHCHECK ganet11 training pass on {backend}: loss {:?} vs {terms:?}; smallest margin {margin:.1}× in {worst}; {} running statistics, worst {:.1e} ({})", p.terms, p.running.len(), running_worst.0, running_worst.1);
     }
 }
 

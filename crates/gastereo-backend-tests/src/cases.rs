@@ -2,7 +2,8 @@
 //! inputs with odd sizes.
 
 use crate::Case;
-use gastereo_core::graph::{Graph, Op, Value};
+use gastereo_core::graph::{Graph, Value};
+use gastereo_core::ops::Op;
 use gastereo_core::{BatchNormParams, ConvParams, SeededRng, Tensor};
 use gastereo_ref::{l1_normalize, sga};
 use std::collections::HashMap;

@@ -24,3 +24,19 @@ pub trait Executor: Send {
     /// The most memory the runs have held at once so far, in bytes, where the backend knows it.
     fn peak_bytes(&self) -> Option<u64>;
 }
+
+/// Runs `f` on `weights` with a run's `inputs` added, then takes the inputs out again: the
+/// weights stay loaded between runs, the inputs are each run's own.
+pub fn with_inputs<T, R>(
+    weights: &mut HashMap<String, T>,
+    inputs: Vec<(String, T)>,
+    f: impl FnOnce(&HashMap<String, T>) -> R,
+) -> R {
+    let names: Vec<String> = inputs.iter().map(|(k, _)| k.clone()).collect();
+    weights.extend(inputs);
+    let out = f(weights);
+    for k in &names {
+        weights.remove(k);
+    }
+    out
+}

@@ -4,7 +4,8 @@
 //! it computes faster (the native CPU backend all of them, the GPU the convolutions of a cost
 //! volume or a concatenation, which then never exist whole).
 
-use crate::graph::{Graph, Node, Op, Value};
+use crate::graph::{Graph, Node, Value};
+use crate::ops::Op;
 use crate::{BatchNormParams, ConvParams};
 use std::collections::HashMap;
 
@@ -69,13 +70,13 @@ impl Fused {
 /// Which rewrites a backend wants.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Fusions {
-    /// Cost volumes and concatenations read by one convolution ([`Graph::fused_into_conv`]).
+    /// Cost volumes and concatenations read by one convolution (`sources`).
     pub sources: bool,
-    /// Batch norms and ReLUs after a convolution or an SGA ([`Graph::epilogues`]).
+    /// Batch norms and ReLUs after a convolution or an SGA (`epilogues`).
     pub epilogues: bool,
-    /// ReLUs of additions ([`Graph::add_relus`]).
+    /// ReLUs of additions (`add_relus`).
     pub add_relus: bool,
-    /// Softmins and their regressions ([`Graph::soft_argmins`]).
+    /// Softmins and their regressions (`soft_argmins`).
     pub soft_argmins: bool,
 }
 
@@ -94,10 +95,10 @@ pub struct Plan {
 /// `graph` with the chains `fusions` asks for replaced by fused nodes, each placed where its last
 /// op was (so that all its inputs exist) and making that op's value.
 pub fn rewrite(graph: &Graph, fusions: Fusions) -> Plan {
-    let sources = if fusions.sources { graph.fused_into_conv() } else { HashMap::new() };
-    let epilogues = if fusions.epilogues { graph.epilogues() } else { HashMap::new() };
-    let add_relus = if fusions.add_relus { graph.add_relus() } else { HashMap::new() };
-    let argmins = if fusions.soft_argmins { graph.soft_argmins() } else { HashMap::new() };
+    let sources = if fusions.sources { sources(graph) } else { HashMap::new() };
+    let epilogues = if fusions.epilogues { epilogues(graph) } else { HashMap::new() };
+    let add_relus = if fusions.add_relus { add_relus(graph) } else { HashMap::new() };
+    let argmins = if fusions.soft_argmins { soft_argmins(graph) } else { HashMap::new() };
     // Each chain's ops, by the op that ends it (and makes the value the fused node makes).
     let mut chains: HashMap<Value, Vec<Value>> = HashMap::new();
     for (&c, &(bn, relu)) in &epilogues {
@@ -135,6 +136,93 @@ pub fn rewrite(graph: &Graph, fusions: Fusions) -> Plan {
     }
     out.set_outputs(&graph.outputs().iter().map(|&o| new[o].expect("outputs are made")).collect::<Vec<_>>());
     Plan { graph: out, flops }
+}
+
+/// Cost volumes and concatenations whose only reader is a convolution, as its input: every
+/// executor reads them chunk by chunk (GPU) or row by row (CPU), so they never exist whole. At
+/// 1/3 resolution both are 64-channel volumes, larger than one GPU buffer at Middlebury sizes.
+/// Maps each such node to its convolution.
+fn sources(graph: &Graph) -> HashMap<Value, Value> {
+    let readers = graph.readers();
+    graph
+        .nodes()
+        .iter()
+        .enumerate()
+        .filter(|(i, n)| matches!(n.op, Op::CostVolume(_) | Op::Concat) && !graph.outputs().contains(i))
+        .filter_map(|(i, _)| match readers.get(&i).map(Vec::as_slice) {
+            Some(&[j]) if matches!(graph.node(j).op, Op::Conv(_)) && graph.node(j).inputs[0] == i => Some((i, j)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Inference batch norms (each with the ReLU after it, if any) that only post-process the
+/// output of a (transposed) convolution or an SGA: an executor may apply them to that output
+/// as it writes it, so that neither intermediate exists. Maps the producer to the batch norm
+/// and the ReLU.
+fn epilogues(graph: &Graph) -> HashMap<Value, (Value, Option<Value>)> {
+    let readers = graph.readers();
+    let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
+        Some(&[j]) if !graph.outputs().contains(&v) && graph.node(j).inputs[0] == v => Some(j),
+        _ => None,
+    };
+    let mut out = HashMap::new();
+    for (c, n) in graph.nodes().iter().enumerate() {
+        if !matches!(n.op, Op::Conv(_) | Op::ConvTranspose(_) | Op::Sga) {
+            continue;
+        }
+        if let Some(bn) = only(c).filter(|&b| matches!(graph.node(b).op, Op::BatchNorm(_))) {
+            let relu = only(bn).filter(|&r| matches!(graph.node(r).op, Op::Relu));
+            out.insert(c, (bn, relu));
+        }
+    }
+    out
+}
+
+/// Additions whose only reader is a ReLU: an executor may compute `max(a + b, 0)` at once.
+/// Maps the addition to the ReLU.
+fn add_relus(graph: &Graph) -> HashMap<Value, Value> {
+    let readers = graph.readers();
+    graph
+        .nodes()
+        .iter()
+        .enumerate()
+        .filter(|(a, n)| matches!(n.op, Op::Add) && !graph.outputs().contains(a))
+        .filter_map(|(a, _)| match readers.get(&a).map(Vec::as_slice) {
+            Some(&[r]) if matches!(graph.node(r).op, Op::Relu) => Some((a, r)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Disparity regressions of a softmin that only they read, and of a one-channel trilinear
+/// up-sampling (reshaped to (N, D, H, W)) that only the softmin reads, if there is one: an
+/// executor may compute the disparity directly, never building the probabilities (or the
+/// full-resolution volume). Maps the chain's first node to its nodes, the regression last.
+fn soft_argmins(graph: &Graph) -> HashMap<Value, Vec<Value>> {
+    let readers = graph.readers();
+    let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
+        Some(&[j]) if !graph.outputs().contains(&v) => Some(j),
+        _ => None,
+    };
+    let mut out = HashMap::new();
+    for (r, n) in graph.nodes().iter().enumerate() {
+        let s = n.inputs.first().copied();
+        let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression(_))) else { continue };
+        if !matches!(graph.node(s).op, Op::Softmin) || only(s) != Some(r) {
+            continue;
+        }
+        let q = graph.node(s).inputs[0];
+        let upsampled = (matches!(graph.node(q).op, Op::Reshape(_)) && only(q) == Some(s))
+            .then(|| graph.node(q).inputs[0])
+            .filter(|&z| matches!(graph.node(z).op, Op::Resize(_)) && only(z) == Some(q))
+            .filter(|&z| matches!(*graph.shape(graph.node(z).inputs[0]), [_, 1, _, _, _]));
+        match upsampled {
+            Some(z) => out.insert(z, vec![z, q, s, r]),
+            None => out.insert(s, vec![s, r]),
+        };
+    }
+    out
 }
 
 /// The fused op of `chain` (its nodes in order), its inputs in `graph` and its FLOPs.

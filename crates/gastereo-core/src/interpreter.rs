@@ -4,8 +4,9 @@
 //! to its [`Op::Output`] nodes, and the FLOPs done told after every node.
 
 use crate::fusion::{Fused, Plan};
-use crate::graph::{fed, Graph, Op};
+use crate::graph::{fed, Graph};
 use crate::kernels::{eval, Kernels};
+use crate::ops::Op;
 use crate::Result;
 use std::collections::HashMap;
 

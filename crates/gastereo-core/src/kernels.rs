@@ -4,7 +4,8 @@
 //! into an operand the graph no longer needs.
 
 use crate::fusion::{Epilogue, Fused, Source};
-use crate::graph::{Graph, Op};
+use crate::graph::Graph;
+use crate::ops::Op;
 use crate::{BatchNormParams, ConvParams, Result};
 
 /// A batch norm's weight, bias, running mean and running variance, in that order.

@@ -10,6 +10,7 @@ pub mod fusion;
 pub mod graph;
 pub mod interpreter;
 pub mod kernels;
+pub mod ops;
 mod params;
 mod random;
 pub mod shapes;

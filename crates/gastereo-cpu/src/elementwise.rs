@@ -81,7 +81,7 @@ pub fn concat(parts: &[&Tensor]) -> Result<Tensor> {
     Ok(y)
 }
 
-/// Splits the gradient of [`concat`] back into one gradient per part, given their channel counts.
+/// Splits the gradient of [`concat()`] back into one gradient per part, given their channel counts.
 pub fn concat_backward(gy: &Tensor, channels: &[usize]) -> Result<Vec<Tensor>> {
     if channels.iter().sum::<usize>() != gy.dim(1) {
         return Err(Error::shape("concat_backward", format!("channels {channels:?} do not sum to {:?}", gy.shape())));

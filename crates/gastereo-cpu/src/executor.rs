@@ -6,8 +6,10 @@
 
 use crate::kernels::CpuKernels;
 use crate::Cpu;
+use gastereo_core::executor::with_inputs;
 use gastereo_core::fusion::{rewrite, Fused, Fusions, Plan, Source};
-use gastereo_core::graph::{Graph, Op};
+use gastereo_core::graph::Graph;
+use gastereo_core::ops::Op;
 use gastereo_core::{interpreter, ConvGeometry, Error, Executor, Result, Tensor};
 use std::collections::HashMap;
 
@@ -195,11 +197,10 @@ impl Executor for CpuExecutor {
         inputs: &HashMap<String, Tensor>,
         progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Vec<Tensor>> {
-        self.weights.extend(inputs.iter().map(|(k, t)| (k.clone(), t.clone())));
-        let out = run(&self.cpu, graph, &self.weights, progress.unwrap_or(&mut |_| {}));
-        for k in inputs.keys() {
-            self.weights.remove(k);
-        }
+        let inputs = inputs.iter().map(|(k, t)| (k.clone(), t.clone())).collect();
+        let cpu = &self.cpu;
+        let out =
+            with_inputs(&mut self.weights, inputs, |feeds| run(cpu, graph, feeds, progress.unwrap_or(&mut |_| {})));
         self.peak = self.peak.max(planned_peak(graph, self.cpu.threads()));
         out
     }

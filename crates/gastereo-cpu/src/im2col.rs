@@ -4,7 +4,7 @@
 //! Three products cover the forward and backward of both ops:
 //! - [`down`] (conv forward, transposed-conv input gradient): per small-side row,
 //!   `Y[out, row] = Σ_kw W_kw[out, in·kd·kh] · P_kw[in·kd·kh, row]`, where the panel holds each big
-//!   row once per phase of the W stride and `P_kw` reads it shifted ([`down_row`]); never an
+//!   row once per phase of the W stride and `P_kw` reads it shifted (`down_row`); never an
 //!   im2col of the whole volume;
 //! - [`up`] (transposed-conv forward, conv input gradient): per big-side row and parity class,
 //!   a gather of the small side with the taps of that class only (no zero insertion, no scatter);

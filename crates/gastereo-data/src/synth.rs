@@ -332,10 +332,10 @@ fn visible_right(layers: &[Layer], xr: f32, y: f32) -> (usize, f32) {
 /// drawn for a share of 0, so the scenes of every seed stay what they were).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Mix {
-    /// The share of scenes with a near plant ([`near_plant`]).
+    /// The share of scenes with a near plant (`near_plant`).
     pub near: f32,
-    /// The share of scenes in perspective: objects sized ([`in_perspective`]) and surfaces slanted
-    /// ([`Surface::steepened`]) as their disparity says.
+    /// The share of scenes in perspective: objects sized (`in_perspective`) and surfaces slanted
+    /// (`Surface::steepened`) as their disparity says.
     pub perspective: f32,
     /// The share of scenes built in 3D and ray cast (`solid.rs`) instead of painted in layers.
     pub solid: f32,

@@ -12,7 +12,7 @@ shader!("cost_volume_conv");
 const WG: usize = 64;
 
 /// `conv(cost_volume(left, right, planes), w)` without the cost volume ever existing whole. GA-Net's
-/// first 3D convolution (3×3×3, stride 1, padding 1) runs by kernel columns ([`conv3x3x3`]); any
+/// first 3D convolution (3×3×3, stride 1, padding 1) runs by kernel columns (`conv3x3x3`); any
 /// other builds each chunk of input channels the convolution sums over when it is needed (the
 /// 64-channel volume is 2.6 GiB at 1296×1152, more than one buffer).
 pub fn conv_of_cost_volume(

@@ -101,7 +101,7 @@ pub fn concat(gpu: &Gpu, parts: &[&GpuTensor]) -> Result<GpuTensor> {
     Ok(y)
 }
 
-/// Splits the gradient of [`concat`] into one tensor per part, given their channel counts.
+/// Splits the gradient of [`concat()`] into one tensor per part, given their channel counts.
 pub fn concat_backward(gpu: &Gpu, gy: &GpuTensor, channels: &[usize]) -> Result<Vec<GpuTensor>> {
     if channels.iter().sum::<usize>() != gy.dim(1) {
         return Err(Error::shape("concat_backward", format!("channels {channels:?} do not sum to {:?}", gy.shape())));

@@ -5,6 +5,7 @@
 
 use crate::kernels::GpuKernels;
 use crate::runtime::{Gpu, GpuTensor};
+use gastereo_core::executor::with_inputs;
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
@@ -127,16 +128,12 @@ impl Executor for GpuExecutor {
         inputs: &HashMap<String, Tensor>,
         progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Vec<Tensor>> {
-        for (k, t) in inputs {
-            self.weights.insert(k.clone(), self.gpu.upload(t)?);
-        }
-        let out = match progress {
-            Some(p) => run_with_progress(&self.gpu, graph, &self.weights, p),
-            None => run(&self.gpu, graph, &self.weights),
-        };
-        for k in inputs.keys() {
-            self.weights.remove(k);
-        }
+        let inputs = inputs.iter().map(|(k, t)| Ok((k.clone(), self.gpu.upload(t)?))).collect::<Result<_>>()?;
+        let gpu = &self.gpu;
+        let out = with_inputs(&mut self.weights, inputs, |feeds| match progress {
+            Some(p) => run_with_progress(gpu, graph, feeds, p),
+            None => run(gpu, graph, feeds),
+        });
         out?.iter().map(|t| self.gpu.download(t)).collect()
     }
 

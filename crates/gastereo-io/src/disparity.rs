@@ -97,7 +97,7 @@ fn npy_bytes(disp: &Tensor<f32>) -> Vec<u8> {
     out
 }
 
-/// Reads a disparity map written by [`write`] (or any file of these formats with one channel).
+/// Reads a disparity map written by [`write()`] (or any file of these formats with one channel).
 pub fn read(path: &Path) -> Result<Tensor<f32>> {
     let bad = |why: &str| Error::file(path, why);
     let format = Format::of(path)?;

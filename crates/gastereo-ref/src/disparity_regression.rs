@@ -32,7 +32,7 @@ pub fn disparity_regression_backward<T: Real>(p_shape: &[usize], gy: &Tensor<T>)
 }
 
 /// `Σ d·p_d / Σ p_d` over the planes within `k` of each pixel's most probable plane (the first, on
-/// ties): [`gastereo_core::graph::Op::DisparityRegression`] with a window. That plane itself where
+/// ties): [`gastereo_core::ops::Op::DisparityRegression`] with a window. That plane itself where
 /// the window's probabilities sum to zero.
 pub fn disparity_regression_window<T: Real>(p: &Tensor<T>, k: usize) -> Result<Tensor<T>> {
     let [n, d, h, w] = shapes::disparity_regression(p.shape())?;

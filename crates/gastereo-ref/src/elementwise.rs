@@ -41,7 +41,7 @@ pub fn concat<T: Real>(parts: &[&Tensor<T>]) -> Result<Tensor<T>> {
     Ok(Tensor::from_vec(&shape, data))
 }
 
-/// Splits the gradient of [`concat`] back into one gradient per part, given their channel counts.
+/// Splits the gradient of [`concat()`] back into one gradient per part, given their channel counts.
 pub fn concat_backward<T: Real>(gy: &Tensor<T>, channels: &[usize]) -> Result<Vec<Tensor<T>>> {
     if channels.iter().sum::<usize>() != gy.dim(1) {
         return Err(Error::shape("concat_backward", format!("channels {channels:?} do not sum to {:?}", gy.shape())));

@@ -1,6 +1,7 @@
 //! Runs a [`Graph`] on the CPU reference, freeing every value after its last use.
 
 use crate::kernels::RefKernels;
+use gastereo_core::executor::with_inputs;
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
@@ -51,12 +52,8 @@ impl Executor for RefExecutor {
         inputs: &HashMap<String, Tensor<f32>>,
         progress: Option<&mut (dyn FnMut(f64) + Send)>,
     ) -> Result<Vec<Tensor<f32>>> {
-        self.weights.extend(inputs.iter().map(|(k, t)| (k.clone(), t.clone())));
-        let out = run_with_progress(graph, &self.weights, progress.unwrap_or(&mut |_| {}));
-        for k in inputs.keys() {
-            self.weights.remove(k);
-        }
-        out
+        let inputs = inputs.iter().map(|(k, t)| (k.clone(), t.clone())).collect();
+        with_inputs(&mut self.weights, inputs, |feeds| run_with_progress(graph, feeds, progress.unwrap_or(&mut |_| {})))
     }
 
     fn peak_bytes(&self) -> Option<u64> {

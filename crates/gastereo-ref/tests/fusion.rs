@@ -3,7 +3,7 @@
 //! and its FLOPs are the plain graph's.
 
 use gastereo_core::fusion::{rewrite, Fused, Fusions};
-use gastereo_core::graph::Op;
+use gastereo_core::ops::Op;
 use gastereo_core::{interpreter, SeededRng};
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::{ganet, Arch};

@@ -3,8 +3,9 @@
 //! after its last use, forward or backward (the liveness of the whole graph). Built once per
 //! input shape.
 
-use gastereo_core::graph::{Graph, Op, Value};
-use gastereo_core::{Error, Result};
+use gastereo_core::graph::{Graph, Value};
+use gastereo_core::ops::{self, Op};
+use gastereo_core::Result;
 use gastereo_models::ganet::Training;
 use std::collections::HashMap;
 
@@ -31,63 +32,20 @@ pub fn trainable(name: &str) -> bool {
     !name.ends_with("running_mean") && !name.ends_with("running_var")
 }
 
-/// The inputs of a forward node that a gradient flows to. Every op is named (no wildcard), so a new
-/// op does not compile until it says whether and how it is differentiated.
-fn differentiable(graph: &Graph, v: Value) -> Result<Vec<usize>> {
-    let n = graph.node(v);
-    Ok(match &n.op {
-        Op::Input(_) | Op::Param(_) | Op::Output(_) => vec![],
-        Op::BatchNormTrain(_) => vec![0, 1, 2],
-        Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => {
-            return Err(Error::Invalid(format!("{} in inference mode in a training graph", n.op.family())))
-        }
-        Op::Conv(_)
-        | Op::ConvTranspose(_)
-        | Op::Relu
-        | Op::Add
-        | Op::Scale(_)
-        | Op::Concat
-        | Op::Resize(_)
-        | Op::CostVolume(_)
-        | Op::L1Normalize(_)
-        | Op::SgaTrain
-        | Op::Lga
-        | Op::Softmin
-        | Op::DisparityRegression(None)
-        | Op::Reshape(_)
-        | Op::SmoothL1 { .. } => (0..n.inputs.len()).collect(),
-        Op::ConvBackwardInput(_)
-        | Op::ConvBackwardWeight(_)
-        | Op::ConvTransposeBackwardInput(_)
-        | Op::ConvTransposeBackwardWeight(_)
-        | Op::BatchNormTrainBackward(_)
-        | Op::ReluBackward
-        | Op::ConcatBackward
-        | Op::ResizeBackward
-        | Op::CostVolumeBackward
-        | Op::L1NormalizeBackward(_)
-        | Op::SgaBackward
-        | Op::LgaBackward
-        | Op::SoftminBackward
-        | Op::DisparityRegressionBackward
-        | Op::SmoothL1Backward { .. } => {
-            return Err(Error::Invalid(format!("{} backward in a forward graph: no second derivatives", n.op.family())))
-        }
-    })
-}
-
 /// Appends the official loss (smooth L1 over `0 < target < max_disp`, weighted per head) and the
 /// gradients of every trainable parameter to the forward graph `t`.
 pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
     let mut g = t.graph;
     let forward = g.nodes().len();
     let shape = |g: &Graph, v: Value| g.shape(v).to_vec();
-    // Which values depend on a trainable parameter.
+    // Which values depend on a trainable parameter (running statistics are not).
     let mut needs = vec![false; forward];
     for v in 0..forward {
         needs[v] = match &g.node(v).op {
             Op::Param(name) => trainable(name),
-            _ => differentiable(&g, v)?.iter().any(|&k| needs[g.node(v).inputs[k]]),
+            // Extra values (running statistics, SGA's winners) are not differentiated.
+            Op::Output(_) => false,
+            _ => g.node(v).inputs.iter().any(|&u| needs[u]),
         };
     }
     let target_shape = shape(&g, t.heads.last().expect("a model has a head").0);
@@ -111,86 +69,8 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
     }
     for v in (0..forward).rev() {
         let Some(&gy) = grads.get(&v).filter(|_| needs[v]) else { continue };
-        let node = g.node(v).clone();
-        let ins = &node.inputs;
-        // Each (input, its gradient) of this node.
-        let made: Vec<(Value, Value)> = match &node.op {
-            Op::Conv(p) | Op::ConvTranspose(p) => {
-                let (x, w) = (ins[0], ins[1]);
-                let (input, weight) = match node.op {
-                    Op::Conv(_) => (Op::ConvBackwardInput(*p), Op::ConvBackwardWeight(*p)),
-                    _ => (Op::ConvTransposeBackwardInput(*p), Op::ConvTransposeBackwardWeight(*p)),
-                };
-                let mut made = Vec::new();
-                if needs[x] {
-                    made.push((x, g.gradient(input, &[w, gy], vec![shape(&g, x)])[0]));
-                }
-                if needs[w] {
-                    made.push((w, g.gradient(weight, &[x, w, gy], vec![shape(&g, w)])[0]));
-                }
-                made
-            }
-            Op::BatchNormTrain(p) => {
-                let mut inputs = ins.clone();
-                inputs.push(gy);
-                let shapes = ins[..3].iter().map(|&u| shape(&g, u)).collect();
-                let gs = g.gradient(Op::BatchNormTrainBackward(*p), &inputs, shapes);
-                ins[..3].iter().copied().zip(gs).collect()
-            }
-            Op::Relu => vec![(ins[0], g.gradient(Op::ReluBackward, &[ins[0], gy], vec![shape(&g, ins[0])])[0])],
-            Op::Add => vec![(ins[0], gy), (ins[1], gy)],
-            Op::Scale(f) => vec![(ins[0], g.gradient(Op::Scale(*f), &[gy], vec![shape(&g, ins[0])])[0])],
-            Op::Concat => {
-                let shapes = ins.iter().map(|&u| shape(&g, u)).collect();
-                ins.iter().copied().zip(g.gradient(Op::ConcatBackward, &[gy], shapes)).collect()
-            }
-            Op::Resize(_) => vec![(ins[0], g.gradient(Op::ResizeBackward, &[gy], vec![shape(&g, ins[0])])[0])],
-            Op::CostVolume(_) => {
-                let shapes = vec![shape(&g, ins[0]), shape(&g, ins[1])];
-                ins.iter().copied().zip(g.gradient(Op::CostVolumeBackward, &[gy], shapes)).collect()
-            }
-            Op::L1Normalize(axis) => {
-                let op = Op::L1NormalizeBackward(*axis);
-                vec![(ins[0], g.gradient(op, &[ins[0], gy], vec![shape(&g, ins[0])])[0])]
-            }
-            Op::SgaTrain => {
-                let mask = g.extras(v)[0];
-                let shapes = vec![shape(&g, ins[0]), shape(&g, ins[1])];
-                let gs = g.gradient(Op::SgaBackward, &[ins[0], ins[1], mask, gy], shapes);
-                ins.iter().copied().zip(gs).collect()
-            }
-            Op::Lga => {
-                let shapes = vec![shape(&g, ins[0]), shape(&g, ins[1])];
-                ins.iter().copied().zip(g.gradient(Op::LgaBackward, &[ins[0], ins[1], gy], shapes)).collect()
-            }
-            Op::Softmin => vec![(ins[0], g.gradient(Op::SoftminBackward, &[v, gy], vec![shape(&g, ins[0])])[0])],
-            Op::DisparityRegression(None) => {
-                vec![(ins[0], g.gradient(Op::DisparityRegressionBackward, &[gy], vec![shape(&g, ins[0])])[0])]
-            }
-            Op::Reshape(_) => vec![(ins[0], g.reshape(gy, &shape(&g, ins[0]))?)],
-            // No inputs to differentiate; the loss's own gradient is seeded above.
-            Op::Input(_) | Op::Param(_) | Op::Output(_) | Op::SmoothL1 { .. } => vec![],
-            // Refused by `differentiable` before any gradient is made.
-            Op::BatchNorm(_)
-            | Op::Sga
-            | Op::DisparityRegression(Some(_))
-            | Op::ConvBackwardInput(_)
-            | Op::ConvBackwardWeight(_)
-            | Op::ConvTransposeBackwardInput(_)
-            | Op::ConvTransposeBackwardWeight(_)
-            | Op::BatchNormTrainBackward(_)
-            | Op::ReluBackward
-            | Op::ConcatBackward
-            | Op::ResizeBackward
-            | Op::CostVolumeBackward
-            | Op::L1NormalizeBackward(_)
-            | Op::SgaBackward
-            | Op::LgaBackward
-            | Op::SoftminBackward
-            | Op::DisparityRegressionBackward
-            | Op::SmoothL1Backward { .. }
-            | Op::Fused(_) => unreachable!("differentiable() refuses {}", node.op.family()),
-        };
+        // Each (input, its gradient) of this node, by its family's rule.
+        let made = ops::backward(&mut g, v, gy, &needs)?;
         for (u, gu) in made {
             if needs[u] {
                 accumulate(&mut g, &mut grads, u, gu)?;
@@ -219,4 +99,25 @@ pub fn with_backward(t: Training, max_disp: f64) -> Result<TrainGraph> {
     let running = t.running.into_iter().map(|(n, v)| (n, output(v))).collect();
     g.set_outputs(&outputs);
     Ok(TrainGraph { graph: g, heads, grads, running })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gastereo_core::BatchNormParams;
+
+    /// A training graph whose loss reaches an inference-mode op is refused, naming the op.
+    #[test]
+    fn an_inference_op_on_the_loss_path_is_refused_by_name() {
+        let mut g = Graph::default();
+        let x = g.input("left", &[1, 1, 4, 5]);
+        let w = g.param("conv.weight", &[1, 1, 3, 3]);
+        let y = g.conv(x, w, gastereo_core::ConvParams::conv2d(1, 1)).unwrap();
+        let stats = ["weight", "bias", "running_mean", "running_var"].map(|n| g.param(&format!("bn.{n}"), &[1]));
+        let z = g.batch_norm(y, stats, BatchNormParams::default()).unwrap();
+        let disp = g.reshape(z, &[1, 4, 5]).unwrap();
+        let t = Training { graph: g, heads: vec![(disp, 1.0)], running: vec![] };
+        let err = with_backward(t, 8.0).err().expect("refused").to_string();
+        assert!(err.contains("batch_norm in inference mode"), "{err}");
+    }
 }
