@@ -4,6 +4,7 @@
 //! against each other.
 
 use gastereo_core::Tensor;
+use gastereo_gpu::runtime::validation;
 use gastereo_gpu::{Gpu, GpuOptions};
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::{ganet, Arch};
@@ -37,6 +38,37 @@ fn golden() -> Golden {
     Golden { left: f32s("left"), right: f32s("right"), disp }
 }
 
+/// The GPU of a test, which fails it at its end if the validation layer reported anything.
+struct Validated(Gpu);
+
+impl Validated {
+    fn open() -> Validated {
+        validation::watch();
+        Validated(Gpu::new(&GpuOptions::default()).unwrap())
+    }
+}
+
+impl std::ops::Deref for Validated {
+    type Target = Gpu;
+    fn deref(&self) -> &Gpu {
+        &self.0
+    }
+}
+
+impl Drop for Validated {
+    fn drop(&mut self) {
+        let messages = validation::take();
+        if !std::thread::panicking() {
+            assert!(
+                messages.is_empty(),
+                "on {}: the validation layer reported\n{}",
+                self.0.name(),
+                messages.join("\n")
+            );
+        }
+    }
+}
+
 fn max_abs_diff(a: &Tensor<f32>, b: &Tensor<f64>) -> f64 {
     assert_eq!(a.shape(), b.shape());
     a.data().iter().zip(b.data()).map(|(&x, &y)| (x as f64 - y).abs()).fold(0.0, f64::max)
@@ -61,7 +93,7 @@ fn check(arch: Arch) {
     println!("GOLDEN {arch} native CPU backend: max |disparity error| {native_err:.2e} px");
     assert!(native_err <= 0.01, "{arch} on the native CPU backend: {native_err} px from PyTorch");
 
-    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let gpu = Validated::open();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
     let out = gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap();
     let disp = gpu.download(&out[0]).unwrap();
@@ -118,7 +150,7 @@ fn ganet1_problem(
 /// CPU backend against the CPU reference (GA-Net-1r also with the windowed regression).
 #[test]
 fn models_ganet1_gpu_matches_cpu() {
-    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let gpu = Validated::open();
     for (arch, window) in [(Arch::Ganet1, None), (Arch::Ganet1Refined, None), (Arch::Ganet1Refined, Some(2))] {
         let (graph, feeds) = ganet1_problem(arch, 3, window);
         let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
@@ -157,7 +189,7 @@ fn models_progress_rises_to_one_and_changes_nothing() {
     rising(&told, 10);
     assert_eq!(out, gastereo_cpu::executor::run(&native, &graph, &feeds, &mut |_| {}).unwrap());
 
-    let gpu = Gpu::new(&GpuOptions::default()).unwrap();
+    let gpu = Validated::open();
     let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
     let mut told = Vec::new();
     let out = gastereo_gpu::executor::run_with_progress(&gpu, &graph, &on_device, &mut |f| told.push(f)).unwrap();

@@ -69,6 +69,7 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
         if let Some(&(_, g)) = open.iter().find(|(m, _)| *m == max) {
             return g;
         }
+        gastereo_gpu::runtime::validation::watch();
         let gpu = Gpu::new(&GpuOptions { adapter: None, max_binding_bytes: max }).expect("a GPU adapter (lavapipe)");
         let gpu: &'static Gpu = Box::leak(Box::new(gpu));
         open.push((max, gpu));
@@ -80,6 +81,8 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
 /// Asserts `|gpu − reference| ≤ atol + rtol·|reference|` everywhere and reports the largest absolute error.
 pub fn assert_close(name: &str, gpu: &Gpu, got: &Tensor<f32>, want: &Tensor<f32>, atol: f32, rtol: f32) -> f32 {
     let on = format!("{} (binding {} B)", gpu.name(), gpu.max_binding_bytes());
+    let messages = gastereo_gpu::runtime::validation::take();
+    assert!(messages.is_empty(), "{name} on {on}: the validation layer reported\n{}", messages.join("\n"));
     assert_close_on("GPUCHECK", name, &on, got, want, atol, rtol)
 }
 

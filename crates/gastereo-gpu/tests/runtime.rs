@@ -22,7 +22,10 @@ fn runtime_window_beyond_the_binding_limit_is_an_error() {
     let t = gpu.zeros(&[4, 1000]).unwrap();
     let err = t.window(&gpu, 0, 4000).err().expect("16000 bytes > 4096").to_string();
     assert!(err.contains("4096-byte binding limit"), "{err}");
-    assert!(t.window(&gpu, 1000, 1000).is_ok());
+    // A window starts at a multiple of the adapter's storage offset alignment, larger on
+    // SwiftShader than on lavapipe: one from element 1000 starts before byte 4000 there and holds
+    // more than 4096 bytes. One from byte 4096 fits under any alignment up to 4096.
+    assert!(t.window(&gpu, 1024, 1000).is_ok());
 }
 
 #[test]

@@ -31,9 +31,14 @@ pub struct Gpu {
     subgroups: bool,
 }
 
+/// Validation as the build asks for it (debug builds, `WGPU_VALIDATION`), without the shaders'
+/// debug information: it embeds the WGSL as SPIR-V source language 10, which validation layers
+/// before 1.3.250 (Debian 12's is 1.3.239) reject on every shader ("Invalid source language
+/// operand: 10"). `WGPU_DEBUG=1` still turns it on.
 fn instance() -> wgpu::Instance {
     wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::PRIMARY,
+        flags: wgpu::InstanceFlags::from_build_config().difference(wgpu::InstanceFlags::DEBUG).with_env(),
         ..wgpu::InstanceDescriptor::new_without_display_handle()
     })
 }

@@ -9,6 +9,8 @@ mod split;
 mod tensor;
 mod timing;
 
+pub mod validation;
+
 pub use device::{adapters, Gpu, GpuOptions};
 pub use dispatch::{grid, Kernel, Shader, Window};
 pub use split::pieces;
