@@ -1,6 +1,7 @@
 //! `gastereo infer`: the disparity of a pair, or of every pair in a list (sharded, resumable).
 
 use crate::setup::ModelArgs;
+use gastereo_core::executor::Progress;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_infer::scale::Range;
 use gastereo_infer::Model;
@@ -143,7 +144,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         .with_key("left", time_left),
     );
     let mut advance = |done: f64| bar.set_position((done * 1000.0) as u64);
-    let progress: Option<&mut (dyn FnMut(f64) + Send)> = if bar.is_hidden() { None } else { Some(&mut advance) };
+    let progress: Option<&mut Progress<'_>> = if bar.is_hidden() { None } else { Some(&mut advance) };
     let (l, r) = read_pair(left, right)?;
     let inferred = match progress {
         Some(p) => s.engine.infer_with_progress(&l, &r, p)?,

@@ -1,6 +1,7 @@
 //! Training: the whole-model gradient against finite differences (CPU reference, f64), and one
 //! training step on the native CPU backend and the GPU against the reference.
 
+use gastereo_core::executor::Progress;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Executor, SeededRng, Tensor};
 use gastereo_models::ganet::{self, Training};
@@ -171,7 +172,7 @@ impl Executor for Ref64 {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor<f32>>,
-        _: Option<&mut (dyn FnMut(f64) + Send)>,
+        _: Option<&mut Progress<'_>>,
     ) -> gastereo_core::Result<Vec<Tensor<f32>>> {
         self.load(inputs)?;
         let out = gastereo_ref::executor::run(graph, &self.feeds)?;

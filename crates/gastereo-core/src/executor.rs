@@ -5,6 +5,9 @@ use crate::graph::Graph;
 use crate::{Result, Tensor};
 use std::collections::HashMap;
 
+/// Told the fraction of a run's FLOPs done (0…1) as the work completes.
+pub type Progress<'a> = dyn FnMut(f64) + Send + 'a;
+
 pub trait Executor: Send {
     /// Where it runs: "NVIDIA H100 …", "llvmpipe (…)", "native CPU (2 threads)", "CPU reference".
     fn name(&self) -> String;
@@ -18,7 +21,7 @@ pub trait Executor: Send {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor>,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor>>;
 
     /// The most memory the runs have held at once so far, in bytes, where the backend knows it.

@@ -7,6 +7,7 @@
 use crate::kernels::CpuKernels;
 use crate::Cpu;
 use gastereo_core::executor::with_inputs;
+use gastereo_core::executor::Progress;
 use gastereo_core::fusion::{rewrite, Fused, Fusions, Plan, Source};
 use gastereo_core::graph::Graph;
 use gastereo_core::ops::Op;
@@ -121,12 +122,7 @@ fn gib(b: u64) -> f64 {
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights by name, on `cpu`'s threads;
 /// `progress` is told the fraction of the graph's FLOPs done after every op that has any.
-pub fn run(
-    cpu: &Cpu,
-    graph: &Graph,
-    feeds: &HashMap<String, Tensor>,
-    progress: &mut (dyn FnMut(f64) + Send),
-) -> Result<Vec<Tensor>> {
+pub fn run(cpu: &Cpu, graph: &Graph, feeds: &HashMap<String, Tensor>, progress: &mut Progress<'_>) -> Result<Vec<Tensor>> {
     run_timed(cpu, graph, feeds, progress, &mut HashMap::new())
 }
 
@@ -135,7 +131,7 @@ pub fn run_timed(
     cpu: &Cpu,
     graph: &Graph,
     feeds: &HashMap<String, Tensor>,
-    progress: &mut (dyn FnMut(f64) + Send),
+    progress: &mut Progress<'_>,
     times: &mut HashMap<&'static str, f64>,
 ) -> Result<Vec<Tensor>> {
     let plan = rewrite(graph, Fusions::ALL);
@@ -195,7 +191,7 @@ impl Executor for CpuExecutor {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor>,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor>> {
         let inputs = inputs.iter().map(|(k, t)| (k.clone(), t.clone())).collect();
         let cpu = &self.cpu;

@@ -6,6 +6,7 @@
 use crate::kernels::GpuKernels;
 use crate::runtime::{Gpu, GpuTensor};
 use gastereo_core::executor::with_inputs;
+use gastereo_core::executor::Progress;
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
@@ -25,7 +26,7 @@ pub fn run_with_progress(
     gpu: &Gpu,
     graph: &Graph,
     feeds: &HashMap<String, GpuTensor>,
-    progress: &mut (dyn FnMut(f64) + Send),
+    progress: &mut Progress<'_>,
 ) -> Result<Vec<GpuTensor>> {
     let mut parts = Parts { finished: Arc::new(AtomicU64::new(0)), told: 0.0, pending: Vec::new(), progress };
     let out = record(gpu, graph, feeds, Some(&mut parts))?;
@@ -43,7 +44,7 @@ struct Parts<'a> {
     finished: Arc<AtomicU64>,
     told: f64,
     pending: Vec<wgpu::SubmissionIndex>,
-    progress: &'a mut (dyn FnMut(f64) + Send),
+    progress: &'a mut Progress<'a>,
 }
 
 impl Parts<'_> {
@@ -126,7 +127,7 @@ impl Executor for GpuExecutor {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor>,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor>> {
         let inputs = inputs.iter().map(|(k, t)| Ok((k.clone(), self.gpu.upload(t)?))).collect::<Result<_>>()?;
         let gpu = &self.gpu;

@@ -5,6 +5,7 @@ use crate::auto_range::{self, Found};
 use crate::border;
 use crate::scale::{restore, scaled_size, Range};
 use crate::weighted_median::weighted_median;
+use gastereo_core::executor::Progress;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
 use gastereo_cpu::CpuExecutor;
@@ -192,17 +193,12 @@ impl Engine {
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
-        progress: &mut (dyn FnMut(f64) + Send),
+        progress: &mut Progress<'_>,
     ) -> Result<Inferred> {
         self.run(left, right, Some(progress))
     }
 
-    fn run(
-        &mut self,
-        left: &RgbImage,
-        right: &RgbImage,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
-    ) -> Result<Inferred> {
+    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut Progress<'_>>) -> Result<Inferred> {
         if (left.width, left.height) != (right.width, right.height) {
             return Err(Error::Invalid(format!(
                 "left image is {}×{} but right image is {}×{}",
@@ -215,7 +211,7 @@ impl Engine {
             Planning::Auto { max_scale } => {
                 // The first pass is about a tenth of the work: it gets that share of the bar.
                 let mut first = progress.as_mut().map(|p| move |f: f64| p(0.1 * f));
-                let first = first.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send));
+                let first = first.as_mut().map(|p| p as &mut Progress);
                 self.find_range(left, right, max_scale, first)?
             }
         };
@@ -253,30 +249,20 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         max_scale: f32,
-        mut progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        mut progress: Option<&mut Progress<'_>>,
     ) -> Result<(Range, Found)> {
         let trusted = auto_range::trusted_mask(left);
         let mut first_scale = auto_range::first_pass_scale(left.width);
         loop {
             // Each view's pass gets half of the bar's share (a reborrow for that pass alone).
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 * f));
-            let disp = self.run_scaled(
-                left,
-                right,
-                first_scale,
-                self.planes,
-                pass.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send)),
-            )?;
+            let disp =
+                self.run_scaled(left, right, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))?;
             // The right view's disparity: the mirrored pair's left view is the right view mirrored.
             let (l, r) = (auto_range::mirrored(right), auto_range::mirrored(left));
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 + 0.5 * f));
-            let of_right = self.run_scaled(
-                &l,
-                &r,
-                first_scale,
-                self.planes,
-                pass.as_mut().map(|p| p as &mut (dyn FnMut(f64) + Send)),
-            )?;
+            let of_right =
+                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))?;
             let of_right = auto_range::mirrored_map(&of_right);
             match auto_range::percentile(&disp, &of_right, &trusted, first_scale) {
                 Err(trusted) => {
@@ -306,7 +292,7 @@ impl Engine {
         right: &RgbImage,
         scale: f32,
         planes: usize,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Tensor<f32>> {
         let (width, height) = scaled_size(left.width, left.height, scale);
         if (width, height) == (left.width, left.height) {
@@ -321,7 +307,7 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         planes: usize,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Tensor<f32>> {
         let m = self.arch.multiple();
         let l = prepare(&left.planes, left.height, left.width, m)?;

@@ -2,6 +2,7 @@
 
 use crate::kernels::RefKernels;
 use gastereo_core::executor::with_inputs;
+use gastereo_core::executor::Progress;
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
@@ -18,7 +19,7 @@ pub fn run<T: Real>(graph: &Graph, feeds: &HashMap<String, Tensor<T>>) -> Result
 pub fn run_with_progress<T: Real>(
     graph: &Graph,
     feeds: &HashMap<String, Tensor<T>>,
-    progress: &mut (dyn FnMut(f64) + Send),
+    progress: &mut Progress<'_>,
 ) -> Result<Vec<Tensor<T>>> {
     let plan = rewrite(graph, Fusions::NONE);
     let mut told = |_: &mut RefKernels<T>, i: usize, done: f64| {
@@ -50,7 +51,7 @@ impl Executor for RefExecutor {
         &mut self,
         graph: &Graph,
         inputs: &HashMap<String, Tensor<f32>>,
-        progress: Option<&mut (dyn FnMut(f64) + Send)>,
+        progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor<f32>>> {
         let inputs = inputs.iter().map(|(k, t)| (k.clone(), t.clone())).collect();
         with_inputs(&mut self.weights, inputs, |feeds| run_with_progress(graph, feeds, progress.unwrap_or(&mut |_| {})))
