@@ -122,7 +122,12 @@ fn gib(b: u64) -> f64 {
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights by name, on `cpu`'s threads;
 /// `progress` is told the fraction of the graph's FLOPs done after every op that has any.
-pub fn run(cpu: &Cpu, graph: &Graph, feeds: &HashMap<String, Tensor>, progress: &mut Progress<'_>) -> Result<Vec<Tensor>> {
+pub fn run(
+    cpu: &Cpu,
+    graph: &Graph,
+    feeds: &HashMap<String, Tensor>,
+    progress: &mut Progress<'_>,
+) -> Result<Vec<Tensor>> {
     run_timed(cpu, graph, feeds, progress, &mut HashMap::new())
 }
 
