@@ -16,10 +16,14 @@ pub enum Arch {
     /// GA-Net-1 followed by gastereo's refinement of its disparity at full resolution, guided by the
     /// left image (see `ganet1`).
     Ganet1Refined,
+    /// GA-Net-1r with a second SGA layer on its cost volume, guided by a second guidance head (see
+    /// `ganet1`).
+    Ganet1Refined2,
 }
 
 impl Arch {
-    pub const ALL: [Arch; 4] = [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1, Arch::Ganet1Refined];
+    pub const ALL: [Arch; 5] =
+        [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1, Arch::Ganet1Refined, Arch::Ganet1Refined2];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -27,6 +31,7 @@ impl Arch {
             Arch::Ganet11 => "ganet11",
             Arch::Ganet1 => "ganet-1",
             Arch::Ganet1Refined => "ganet-1r",
+            Arch::Ganet1Refined2 => "ganet-1r2",
         }
     }
 
@@ -35,18 +40,20 @@ impl Arch {
     pub fn multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 48,
-            Arch::Ganet1 | Arch::Ganet1Refined => 16,
+            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 => 16,
         }
     }
 
     /// The prefixes of the tensors that training has and weights for inference may lack, so that
     /// `train --init` makes them fresh: the official models' extra training heads (disp0, disp1),
-    /// and GA-Net-1r's refinement, when it starts from GA-Net-1 weights.
+    /// GA-Net-1r's refinement, when it starts from GA-Net-1 weights, and GA-Net-1r2's second SGA,
+    /// when it starts from GA-Net-1r weights.
     pub fn training_only(self) -> &'static [&'static str] {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => &["cost_agg.disp0.", "cost_agg.disp1."],
             Arch::Ganet1 => &[],
             Arch::Ganet1Refined => &["refine."],
+            Arch::Ganet1Refined2 => &["refine.", "cost_agg.sga2.", "guidance.weight_sg2."],
         }
     }
 
@@ -55,7 +62,7 @@ impl Arch {
     pub fn max_disp_multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 12,
-            Arch::Ganet1 | Arch::Ganet1Refined => 4,
+            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 => 4,
         }
     }
 }

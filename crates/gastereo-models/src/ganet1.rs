@@ -41,20 +41,29 @@
 //! Training weighs the refined head 1 and the unrefined one 0.5. `residual` starts at zero, so a
 //! refinement added to trained GA-Net-1 weights (`train --init`) starts as the identity. It adds
 //! about 0.04 M parameters and 4 GFLOP at 1000×300 (51 in all).
+//!
+//! **`ganet-1r2`** adds a second SGA block after the first, `cost_agg.sga2`, with its own guidance
+//! `guidance.weight_sg2` (3×3 conv 32→320 of `guidance.conv`): on textureless and dark surfaces one
+//! SGA pass carries too little context from the textured pixels around them. Its batch norm's γ
+//! starts at 0.01, so that the block added to trained GA-Net-1r weights starts next to the
+//! identity (its input is a ReLU's, so the skip and ReLU pass it on) while still passing a
+//! gradient. It adds about 0.09 M parameters and 4 GFLOP at 1000×300.
 
 use crate::builder::{Builder, Kind};
+use crate::Arch;
 use gastereo_core::graph::Value;
 use gastereo_core::Result;
 
-/// Builds GA-Net-1 into `b`; returns its one head and its loss weight.
+/// Builds GA-Net-1 or one of its variants into `b`; returns its heads and their loss weights.
 pub(crate) fn assemble(
     b: &mut Builder,
     max_disp: usize,
     n: usize,
     height: usize,
     width: usize,
-    refine: bool,
+    arch: Arch,
 ) -> Result<Vec<(Value, f64)>> {
+    let second_sga = arch == Arch::Ganet1Refined2;
     let left = b.graph.input("left", &[n, 3, height, width]);
     let right = b.graph.input("right", &[n, 3, height, width]);
     let k3: &[usize] = &[3, 3];
@@ -63,16 +72,24 @@ pub(crate) fn assemble(
     let x = b.basic_conv("conv_x", fl, 16, Kind::Conv2d, k3, 1, 1, true)?;
     let y = b.basic_conv("conv_y", fr, 16, Kind::Conv2d, k3, 1, 1, true)?;
     let cv = b.graph.cost_volume(x, y, max_disp / 4 + 1)?;
-    let sg = b.module("guidance", |b| {
+    let (sg1, sg2) = b.module("guidance", |b| {
         let g = b.basic_conv("conv", fl, 32, Kind::Conv2d, k3, 1, 1, true)?;
-        b.module("weight_sg1", |b| b.conv(g, 320, Kind::Conv2d, k3, 1, 1))
+        let sg1 = b.module("weight_sg1", |b| b.conv(g, 320, Kind::Conv2d, k3, 1, 1))?;
+        let sg2 = match second_sga {
+            true => Some(b.module("weight_sg2", |b| b.conv(g, 320, Kind::Conv2d, k3, 1, 1))?),
+            false => None,
+        };
+        Ok((sg1, sg2))
     })?;
     let disp = b.module("cost_agg", |b| {
         let x = b.basic_conv("conv_start", cv, 16, Kind::Conv3d, &[3, 3, 3], 1, 1, false)?;
-        let x = b.sga_block("sga1", x, sg, false)?;
+        let mut x = b.sga_block("sga1", x, sg1, false)?;
+        if let Some(sg2) = sg2 {
+            x = b.sga_block("sga2", x, sg2, false)?;
+        }
         b.disp("disp1", x, 4, max_disp)
     })?;
-    if !refine {
+    if arch == Arch::Ganet1 {
         return Ok(vec![(disp, 1.0)]);
     }
     let refined = b.module("refine", |b| refinement(b, left, disp, max_disp))?;

@@ -53,6 +53,17 @@ fn ganet1_is_light_enough_for_real_time() {
     let refined = ganet::build(Arch::Ganet1Refined, 192, 1, 304, 1008).unwrap().flops() * 1e-9;
     println!("GA-Net-1r: {refined:.1} GFLOP at 1000x300");
     assert!(refined > gflop && refined <= 1.25 * gflop, "the refinement takes {:.1} GFLOP", refined - gflop);
+    let second = ganet::build(Arch::Ganet1Refined2, 192, 1, 304, 1008).unwrap();
+    let second_params: usize = second
+        .params()
+        .iter()
+        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+        .map(|(_, s)| s.iter().product::<usize>())
+        .sum();
+    let second_gflop = second.flops() * 1e-9;
+    println!("GA-Net-1r2: {second_params} parameters, {second_gflop:.1} GFLOP at 1000x300");
+    // The second SGA and its guidance: a tenth more work, still real-time.
+    assert!(second_gflop > refined && second_gflop <= 1.15 * refined, "{second_gflop} GFLOP");
     assert!((250_000..600_000).contains(&params), "{params} parameters (the paper: about 0.5 M)");
     assert!(gflop <= 50.0, "{gflop} GFLOP");
     let deep = ganet::build(Arch::GanetDeep, 192, 1, 384, 1248).unwrap().flops() * 1e-9;

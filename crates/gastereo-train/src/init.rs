@@ -8,10 +8,14 @@ use std::collections::HashMap;
 
 /// A fresh tensor for parameter `name` of `shape`, from `rng`. A weight named `….residual.weight`
 /// (gastereo's refinement, not the official models) starts at zero, so that its branch starts as
-/// the identity.
+/// the identity; GA-Net-1r2's second SGA's batch norm starts at γ 0.01, next to the identity
+/// (exactly 0 would stop its gradient at the ReLU after it).
 pub fn fresh(name: &str, shape: &[usize], rng: &mut SeededRng) -> Tensor {
     if name.ends_with(".residual.weight") {
         return Tensor::zeros(shape);
+    }
+    if name == "cost_agg.sga2.bn_relu.0.weight" {
+        return Tensor::from_vec(shape, vec![0.01; shape[0]]);
     }
     let ones = name.ends_with("running_var") || (name.ends_with(".weight") && shape.len() == 1);
     if ones {
