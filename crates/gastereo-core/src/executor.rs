@@ -4,6 +4,11 @@
 use crate::graph::Graph;
 use crate::{Result, Tensor};
 use std::collections::HashMap;
+use std::future::Future;
+use std::pin::Pin;
+
+/// A run's result as a future: see [`Executor::run_async`].
+pub type Running<'a> = Pin<Box<dyn Future<Output = Result<Vec<Tensor>>> + 'a>>;
 
 /// Told the fraction of a run's FLOPs done (0…1) as the work completes.
 pub type Progress<'a> = dyn FnMut(f64) + Send + 'a;
@@ -23,6 +28,18 @@ pub trait Executor: Send {
         inputs: &HashMap<String, Tensor>,
         progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor>>;
+
+    /// [`Executor::run`] for hosts that must not block while the device works (a browser, whose
+    /// GPU results arrive through its event loop). Backends that compute on the calling thread
+    /// return their finished result.
+    fn run_async<'a>(
+        &'a mut self,
+        graph: &'a Graph,
+        inputs: &'a HashMap<String, Tensor>,
+        progress: Option<&'a mut Progress<'a>>,
+    ) -> Running<'a> {
+        Box::pin(std::future::ready(self.run(graph, inputs, progress)))
+    }
 
     /// The most memory the runs have held at once so far, in bytes, where the backend knows it.
     fn peak_bytes(&self) -> Option<u64>;

@@ -152,7 +152,7 @@ pub(crate) fn to_big(gpu: &Gpu, t: &Taps, small: &GpuTensor, w: &GpuTensor) -> R
     let out = gpu.empty(&t.big_shape())?;
     let (a_per, b_win) = t.chunk_plan(gpu, "conv_transpose")?;
     // Output channels per dispatch: up to OUT_WINDOWS windows of b_win.
-    let b_per = whole_blocks(b_win * OUT_WINDOWS);
+    let b_per = whole_blocks(b_win * out_window_count(gpu));
     let (ss, bs, kv): (usize, usize, usize) = (t.small.iter().product(), t.big.iter().product(), t.kvol());
     for n in 0..t.batch {
         for (j, a) in pieces(t.a, a_per).enumerate() {
@@ -188,10 +188,20 @@ pub(crate) fn to_small(gpu: &Gpu, t: &Taps, big: &GpuTensor, w: &GpuTensor) -> R
 /// Output windows one `conv_forward` or `conv_transpose_forward` dispatch writes through.
 const OUT_WINDOWS: usize = 3;
 
+/// The output windows a dispatch may use on `gpu`: one where writable bindings must not overlap.
+fn out_window_count(gpu: &Gpu) -> usize {
+    if gpu.separate_writes() {
+        1
+    } else {
+        OUT_WINDOWS
+    }
+}
+
 /// The windows of channels `first..first + len` of `out` (slabs of `slab` elements), `per_window`
-/// channels each, with their element bases; those past the chunk repeat the first (never written).
+/// channels each, with their element bases; those past the chunk are spare buffers (never
+/// written).
 fn out_windows<'a>(
-    gpu: &Gpu,
+    gpu: &'a Gpu,
     out: &'a GpuTensor,
     first: usize,
     len: usize,
@@ -203,7 +213,7 @@ fn out_windows<'a>(
         windows.push(out.window(gpu, (first + c0) * slab, n * slab)?);
     }
     while windows.len() < OUT_WINDOWS {
-        windows.push(windows[0]);
+        windows.push((gpu.spare(windows.len() - 1), 0));
     }
     Ok(windows)
 }
@@ -219,7 +229,7 @@ pub(crate) fn to_small_from(
     let (ss, bs, kv) = (t.small_slab(), t.big_slab(), t.kvol());
     // Output channels per window, and per dispatch (up to OUT_WINDOWS windows, one weight window).
     let a_win = gpu.units_per_window(ss, "conv")?;
-    let a_per = whole_blocks((a_win * OUT_WINDOWS).min(gpu.units_per_window(t.b * kv, "conv weight")?));
+    let a_per = whole_blocks((a_win * out_window_count(gpu)).min(gpu.units_per_window(t.b * kv, "conv weight")?));
     let b_per = gpu.units_per_window(bs, "conv")?;
     // (part, channel offset of the part, its channels): chunks of b never straddle two parts.
     let parts: Vec<(Option<&GpuTensor>, usize, usize)> = match &big {

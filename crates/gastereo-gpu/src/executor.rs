@@ -5,8 +5,7 @@
 
 use crate::kernels::GpuKernels;
 use crate::runtime::{Gpu, GpuTensor};
-use gastereo_core::executor::with_inputs;
-use gastereo_core::executor::Progress;
+use gastereo_core::executor::{with_inputs, Progress, Running};
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
@@ -129,13 +128,30 @@ impl Executor for GpuExecutor {
         inputs: &HashMap<String, Tensor>,
         progress: Option<&mut Progress<'_>>,
     ) -> Result<Vec<Tensor>> {
-        let inputs = inputs.iter().map(|(k, t)| Ok((k.clone(), self.gpu.upload(t)?))).collect::<Result<_>>()?;
-        let gpu = &self.gpu;
-        let out = with_inputs(&mut self.weights, inputs, |feeds| match progress {
-            Some(p) => run_with_progress(gpu, graph, feeds, p),
-            None => run(gpu, graph, feeds),
-        });
-        out?.iter().map(|t| self.gpu.download(t)).collect()
+        pollster::block_on(self.run_async(graph, inputs, progress.map(|p| p as &mut Progress)))
+    }
+
+    /// Records the graph, then awaits its results' copies (in a browser, through its event loop).
+    /// With `progress` it waits for each part, which a browser cannot: it gets none there.
+    fn run_async<'a>(
+        &'a mut self,
+        graph: &'a Graph,
+        inputs: &'a HashMap<String, Tensor>,
+        progress: Option<&'a mut Progress<'a>>,
+    ) -> Running<'a> {
+        Box::pin(async move {
+            let inputs = inputs.iter().map(|(k, t)| Ok((k.clone(), self.gpu.upload(t)?))).collect::<Result<_>>()?;
+            let gpu = &self.gpu;
+            let outputs = with_inputs(&mut self.weights, inputs, |feeds| match progress {
+                Some(p) => run_with_progress(gpu, graph, feeds, p),
+                None => run(gpu, graph, feeds),
+            })?;
+            let mut out = Vec::with_capacity(outputs.len());
+            for t in &outputs {
+                out.push(self.gpu.download_async(t).await?);
+            }
+            Ok(out)
+        })
     }
 
     fn peak_bytes(&self) -> Option<u64> {

@@ -185,7 +185,7 @@ impl Engine {
 
     /// The disparity of `left` (H × W) against `right`, which must be the same size.
     pub fn infer(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Inferred> {
-        self.run(left, right, None)
+        pollster::block_on(self.run(left, right, None))
     }
 
     /// [`Engine::infer`], telling `progress` the fraction of the model's work done (0…1) as it goes.
@@ -195,10 +195,21 @@ impl Engine {
         right: &RgbImage,
         progress: &mut Progress<'_>,
     ) -> Result<Inferred> {
-        self.run(left, right, Some(progress))
+        pollster::block_on(self.run(left, right, Some(progress)))
     }
 
-    fn run(&mut self, left: &RgbImage, right: &RgbImage, progress: Option<&mut Progress<'_>>) -> Result<Inferred> {
+    /// [`Engine::infer`] as a future, for a host that must not block while the device works (a
+    /// browser: see [`gastereo_core::Executor::run_async`]).
+    pub async fn infer_async(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Inferred> {
+        self.run(left, right, None).await
+    }
+
+    async fn run(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        progress: Option<&mut Progress<'_>>,
+    ) -> Result<Inferred> {
         if (left.width, left.height) != (right.width, right.height) {
             return Err(Error::Invalid(format!(
                 "left image is {}×{} but right image is {}×{}",
@@ -212,14 +223,14 @@ impl Engine {
                 // The first pass is about a tenth of the work: it gets that share of the bar.
                 let mut first = progress.as_mut().map(|p| move |f: f64| p(0.1 * f));
                 let first = first.as_mut().map(|p| p as &mut Progress);
-                self.find_range(left, right, max_scale, first)?
+                self.find_range(left, right, max_scale, first).await?
             }
         };
         let mut second = progress.map(|p| {
             let offset = if found == Found::Given { 0.0 } else { 0.1 };
             move |f: f64| p(offset + (1.0 - offset) * f)
         });
-        let mut disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
+        let mut disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _)).await?;
         // A range found too small clips the nearest surfaces at its ceiling: the pair runs once more
         // with a wider one.
         if let (Planning::Auto { max_scale }, Found::Estimated { percentile, first_scale, .. }) = (self.planning, found)
@@ -228,7 +239,7 @@ impl Engine {
                 let wider = auto_range::WIDEN * percentile;
                 range = auto_range::plan(wider, first_scale, self.planes, max_scale, self.arch.max_disp_multiple());
                 found = Found::Estimated { percentile, first_scale, widened: true };
-                disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _))?;
+                disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _)).await?;
             }
         }
         let disp = match self.border {
@@ -244,7 +255,7 @@ impl Engine {
 
     /// The range of a pair from first passes at small factors (halved while one may be clipped),
     /// or the model's full range at the pair's size where too little of it is textured.
-    fn find_range(
+    async fn find_range(
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
@@ -256,13 +267,14 @@ impl Engine {
         loop {
             // Each view's pass gets half of the bar's share (a reborrow for that pass alone).
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 * f));
-            let disp =
-                self.run_scaled(left, right, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))?;
+            let disp = self
+                .run_scaled(left, right, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))
+                .await?;
             // The right view's disparity: the mirrored pair's left view is the right view mirrored.
             let (l, r) = (auto_range::mirrored(right), auto_range::mirrored(left));
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 + 0.5 * f));
             let of_right =
-                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))?;
+                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress)).await?;
             let of_right = auto_range::mirrored_map(&of_right);
             match auto_range::percentile(&disp, &of_right, &trusted, first_scale) {
                 Err(trusted) => {
@@ -286,7 +298,7 @@ impl Engine {
 
     /// The model's disparity of the pair run at `scale` times its size with `planes` planes, back
     /// at its size.
-    fn run_scaled(
+    async fn run_scaled(
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
@@ -296,13 +308,14 @@ impl Engine {
     ) -> Result<Tensor<f32>> {
         let (width, height) = scaled_size(left.width, left.height, scale);
         if (width, height) == (left.width, left.height) {
-            return self.run_at_size(left, right, planes, progress);
+            return self.run_at_size(left, right, planes, progress).await;
         }
-        let disp = self.run_at_size(&left.resized(width, height), &right.resized(width, height), planes, progress)?;
+        let (l, r) = (left.resized(width, height), right.resized(width, height));
+        let disp = self.run_at_size(&l, &r, planes, progress).await?;
         Ok(restore(&disp, left.width, left.height))
     }
 
-    fn run_at_size(
+    async fn run_at_size(
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
@@ -326,7 +339,8 @@ impl Engine {
         };
         let graph = &self.graphs[k].1;
         let inputs = HashMap::from([("left".to_string(), l.tensor.clone()), ("right".to_string(), r.tensor)]);
-        let disp = self.executor.run(graph, &inputs, progress)?.remove(0);
+        let progress = progress.map(|p| p as &mut Progress);
+        let disp = self.executor.run_async(graph, &inputs, progress).await?.remove(0);
         Ok(l.crop(&disp))
     }
 }

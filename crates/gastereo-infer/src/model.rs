@@ -5,8 +5,8 @@
 use crate::engine::{executor, Device, Engine, Inferred, Planning};
 use crate::regression::{self, Window};
 use crate::scale::{self, Range};
-use crate::{border, default_model, weighted_median};
-use gastereo_core::{Error, Result};
+use crate::{border, weighted_median};
+use gastereo_core::{Error, Executor, Result};
 use gastereo_io::images::RgbImage;
 use gastereo_models::weights::{load_pth, load_safetensors, Checkpoint};
 use gastereo_models::Arch;
@@ -51,12 +51,20 @@ fn open_weights(path: &Path) -> Result<Checkpoint> {
 fn weights(model: Option<&Path>) -> Result<(Checkpoint, String)> {
     match model {
         Some(path) => Ok((open_weights(path)?, path.display().to_string())),
-        None => {
-            let ckpt = default_model::load()?;
-            let name = format!("the built-in {}", ckpt.meta.get("name").map_or("model", String::as_str));
-            Ok((ckpt, name))
-        }
+        None => builtin(),
     }
+}
+
+#[cfg(feature = "builtin")]
+fn builtin() -> Result<(Checkpoint, String)> {
+    let ckpt = crate::default_model::load()?;
+    let name = format!("the built-in {}", ckpt.meta.get("name").map_or("model", String::as_str));
+    Ok((ckpt, name))
+}
+
+#[cfg(not(feature = "builtin"))]
+fn builtin() -> Result<(Checkpoint, String)> {
+    Err(Error::Invalid("this build has no built-in model: give the weights".into()))
 }
 
 /// A model on its device with its settings: what `infer` and `eval` run.
@@ -102,9 +110,28 @@ impl Model {
         self.engine.infer(left, right)
     }
 
+    /// [`Model::infer`] as a future (see [`Engine::infer_async`]).
+    pub async fn infer_async(&mut self, left: &RgbImage, right: &RgbImage) -> Result<Inferred> {
+        self.engine.infer_async(left, right).await
+    }
+
     /// The model `options` say, loaded onto its device.
     pub fn open(args: &Options) -> Result<Model> {
         let (ckpt, name) = weights(args.model.as_deref())?;
+        let (executor, note) = executor(args.device, args.threads)?;
+        Model::on(ckpt, name, args, executor, note)
+    }
+
+    /// Weights already read (`name` says what errors call them) on `executor`, with the settings
+    /// of `options` but its model and device: how a host that opens its own device (a browser)
+    /// gets a model. `note` says why the executor was chosen, if that needs saying.
+    pub fn on(
+        ckpt: Checkpoint,
+        name: String,
+        args: &Options,
+        executor: Box<dyn Executor>,
+        note: Option<String>,
+    ) -> Result<Model> {
         let arch = args.arch.or(ckpt.arch).unwrap_or(Arch::GanetDeep);
         // Without a hint, each pair's range is found by a first pass, for weights that choose their
         // own scale (the built-in model); the official checkpoints keep the official semantics.
@@ -113,7 +140,6 @@ impl Model {
             (None, None) if own_scale => Planning::Auto { max_scale: scale::max_scale(&ckpt)? },
             _ => Planning::Fixed(Range::plan(&ckpt, arch, args.max_disp, args.scale)?),
         };
-        let (executor, note) = executor(args.device, args.threads)?;
         let window = regression::window(&ckpt, args.window)?;
         let median = weighted_median::radius(&ckpt, args.median)?;
         let fit = border::fit(&ckpt, args.border)?;

@@ -75,10 +75,30 @@ fn to_png16(d: f32) -> u16 {
 }
 
 fn write_png16(path: &Path, disp: &Tensor<f32>) -> Result<()> {
+    png16(disp).save_with_format(path, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
+}
+
+fn png16(disp: &Tensor<f32>) -> image::ImageBuffer<image::Luma<u16>, Vec<u16>> {
     let (h, w) = dims(disp);
     let data: Vec<u16> = disp.data().iter().map(|&d| to_png16(d)).collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w as u32, h as u32, data).expect("sized");
-    img.save_with_format(path, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
+    image::ImageBuffer::from_raw(w as u32, h as u32, data).expect("sized")
+}
+
+/// `disp` as the bytes of a file of `format` (a download in the browser, where there are no
+/// files), except EXR.
+pub fn encode(format: Format, disp: &Tensor<f32>) -> Result<Vec<u8>> {
+    match format {
+        Format::Pfm => Ok(pfm_bytes(disp)),
+        Format::Npy => Ok(npy_bytes(disp)),
+        Format::Png => {
+            let mut out = std::io::Cursor::new(Vec::new());
+            png16(disp)
+                .write_to(&mut out, image::ImageFormat::Png)
+                .map_err(|e| Error::Invalid(format!("16-bit PNG: {e}")))?;
+            Ok(out.into_inner())
+        }
+        Format::Exr => Err(Error::Invalid("EXR is written to files only".into())),
+    }
 }
 
 fn npy_bytes(disp: &Tensor<f32>) -> Vec<u8> {

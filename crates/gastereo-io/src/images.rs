@@ -21,6 +21,14 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     Ok(planar(&img))
 }
 
+/// An image file's bytes (PNG or JPEG) decoded as [`read_rgb`] decodes the file; `name` says which
+/// image an error is about.
+pub fn decode_rgb(name: &str, bytes: &[u8]) -> Result<RgbImage> {
+    let img =
+        image::load_from_memory(bytes).map_err(|e| Error::Invalid(format!("{name}: not a readable image: {e}")))?;
+    Ok(planar(&img))
+}
+
 /// The RGB planes of a decoded image, by the same conversion for files and for pixels in memory.
 fn planar(img: &image::DynamicImage) -> RgbImage {
     let rgb = img.to_rgb32f();

@@ -1,3 +1,4 @@
+use super::dispatch::Window;
 use super::pipelines::PipelineCache;
 use super::pool::BufferPool;
 use super::timing::Timing;
@@ -29,6 +30,9 @@ pub struct Gpu {
     pub(crate) timing: Mutex<Option<Timing>>,
     timestamps: bool,
     subgroups: bool,
+    /// Tiny buffers for a kernel's unused output bindings: WebGPU rejects a dispatch whose
+    /// writable bindings overlap, so they cannot repeat a used one.
+    spares: [wgpu::Buffer; 2],
 }
 
 /// Validation as the build asks for it (debug builds, `WGPU_VALIDATION`), without the shaders'
@@ -37,15 +41,34 @@ pub struct Gpu {
 /// operand: 10"). `WGPU_DEBUG=1` still turns it on.
 fn instance() -> wgpu::Instance {
     wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::PRIMARY,
+        backends: BACKENDS,
         flags: wgpu::InstanceFlags::from_build_config().difference(wgpu::InstanceFlags::DEBUG).with_env(),
         ..wgpu::InstanceDescriptor::new_without_display_handle()
     })
 }
 
+/// Vulkan, Metal and DX12 natively; in a browser, its WebGPU.
+#[cfg(not(target_arch = "wasm32"))]
+const BACKENDS: wgpu::Backends = wgpu::Backends::PRIMARY;
+#[cfg(target_arch = "wasm32")]
+const BACKENDS: wgpu::Backends = wgpu::Backends::BROWSER_WEBGPU;
+
 /// Every adapter wgpu finds, as (name, device type, backend).
 pub fn adapters() -> Vec<wgpu::AdapterInfo> {
-    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY)).iter().map(|a| a.get_info()).collect()
+    pollster::block_on(instance().enumerate_adapters(BACKENDS)).iter().map(|a| a.get_info()).collect()
+}
+
+/// The adapters to choose from. A browser offers one through `requestAdapter` and lists none.
+async fn candidates(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
+    if cfg!(target_arch = "wasm32") {
+        let options = wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        };
+        instance.request_adapter(&options).await.into_iter().collect()
+    } else {
+        instance.enumerate_adapters(BACKENDS).await
+    }
 }
 
 fn preference(t: wgpu::DeviceType) -> u8 {
@@ -60,8 +83,14 @@ fn preference(t: wgpu::DeviceType) -> u8 {
 
 impl Gpu {
     pub fn new(options: &GpuOptions) -> Result<Gpu> {
+        pollster::block_on(Gpu::new_async(options))
+    }
+
+    /// [`Gpu::new`] as a future, for a browser, which opens its adapter and device through its
+    /// event loop.
+    pub async fn new_async(options: &GpuOptions) -> Result<Gpu> {
         let wanted = options.adapter.clone().or_else(|| std::env::var("GASTEREO_ADAPTER").ok());
-        let mut found = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+        let mut found = candidates(&instance()).await;
         let names: Vec<String> = found.iter().map(|a| a.get_info().name).collect();
         if let Some(w) = &wanted {
             found.retain(|a| a.get_info().name.to_lowercase().contains(&w.to_lowercase()));
@@ -82,13 +111,24 @@ impl Gpu {
         features.set(wgpu::Features::TIMESTAMP_QUERY, timestamps);
         features.set(wgpu::Features::SUBGROUP, subgroups);
         let limits = adapter.limits();
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("gastereo"),
-            required_features: features,
-            required_limits: limits.clone(),
-            ..Default::default()
-        }))
-        .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", adapter.get_info().name)))?;
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("gastereo"),
+                required_features: features,
+                required_limits: limits.clone(),
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", adapter.get_info().name)))?;
+        let spare = |_| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("spare output"),
+                size: 256,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
+        };
+        let spares = [0, 1].map(spare);
         let device_max = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
         let max_binding = options.max_binding_bytes.map_or(device_max, |m| m.min(device_max));
         Ok(Gpu {
@@ -104,6 +144,7 @@ impl Gpu {
             timing: Mutex::new(None),
             timestamps,
             subgroups,
+            spares,
         })
     }
 
@@ -144,6 +185,19 @@ impl Gpu {
     /// The largest number of f32 elements a binding window can hold, whatever its start.
     pub fn max_window_elems(&self) -> usize {
         ((self.max_binding - self.offset_alignment) / 4) as usize
+    }
+
+    /// The `i`-th spare binding for an output a dispatch does not use (never written).
+    pub(crate) fn spare(&self, i: usize) -> Window<'_> {
+        Window { buffer: &self.spares[i], offset: 0, size: 256 }
+    }
+
+    /// Whether the writable bindings of one dispatch must not overlap at all, so that a kernel
+    /// writes one window of a tensor per dispatch: WebGPU validates it (windows start at aligned
+    /// offsets, so two windows of one tensor overlap); Vulkan, Metal and DX12 leave it to the
+    /// kernel, which never writes an element twice.
+    pub fn separate_writes(&self) -> bool {
+        cfg!(target_arch = "wasm32")
     }
 
     /// Peak bytes the buffer pool has held at once.

@@ -24,16 +24,26 @@ impl BufferPool {
         let buffer = match self.free.get_mut(&class).and_then(Vec::pop) {
             Some(b) => b,
             None => {
-                let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-                let b = device.create_buffer(&wgpu::BufferDescriptor {
+                let descriptor = wgpu::BufferDescriptor {
                     label: Some("tensor"),
                     size: class,
                     usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
-                });
-                if pollster::block_on(scope.pop()).is_some() {
-                    return None;
-                }
+                };
+                // A browser answers the error scope only through its event loop, which a
+                // synchronous allocation cannot wait for: there, running out of memory is reported
+                // by the device's error handler instead.
+                #[cfg(target_arch = "wasm32")]
+                let b = device.create_buffer(&descriptor);
+                #[cfg(not(target_arch = "wasm32"))]
+                let b = {
+                    let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+                    let b = device.create_buffer(&descriptor);
+                    if pollster::block_on(scope.pop()).is_some() {
+                        return None;
+                    }
+                    b
+                };
                 b
             }
         };

@@ -111,16 +111,26 @@ impl Gpu {
 
     /// Runs everything recorded so far and copies the tensor back.
     pub fn download(&self, t: &GpuTensor) -> Result<Tensor<f32>> {
+        pollster::block_on(self.download_async(t))
+    }
+
+    /// [`Gpu::download`] as a future, for a browser, where the copy arrives through its event
+    /// loop (elsewhere the future is ready when first polled).
+    pub async fn download_async(&self, t: &GpuTensor) -> Result<Tensor<f32>> {
         let bytes = (t.numel() * 4) as u64;
         if bytes == 0 {
             return Ok(Tensor::zeros(t.shape()));
         }
-        let raw = self.read_back(t.buffer(), bytes)?;
+        let raw = self.read_back_async(t.buffer(), bytes).await?;
         Ok(Tensor::from_vec(t.shape(), bytemuck::pod_collect_to_vec(&raw)))
     }
 
     /// Copies the first `bytes` of `src` to the host after everything recorded so far.
     pub(crate) fn read_back(&self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+        pollster::block_on(self.read_back_async(src, bytes))
+    }
+
+    async fn read_back_async(&self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: bytes,
@@ -129,12 +139,14 @@ impl Gpu {
         });
         self.with_encoder(|e| e.copy_buffer_to_buffer(src, 0, &readback, 0, bytes));
         self.flush();
-        let (tx, rx) = std::sync::mpsc::channel();
+        let (tx, rx) = futures_channel::oneshot::channel();
         readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        // Natively the mapping completes in a poll; a browser completes it on its own.
+        #[cfg(not(target_arch = "wasm32"))]
         self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(format!("poll: {e}")))?;
-        rx.recv()
+        rx.await
             .map_err(|_| Error::Gpu("readback callback dropped".into()))?
             .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
         let view = readback.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("map: {e}")))?;
