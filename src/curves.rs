@@ -26,11 +26,16 @@ fn running_mean(values: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
-pub fn draw(log: &Path, out: &Path) -> Result<()> {
+/// Makes the bundled font plotters' "sans-serif" (once).
+pub fn register_font() {
     static REGISTERED: std::sync::Once = std::sync::Once::new();
     REGISTERED.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     });
+}
+
+pub fn draw(log: &Path, out: &Path) -> Result<()> {
+    register_font();
     let rows = read_log(log)?;
     if rows.is_empty() {
         return Ok(());

@@ -1,12 +1,15 @@
 //! `gastereo infer`: the disparity of a pair, or of every pair in a list (sharded, resumable).
 
+use crate::depth::CameraArgs;
+use crate::picture::{self, PictureArgs};
 use crate::setup::ModelArgs;
 use gastereo_core::executor::Progress;
 use gastereo_core::{Error, Result, Tensor};
 use gastereo_infer::scale::Range;
 use gastereo_infer::Model;
+use gastereo_io::camera::Camera;
 use gastereo_io::images::{self, RgbImage};
-use gastereo_io::{colormap, disparity, outputs};
+use gastereo_io::{disparity, outputs, ply};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -20,9 +23,22 @@ pub struct InferArgs {
     /// Give -o several times to write several formats from one run.
     #[arg(short, long)]
     output: Vec<PathBuf>,
-    /// Also writes a colorized PNG (KITTI colormap).
+    /// Also writes a picture of the map (PNG; --colormap, --range, --colorbar).
     #[arg(long)]
     color: Option<PathBuf>,
+    #[command(flatten)]
+    picture: PictureArgs,
+    /// Also writes the depth, focal × baseline / (disparity + doffs) in the baseline's unit:
+    /// .exr, .pfm or .npy (+inf where there is none) or .png (16-bit, depth × 256, 0 where
+    /// there is none). Needs --focal and --baseline, or --calib.
+    #[arg(long, conflicts_with = "list")]
+    depth: Option<PathBuf>,
+    /// Also writes the point cloud as binary PLY: x y z in the left camera's coordinates (x right,
+    /// y down, z forward) and the left image's colour, for every pixel with a depth.
+    #[arg(long, conflicts_with = "list")]
+    points: Option<PathBuf>,
+    #[command(flatten)]
+    camera: CameraArgs,
     #[command(flatten)]
     run: ModelArgs,
     /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder; a third column,
@@ -84,15 +100,60 @@ fn read_pair(left: &Path, right: &Path) -> Result<(RgbImage, RgbImage)> {
     Ok((l, r))
 }
 
-/// Writes `disp` to every output, and its picture to `color`.
-fn write_outputs(disp: &Tensor<f32>, outputs: &[PathBuf], color: Option<&Path>, max_disp: usize) -> Result<()> {
+/// Writes `disp` to every output.
+fn write_outputs(disp: &Tensor<f32>, outputs: &[PathBuf]) -> Result<()> {
     for o in outputs {
         disparity::write(o, disp)?;
     }
-    if let Some(c) = color {
-        colormap::write_png(c, disp, max_disp as f32)?;
-    }
     Ok(())
+}
+
+/// What a single pair's run writes beside its disparity, checked before the model loads.
+struct Extras {
+    camera: Option<Camera>,
+}
+
+impl Extras {
+    fn check(args: &InferArgs) -> Result<Extras> {
+        if let Some(c) = &args.color {
+            outputs::check_file("--color", c)?;
+        }
+        if let Some(d) = &args.depth {
+            outputs::check_file("--depth", d)?;
+            disparity::Format::of(d)?;
+        }
+        if let Some(p) = &args.points {
+            outputs::check_file("--points", p)?;
+        }
+        let needs = args.depth.as_ref().map(|_| "--depth").or(args.points.as_ref().map(|_| "--points"));
+        let camera = needs.map(|what| args.camera.camera(what)).transpose()?;
+        Ok(Extras { camera })
+    }
+
+    /// Writes them; returns a line for each.
+    fn write(&self, args: &InferArgs, disp: &Tensor<f32>, left: &RgbImage) -> Result<Vec<String>> {
+        let mut said = Vec::new();
+        if let Some(c) = &args.color {
+            let colours = picture::write(c, disp, &args.picture)?;
+            said.push(format!("{} in {colours}", c.display()));
+        }
+        if let (Some(d), Some(camera)) = (&args.depth, &self.camera) {
+            disparity::write(d, &camera.depth_map(disp))?;
+            let shift = if camera.doffs != 0.0 { format!(" + {}", camera.doffs) } else { String::new() };
+            said.push(format!(
+                "{}: depth = {} px × {} / (disparity{shift}), in {}",
+                d.display(),
+                camera.focal,
+                camera.baseline,
+                camera.unit
+            ));
+        }
+        if let (Some(p), Some(camera)) = (&args.points, &self.camera) {
+            let n = ply::write(p, disp, left, camera, |_| true)?;
+            said.push(format!("{}: {n} points, in {}", p.display(), camera.unit));
+        }
+        Ok(said)
+    }
 }
 
 /// The pairs decoded on a thread of their own, in order, at most two ahead of the model.
@@ -123,9 +184,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         outputs::check_file("-o", o)?;
         disparity::Format::of(o)?;
     }
-    if let Some(c) = &args.color {
-        outputs::check_file("--color", c)?;
-    }
+    let extras = Extras::check(&args)?;
     for p in [left, right] {
         if !p.exists() {
             return Err(Error::missing(p));
@@ -151,7 +210,8 @@ pub fn run(args: InferArgs) -> Result<()> {
         None => s.engine.infer(&l, &r)?,
     };
     let disp = &inferred.disparity;
-    write_outputs(disp, &args.output, args.color.as_deref(), inferred.range.max_disp)?;
+    write_outputs(disp, &args.output)?;
+    let extra = extras.write(&args, disp, &l)?;
     bar.finish_and_clear();
     let written: Vec<String> = args.output.iter().chain(&args.color).map(|o| o.display().to_string()).collect();
     let peak = s.engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
@@ -163,6 +223,9 @@ pub fn run(args: InferArgs) -> Result<()> {
         s.engine.device_name(),
         peak.unwrap_or_default(),
     );
+    for line in extra {
+        eprintln!("{line}");
+    }
     if let Some(n) = &s.note {
         eprintln!("note: {n}");
     }
@@ -222,7 +285,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
         let done = pair
             .and_then(|(l, r)| engine.infer(&l, &r))
-            .and_then(|d| write_outputs(&d.disparity, std::slice::from_ref(&outputs[k]), None, d.range.max_disp));
+            .and_then(|d| write_outputs(&d.disparity, std::slice::from_ref(&outputs[k])));
         if let Err(e) = done {
             let message = format!("error: {} line {line}: {e}", list.display());
             if bar.is_hidden() {

@@ -11,9 +11,11 @@ mod bench;
 mod colorize;
 mod convert;
 mod curves;
+mod depth;
 mod devices;
 mod evaluate;
 mod infer;
+mod picture;
 mod setup;
 mod training;
 
@@ -38,14 +40,13 @@ enum Command {
     Synth(training::SynthArgs),
     /// Benchmarks every GPU kernel family and whole models on an adapter against its own ceilings.
     Bench(bench::BenchArgs),
-    /// Draws a disparity map (EXR, PFM, PNG or NPY) in the KITTI colours, or with --gt its errors.
+    /// Draws a disparity map (EXR, PFM, PNG or NPY) in a colour map, or with --gt its errors.
     Colorize {
         disparity: PathBuf,
         #[arg(short, long)]
         output: PathBuf,
-        /// The disparity drawn white; by default the map's largest finite value.
-        #[arg(long)]
-        max_disp: Option<f32>,
+        #[command(flatten)]
+        picture: picture::PictureArgs,
         /// Ground truth (0 = unknown): draws the errors instead, in the KITTI devkit's colours,
         /// blue within --threshold pixels and red beyond.
         #[arg(long)]
@@ -89,8 +90,8 @@ fn main() -> ExitCode {
         Command::Synth(args) => training::synth_cmd(args),
         Command::Eval(args) => evaluate::run(args),
         Command::Convert { checkpoint, output, arch, max_disp } => convert::run(&checkpoint, &output, arch, max_disp),
-        Command::Colorize { disparity, output, max_disp, gt, threshold } => {
-            colorize::run(&disparity, &output, max_disp, gt.as_deref(), threshold)
+        Command::Colorize { disparity, output, picture, gt, threshold } => {
+            colorize::run(&disparity, &output, &picture, gt.as_deref(), threshold)
         }
     };
     if let Some(dir) = runtime_dir {

@@ -420,3 +420,110 @@ fn cli_bench_only_times_the_kernels_named() {
     assert_eq!(names, ["softmin_regression_forward", "softmin_regression_backward"]);
     assert!(doc["ceilings"]["copy_gbps"].as_f64().unwrap() > 0.0);
 }
+
+/// `--depth` and `--points` check everything before the model runs: a calibration that cannot be
+/// read, a missing or non-positive focal length or baseline, a PLY path whose folder is absent
+/// each fail in one line naming it, and nothing is written.
+#[test]
+fn cli_depth_and_points_refuse_bad_calibrations_and_write_nothing() {
+    let dir = scratch("depth-errors");
+    let (left, right, model) = (crop("left.jpg", &dir, 48, 32), crop("right.jpg", &dir, 48, 32), weights(&dir));
+    let out = dir.join("d.pfm");
+    let depth = dir.join("z.pfm");
+    let garbage = dir.join("calib.txt");
+    std::fs::write(&garbage, "width=3\n").unwrap();
+    let base = ["infer", s(&left), s(&right), "-o", s(&out), "--model", s(&model)];
+    fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+        [base, extra].concat()
+    }
+    fails_with(
+        &with(&base, &["--depth", s(&depth)]),
+        "--depth needs the calibration: a focal length in px and a baseline (--focal PX --baseline B",
+    );
+    fails_with(&with(&base, &["--depth", s(&depth), "--focal", "700"]), "needs the baseline too");
+    fails_with(
+        &with(&base, &["--depth", s(&depth), "--focal", "700", "--baseline", "0"]),
+        "--baseline 0: must be a positive",
+    );
+    fails_with(&with(&base, &["--depth", s(&depth), "--focal=-5", "--baseline", "1"]), "--focal -5");
+    fails_with(&with(&base, &["--points", s(&dir.join("c.ply")), "--calib", "nope.txt"]), "nope.txt: no such file");
+    fails_with(&with(&base, &["--depth", s(&depth), "--calib", s(&garbage)]), "calib.txt: no cam0= line");
+    fails_with(
+        &with(&base, &["--points", s(&dir.join("no/such/c.ply")), "--focal", "700", "--baseline", "1"]),
+        "--points",
+    );
+    // A bad value clap parses: its usual error (with its --help line).
+    let o = gastereo(&with(&base, &["--color", s(&dir.join("c.png")), "--range", "9:3"]));
+    assert!(!o.status.success() && stderr(&o).contains("LO < HI"), "{}", stderr(&o));
+    for written in [&out, &depth, &dir.join("c.ply"), &dir.join("c.png")] {
+        assert!(!written.exists(), "{} was written", written.display());
+    }
+}
+
+/// Depth is focal × baseline / (disparity + doffs) of the map at the pair's size, also when the
+/// pair ran up-sampled; the PLY has a point for each pixel, in the left camera's coordinates, with
+/// the left image's colours; the picture's colour bar widens it.
+#[test]
+fn cli_depth_points_and_pictures_follow_the_disparity() {
+    let dir = scratch("depth");
+    let (left, right, model) = (crop("left.jpg", &dir, 48, 32), crop("right.jpg", &dir, 48, 32), weights(&dir));
+    let (out, depth, cloud, picture) = (dir.join("d.pfm"), dir.join("z.pfm"), dir.join("c.ply"), dir.join("c.png"));
+    let o = gastereo(&[
+        "infer",
+        s(&left),
+        s(&right),
+        "-o",
+        s(&out),
+        "--model",
+        s(&model),
+        "--scale",
+        "1.5",
+        "--depth",
+        s(&depth),
+        "--points",
+        s(&cloud),
+        "--focal",
+        "500",
+        "--baseline",
+        "0.2",
+        "--doffs",
+        "3",
+        "--color",
+        s(&picture),
+        "--colormap",
+        "turbo",
+        "--colorbar",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("turbo, 0–"), "{}", stderr(&o));
+    let (d, z) = (disparity::read(&out).unwrap(), disparity::read(&depth).unwrap());
+    assert_eq!(z.shape(), [32, 48]);
+    // The synthetic weights' map has negative disparities too: no depth there (d + doffs ≤ 0).
+    let depth_of = |d: f32| if d as f64 + 3.0 > 0.0 { 500.0 * 0.2 / (d as f64 + 3.0) } else { f64::INFINITY };
+    for (&d, &z) in d.data().iter().zip(z.data()) {
+        let want = depth_of(d);
+        assert!(z as f64 == want || (z as f64 - want).abs() <= 1e-5 * want, "depth {z} for disparity {d}: want {want}");
+    }
+    let kept: Vec<usize> = (0..d.numel()).filter(|&i| depth_of(d.data()[i]).is_finite()).collect();
+    assert!(kept.len() > 100 && kept.len() < d.numel(), "{} of {} pixels with a depth", kept.len(), d.numel());
+    let bytes = std::fs::read(&cloud).unwrap();
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let header = String::from_utf8_lossy(&bytes[..end]);
+    assert!(header.contains("format binary_little_endian 1.0\n"), "{header}");
+    assert!(header.contains(&format!("element vertex {}\n", kept.len())), "{header}");
+    assert_eq!(bytes.len() - end, kept.len() * 15);
+    let img = image::open(&left).unwrap().to_rgb8();
+    let (cx, cy) = (23.5, 15.5);
+    for n in [0, kept.len() / 2, kept.len() - 1] {
+        let (i, p) = (kept[n], &bytes[end + 15 * n..end + 15 * (n + 1)]);
+        let f = |k: usize| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap()) as f64;
+        let z = depth_of(d.data()[i]);
+        let (u, v) = ((i % 48) as f64, (i / 48) as f64);
+        let want = [(u - cx) * z / 500.0, (v - cy) * z / 500.0, z];
+        for (k, want) in want.iter().enumerate() {
+            assert!((f(k) - want).abs() <= 1e-5 * z, "point {n} coordinate {k}: {} vs {want}", f(k));
+        }
+        assert_eq!(&p[12..15], &img.get_pixel((i % 48) as u32, (i / 48) as u32).0, "point {n}'s colour");
+    }
+    assert!(image::open(&picture).unwrap().width() > 48, "the colour bar widens the picture");
+}

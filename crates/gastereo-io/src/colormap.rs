@@ -1,7 +1,116 @@
-//! The KITTI devkit's `disp_to_color` colormap, for pictures of disparity maps.
+//! Colour maps for pictures of disparity maps: the KITTI devkit's `disp_to_color` (the default),
+//! turbo, magma and gray, over a range of values; and the KITTI devkit's error colours.
 
 use gastereo_core::{Error, Result, Tensor};
 use std::path::Path;
+use std::str::FromStr;
+
+/// The colour maps of `--colormap`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Colormap {
+    /// The KITTI devkit's `disp_to_color`: black, blue, red, magenta, green, cyan, yellow, white.
+    #[default]
+    Kitti,
+    /// Google's turbo (perceptual, a rainbow without its flaws).
+    Turbo,
+    /// Matplotlib's magma (perceptually uniform, prints in gray).
+    Magma,
+    /// Black to white.
+    Gray,
+}
+
+impl Colormap {
+    pub const NAMES: [&str; 4] = ["kitti", "turbo", "magma", "gray"];
+
+    pub fn name(self) -> &'static str {
+        Colormap::NAMES[self as usize]
+    }
+
+    /// The colour of `t` in [0, 1] (clamped); black for a value that is not finite.
+    pub fn at(self, t: f32) -> [u8; 3] {
+        if !t.is_finite() {
+            return [0, 0, 0];
+        }
+        let t = t.clamp(0.0, 1.0);
+        let of = |c: colorous::Color| [c.r, c.g, c.b];
+        match self {
+            Colormap::Kitti => kitti(t),
+            Colormap::Turbo => of(colorous::TURBO.eval_continuous(t as f64)),
+            Colormap::Magma => of(colorous::MAGMA.eval_continuous(t as f64)),
+            Colormap::Gray => [(t * 255.0).round() as u8; 3],
+        }
+    }
+}
+
+impl FromStr for Colormap {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Colormap, String> {
+        let all = [Colormap::Kitti, Colormap::Turbo, Colormap::Magma, Colormap::Gray];
+        let found = Colormap::NAMES.iter().position(|n| *n == s);
+        found.map(|i| all[i]).ok_or_else(|| format!("{s:?}: one of {}", Colormap::NAMES.join(", ")))
+    }
+}
+
+/// The values the colour map's ends stand for (`--range LO:HI`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Span {
+    pub lo: f32,
+    pub hi: f32,
+}
+
+impl FromStr for Span {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Span, String> {
+        let bad = || format!("{s:?}: expected LO:HI with LO < HI, such as 0:128");
+        let (lo, hi) = s.split_once(':').ok_or_else(bad)?;
+        let (lo, hi): (f32, f32) = (lo.trim().parse().map_err(|_| bad())?, hi.trim().parse().map_err(|_| bad())?);
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(bad());
+        }
+        Ok(Span { lo, hi })
+    }
+}
+
+impl Span {
+    /// 0 to the 99th percentile of the map's finite values: the nearest percent of the pixels
+    /// (often a few spurious ones) would otherwise squeeze the colours of the rest.
+    pub fn of(disp: &Tensor<f32>) -> Span {
+        let mut finite: Vec<f32> = disp.data().iter().copied().filter(|v| v.is_finite()).collect();
+        let top = if finite.is_empty() {
+            0.0
+        } else {
+            let k = ((finite.len() - 1) as f64 * 0.99).round() as usize;
+            *finite.select_nth_unstable_by(k, f32::total_cmp).1
+        };
+        Span { lo: 0.0, hi: top.max(f32::MIN_POSITIVE) }
+    }
+
+    /// `v` as a fraction of the span (not clamped).
+    pub fn unit(&self, v: f32) -> f32 {
+        (v - self.lo) / (self.hi - self.lo)
+    }
+
+    /// "0–62.4 px".
+    pub fn describe(&self) -> String {
+        format!("{}–{} px", short(self.lo), short(self.hi))
+    }
+}
+
+/// A number with at most one decimal, and none where it has none.
+pub fn short(v: f32) -> String {
+    let r = (v * 10.0).round() / 10.0;
+    if r.fract() == 0.0 {
+        format!("{r:.0}")
+    } else {
+        format!("{r:.1}")
+    }
+}
+
+/// The colours of `disp` in `map` over `span` as RGB bytes, row by row; values that are not
+/// finite (unknown) are black.
+pub fn paint(disp: &Tensor<f32>, map: Colormap, span: Span) -> Vec<u8> {
+    disp.data().iter().flat_map(|&d| map.at(span.unit(d))).collect()
+}
 
 /// (r, g, b, weight) knots of `disp_to_color`.
 const KNOTS: [[f32; 4]; 8] = [
@@ -15,12 +124,13 @@ const KNOTS: [[f32; 4]; 8] = [
     [1.0, 1.0, 1.0, 0.0],
 ];
 
-/// The colour of `d / max_disp` (clamped to [0, 1]); non-finite disparities are black.
+/// The KITTI colour of `d / max_disp` (clamped to [0, 1]); non-finite disparities are black.
 pub fn color(d: f32, max_disp: f32) -> [u8; 3] {
-    if !d.is_finite() {
-        return [0, 0, 0];
-    }
-    let v = (d / max_disp).clamp(0.0, 1.0);
+    Colormap::Kitti.at(d / max_disp)
+}
+
+/// `disp_to_color` at `v` in [0, 1].
+fn kitti(v: f32) -> [u8; 3] {
     let total: f32 = KNOTS[..7].iter().map(|k| k[3]).sum();
     let mut start = 0.0;
     for i in 0..7 {
@@ -96,4 +206,46 @@ pub fn write_error_png(path: &Path, disp: &Tensor<f32>, gt: &Tensor<f32>, thresh
         return Err(Error::Invalid(format!("the disparity map is {w}×{h} but its ground truth is {:?}", gt.shape())));
     }
     save(path, h, w, |i| error_color(disp.data()[i], gt.data()[i], threshold))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colour_maps_have_their_published_ends() {
+        assert_eq!(Colormap::Kitti.at(0.0), [0, 0, 0]);
+        assert_eq!(Colormap::Kitti.at(1.0), [255, 255, 255]);
+        // Magma's first and last entries (matplotlib's table); turbo is colorous's polynomial fit
+        // of Google's table: dark at both ends, bright green-yellow in the middle.
+        assert_eq!(Colormap::Magma.at(0.0), [0, 0, 4]);
+        assert_eq!(Colormap::Magma.at(1.0), [252, 253, 191]);
+        let light = |c: [u8; 3]| c.iter().map(|&v| v as u32).sum::<u32>();
+        let turbo = [0.0, 0.5, 1.0].map(|t| Colormap::Turbo.at(t));
+        assert!(light(turbo[1]) > 2 * light(turbo[0]).max(light(turbo[2])), "{turbo:?}");
+        assert!(turbo[2][0] > 2 * turbo[2][2], "turbo ends in red: {turbo:?}");
+        let magma: Vec<u32> = (0..=10).map(|k| light(Colormap::Magma.at(k as f32 / 10.0))).collect();
+        assert!(magma.windows(2).all(|w| w[0] < w[1]), "magma brightens steadily: {magma:?}");
+        assert_eq!(Colormap::Gray.at(0.5), [128; 3]);
+        assert_eq!(Colormap::Turbo.at(f32::NAN), [0, 0, 0]);
+        assert_eq!(Colormap::Gray.at(7.0), [255; 3]);
+        assert_eq!("magma".parse::<Colormap>(), Ok(Colormap::Magma));
+        assert!("jet".parse::<Colormap>().unwrap_err().contains("kitti, turbo, magma, gray"));
+    }
+
+    #[test]
+    fn spans_parse_and_default_to_the_99th_percentile() {
+        assert_eq!("2:64.5".parse::<Span>(), Ok(Span { lo: 2.0, hi: 64.5 }));
+        for bad in ["64", "64:2", "a:b", "1:1", "0:inf"] {
+            assert!(bad.parse::<Span>().is_err(), "{bad}");
+        }
+        // 0..=99 and one far outlier: the 99th percentile of 101 values is the 100th smallest.
+        let mut v: Vec<f32> = (0..100).map(|i| i as f32).collect();
+        v.push(1000.0);
+        v.push(f32::INFINITY);
+        let span = Span::of(&Tensor::from_vec(&[1, 102], v));
+        assert_eq!(span, Span { lo: 0.0, hi: 99.0 });
+        assert_eq!(span.describe(), "0–99 px");
+        assert_eq!(short(62.44), "62.4");
+    }
 }

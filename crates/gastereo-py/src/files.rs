@@ -15,7 +15,7 @@ pub fn to_numpy(py: Python<'_>, disp: Tensor<f32>) -> Bound<'_, PyArray2<f32>> {
 }
 
 /// A 2-D float array as a disparity map (float64 is rounded to float32).
-fn from_numpy(disp: &Bound<'_, PyAny>) -> PyResult<Tensor<f32>> {
+pub fn from_numpy(disp: &Bound<'_, PyAny>) -> PyResult<Tensor<f32>> {
     let (shape, data): (Vec<usize>, Vec<f32>) = if let Ok(a) = disp.extract::<PyReadonlyArray2<'_, f32>>() {
         (a.as_array().shape().to_vec(), a.as_array().iter().copied().collect())
     } else if let Ok(a) = disp.extract::<PyReadonlyArray2<'_, f64>>() {
@@ -46,18 +46,25 @@ pub fn write_disparity(py: Python<'_>, path: PathBuf, disparity: &Bound<'_, PyAn
     py.detach(|| guarded(|| outputs::check_file("write_disparity", &path).and_then(|_| disparity::write(&path, &disp))))
 }
 
-/// `disparity` in the KITTI colours, H×W×3 uint8; `max_disp` is the top of the scale (None: the
-/// largest finite disparity). Non-finite disparities are black.
+/// `disparity` in a colour map ("kitti", "turbo", "magma", "gray"), H×W×3 uint8, over
+/// `range` (lo, hi); `max_disp` gives (0, max_disp). By default: the KITTI colours from 0 to the
+/// largest finite disparity. Non-finite disparities are black.
 #[pyfunction]
-#[pyo3(signature = (disparity, max_disp=None))]
+#[pyo3(signature = (disparity, max_disp=None, colormap="kitti", range=None))]
 pub fn colorize<'py>(
     py: Python<'py>,
     disparity: &Bound<'py, PyAny>,
     max_disp: Option<f32>,
+    colormap: &str,
+    range: Option<(f32, f32)>,
 ) -> PyResult<Bound<'py, PyArray3<u8>>> {
     let disp = from_numpy(disparity)?;
-    let top = colormap::top(max_disp, &disp);
+    let map: colormap::Colormap = colormap.parse().map_err(pyo3::exceptions::PyValueError::new_err)?;
+    let span = match range {
+        Some((lo, hi)) => format!("{lo}:{hi}").parse().map_err(pyo3::exceptions::PyValueError::new_err)?,
+        None => colormap::Span { lo: 0.0, hi: colormap::top(max_disp, &disp) },
+    };
     let (h, w) = (disp.dim(0), disp.dim(1));
-    let rgb = colormap::colorize(&disp, top);
+    let rgb = colormap::paint(&disp, map, span);
     Ok(Array3::from_shape_vec((h, w, 3), rgb).expect("three bytes a pixel").into_pyarray(py))
 }

@@ -110,3 +110,22 @@ impl Pair {
         Ok((self.left.image("left", in_255)?, self.right.image("right", in_255)?))
     }
 }
+
+/// One image (a path or an array), ready to be decoded without the GIL.
+pub struct Image {
+    name: &'static str,
+    input: Input,
+}
+
+impl Image {
+    /// Copies the image out of Python's object (this needs the GIL); `name` says which in errors.
+    pub fn of(name: &'static str, obj: &Bound<'_, PyAny>) -> PyResult<Image> {
+        Ok(Image { name, input: input(name, obj)? })
+    }
+
+    /// Decoded, in [0, 1] (this does not need the GIL).
+    pub fn decode(self) -> Result<RgbImage> {
+        let in_255 = self.input.above_one();
+        self.input.image(self.name, in_255)
+    }
+}

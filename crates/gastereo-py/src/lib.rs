@@ -3,6 +3,7 @@
 
 mod errors;
 mod files;
+mod geometry;
 mod inputs;
 mod model;
 
@@ -81,6 +82,8 @@ fn gastereo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(files::read_disparity, m)?)?;
     m.add_function(wrap_pyfunction!(files::write_disparity, m)?)?;
     m.add_function(wrap_pyfunction!(files::colorize, m)?)?;
+    m.add_function(wrap_pyfunction!(geometry::depth, m)?)?;
+    m.add_function(wrap_pyfunction!(geometry::write_ply, m)?)?;
     m.add_class::<model::Model>()?;
     Ok(())
 }
