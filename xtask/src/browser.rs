@@ -30,6 +30,15 @@ impl Browser {
     /// Closes the browser and returns what the page wrote to its console (errors of the WebGPU
     /// device among them), a line each.
     pub fn close(mut self) -> Vec<String> {
+        // SIGTERM, so that Chromium shuts down and writes out its log (SIGKILL loses its tail);
+        // killed if it has not gone within 20 s.
+        let _ = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
+        for _ in 0..200 {
+            if matches!(self.child.try_wait(), Ok(Some(_))) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
         let log = std::fs::read_to_string(self.profile.join("chrome_debug.log")).unwrap_or_default();
