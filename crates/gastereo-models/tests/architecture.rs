@@ -38,28 +38,27 @@ fn ganet_rejects_sizes_the_official_code_cannot_run() {
     assert!(err.contains("100"), "{err}");
 }
 
+/// The learned parameters of a graph (not the batch norms' running statistics).
+fn learned(g: &gastereo_core::graph::Graph) -> usize {
+    g.params()
+        .iter()
+        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+        .map(|(_, s)| s.iter().product::<usize>())
+        .sum()
+}
+
 #[test]
 fn ganet1_is_light_enough_for_real_time() {
     // 1000×300 pads to 1008×304 (multiples of 16).
     let g = ganet::build(Arch::Ganet1, 192, 1, 304, 1008).unwrap();
-    let params: usize = g
-        .params()
-        .iter()
-        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
-        .map(|(_, s)| s.iter().product::<usize>())
-        .sum();
+    let params = learned(&g);
     let gflop = g.flops() * 1e-9;
     println!("GA-Net-1: {params} parameters, {gflop:.1} GFLOP at 1000x300");
     let refined = ganet::build(Arch::Ganet1Refined, 192, 1, 304, 1008).unwrap().flops() * 1e-9;
     println!("GA-Net-1r: {refined:.1} GFLOP at 1000x300");
     assert!(refined > gflop && refined <= 1.25 * gflop, "the refinement takes {:.1} GFLOP", refined - gflop);
     let second = ganet::build(Arch::Ganet1Refined2, 192, 1, 304, 1008).unwrap();
-    let second_params: usize = second
-        .params()
-        .iter()
-        .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
-        .map(|(_, s)| s.iter().product::<usize>())
-        .sum();
+    let second_params = learned(&second);
     let second_gflop = second.flops() * 1e-9;
     println!("GA-Net-1r2: {second_params} parameters, {second_gflop:.1} GFLOP at 1000x300");
     // The second SGA and its guidance: a tenth more work, still real-time.
