@@ -4,7 +4,7 @@
 # model and flags given after DIR (for example `--model runs/run11/model.safetensors`) three
 # times: at the pair's size with the model's own range (`--scale 1`), with the range given (each
 # set's ceiling as --max-disp), and with none (the range found for each pair). Prints bad-2.0
-# (frame means) and EPE (all pixels) of each set. MODES="found" runs only the last.
+# (frame means) and EPE (all pixels) of each set, and its confidence's sparsification areas. MODES="found" runs only the last.
 #
 #     bash scripts/heldout.sh DIR [EVAL FLAGS...]
 set -euo pipefail
@@ -40,9 +40,11 @@ for s in "${sets[@]}"; do
         range=()
         [ "$mode" = size ] && range=(--scale 1)
         [ "$mode" = given ] && range=(--max-disp "$max")
-        line=$("$gastereo" eval --data "$dir/$name/list.txt" "${range[@]}" "$@" 2>/dev/null | tail -1)
+        out=$("$gastereo" eval --data "$dir/$name/list.txt" "${range[@]}" "$@" 2>/dev/null)
+        line=$(echo "$out" | grep 'pixels with ground truth')
         bad2=$(echo "$line" | sed -E 's/.*frame means: EPE [0-9.]+ px, bad-2 ([0-9.]+) %.*/\1/')
         epe=$(echo "$line" | sed -E 's/.*pixels with ground truth: EPE ([0-9.]+) px.*/\1/')
-        echo "$name (up to $max px) range $mode: bad-2 $bad2 %, EPE $epe px"
+        sparse=$(echo "$out" | grep '^sparsification' | sed -E 's/^sparsification \(the least confident 0 to 95 % removed\): //')
+        echo "$name (up to $max px) range $mode: bad-2 $bad2 %, EPE $epe px; $sparse"
     done
 done

@@ -6,12 +6,16 @@ use gastereo_core::{Error, Result, Tensor};
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::{Dataset, Sample};
+use gastereo_io::colormap::{self, Colormap, Span};
+use gastereo_io::disparity;
 use gastereo_io::images::RgbImage;
-use gastereo_io::{colormap, disparity};
 use gastereo_train::metrics::{frame_mean, sums, Metrics, Sums};
+use gastereo_train::sparsification::Pixels;
 use std::path::{Path, PathBuf};
 
+use crate::picture::{self, PictureArgs};
 use crate::setup::ModelArgs;
+use crate::sparsification;
 use gastereo_infer::Model;
 
 #[derive(clap::Args)]
@@ -29,10 +33,13 @@ pub struct EvalArgs {
     /// Writes the figures as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Writes each disparity (PFM), its picture and its errors (PNG), and the per-image CSV
-    /// (`metrics.csv`) here.
+    /// Writes each disparity (PFM), its picture (--colormap, --range, --colorbar; by default 0 to
+    /// the largest true disparity), its errors and its confidence (PNG), the per-image CSV
+    /// (`metrics.csv`) and the sparsification curves (`sparsification.csv`, `.png`) here.
     #[arg(long)]
     save: Option<PathBuf>,
+    #[command(flatten)]
+    picture: PictureArgs,
     /// Synthetic scenes: how many, their size and their seed (keep it away from training seeds).
     #[arg(long, default_value_t = 16)]
     count: u64,
@@ -58,15 +65,22 @@ fn rgb(s: &Sample, planes: &[f32]) -> RgbImage {
     RgbImage { width: s.width, height: s.height, planes: planes.to_vec() }
 }
 
-/// Writes pair `i`'s disparity (PFM), its picture (white at the largest ground truth) and its
-/// errors against the ground truth (blue within 2 px, red beyond).
-fn save(dir: &Path, i: usize, s: &Sample, disp: &[f32], max_disp: usize) -> Result<()> {
-    let map = Tensor::from_vec(&[s.height, s.width], disp.to_vec());
+/// Writes pair `i`'s disparity (PFM), its picture (by default 0 to the largest ground truth), its
+/// errors against the ground truth (blue within 2 px, red beyond) and its confidence (magma,
+/// 0 to 1).
+fn save(dir: &Path, i: usize, s: &Sample, disp: &Tensor<f32>, conf: &Tensor<f32>, args: &EvalArgs) -> Result<()> {
     let gt = Tensor::from_vec(&[s.height, s.width], s.disp.clone());
-    let white = s.disp.iter().filter(|d| d.is_finite()).fold(0.0f32, |m, &d| m.max(d));
-    disparity::write(&dir.join(format!("{i:06}.pfm")), &map)?;
-    colormap::write_png(&dir.join(format!("{i:06}.png")), &map, if white > 0.0 { white } else { max_disp as f32 })?;
-    colormap::write_error_png(&dir.join(format!("{i:06}-errors.png")), &map, &gt, 2.0)
+    let truest = s.disp.iter().filter(|d| d.is_finite()).fold(0.0f32, |m, &d| m.max(d));
+    let mut look = args.picture.clone();
+    if look.range.is_none() && truest > 0.0 {
+        look.range = Some(Span { lo: 0.0, hi: truest });
+    }
+    disparity::write(&dir.join(format!("{i:06}.pfm")), disp)?;
+    picture::write(&dir.join(format!("{i:06}.png")), disp, &look)?;
+    colormap::write_error_png(&dir.join(format!("{i:06}-errors.png")), disp, &gt, 2.0)?;
+    let sure = PictureArgs { colormap: Colormap::Magma, range: Some(Span { lo: 0.0, hi: 1.0 }), colorbar: false };
+    picture::write(&dir.join(format!("{i:06}-confidence.png")), conf, &sure)?;
+    Ok(())
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
@@ -77,7 +91,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(path) = &args.json {
         gastereo_io::outputs::check_file("--json", path)?;
     }
-    let Model { mut engine, range, planes, arch, name: model, settings, .. } = args.run.open()?;
+    let Model { mut engine, range, planes, arch, name: model, settings, .. } = args.run.open(true)?;
     // Synthetic scenes reach the pair's range where one is given, else the model's.
     let max_disp = range.map_or(planes, |r| r.max_disp);
     let (items, ds): (Vec<String>, Box<dyn Dataset>) = if args.data == "synthetic" {
@@ -106,10 +120,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let (mut total, mut frames, mut csv) =
         (Sums::default(), Vec::new(), String::from("image,pixels,epe,bad1,bad2,bad3,d1,max_disp,scale\n"));
+    let mut pixels = Pixels::default();
     for (i, name) in items.iter().enumerate() {
         let s = ds.get(i as u64)?;
         let inferred = engine.infer(&rgb(&s, &s.left), &rgb(&s, &s.right))?;
         let disp = &inferred.disparity;
+        let conf = inferred.confidence.as_ref().expect("the model was opened with confidence");
+        pixels.add(disp.data(), conf.data(), &s.disp);
         let f = sums(disp.data(), &s.disp);
         let m = f.metrics();
         total.add(&f);
@@ -127,7 +144,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             }
         }
         if let Some(dir) = &args.save {
-            save(dir, i, &s, disp.data(), inferred.range.max_disp)?;
+            save(dir, i, &s, disp, conf, &args)?;
         }
         bar.inc(1);
     }
@@ -146,10 +163,15 @@ pub fn run(args: EvalArgs) -> Result<()> {
         fr.epe,
         fr.bad2
     );
+    let sparse = pixels.curves();
+    if let Some(c) = &sparse {
+        println!("{}", sparsification::describe(c));
+    }
     if let Some(path) = &args.json {
         let model = serde_json::to_string(&model).expect("a string");
+        let sparse = sparse.as_ref().map_or(String::new(), |c| format!(", {}", sparsification::json(c)));
         let text = format!(
-            "{{{}, \"pixels\": {}, \"per_frame_mean\": {{{}}}, \"model\": {model}}}\n",
+            "{{{}, \"pixels\": {}, \"per_frame_mean\": {{{}}}{sparse}, \"model\": {model}}}\n",
             json_of(&px),
             total.pixels,
             json_of(&fr)
@@ -159,6 +181,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(dir) = &args.save {
         let path = dir.join("metrics.csv");
         std::fs::write(&path, csv).map_err(|e| Error::file(&path, e))?;
+        if let Some(c) = &sparse {
+            let path = dir.join("sparsification.csv");
+            std::fs::write(&path, sparsification::csv(c)).map_err(|e| Error::file(&path, e))?;
+            sparsification::draw(&dir.join("sparsification.png"), c)?;
+        }
     }
     Ok(())
 }

@@ -39,6 +39,15 @@ pub struct InferArgs {
     points: Option<PathBuf>,
     #[command(flatten)]
     camera: CameraArgs,
+    /// Also writes each pixel's confidence in [0, 1]: the share of the model's probability within
+    /// ±2 planes of its disparity (0 on the left border, which the right view does not show), in
+    /// the formats of -o (16-bit PNG: c·65535).
+    #[arg(long, conflicts_with = "list")]
+    confidence: Option<PathBuf>,
+    /// Writes pixels less confident than this as unknown: NaN (0 in 16-bit PNG, KITTI's unknown)
+    /// in every output, skipped in --points, black in --color.
+    #[arg(long, value_parser = parse_fraction)]
+    min_confidence: Option<f32>,
     #[command(flatten)]
     run: ModelArgs,
     /// A file of pairs, one "LEFT RIGHT" per line (relative to the list's folder; a third column,
@@ -56,6 +65,21 @@ pub struct InferArgs {
     /// In --list mode, skip pairs whose output already exists (to resume an interrupted job).
     #[arg(long)]
     skip_existing: bool,
+}
+
+fn parse_fraction(s: &str) -> std::result::Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(t) if (0.0..=1.0).contains(&t) => Ok(t),
+        _ => Err(format!("{s:?}: a confidence from 0 to 1")),
+    }
+}
+
+/// `disp` with the pixels whose confidence is below `min` unknown (NaN); how many.
+fn drop_unconfident(disp: &Tensor<f32>, conf: &Tensor<f32>, min: f32) -> (Tensor<f32>, usize) {
+    let kept: Vec<f32> =
+        disp.data().iter().zip(conf.data()).map(|(&d, &c)| if c >= min { d } else { f32::NAN }).collect();
+    let dropped = kept.iter().zip(disp.data()).filter(|(k, d)| k.is_nan() && !d.is_nan()).count();
+    (Tensor::from_vec(disp.shape(), kept), dropped)
 }
 
 fn parse_shard(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -125,6 +149,10 @@ impl Extras {
         if let Some(p) = &args.points {
             outputs::check_file("--points", p)?;
         }
+        if let Some(c) = &args.confidence {
+            outputs::check_file("--confidence", c)?;
+            disparity::Format::of(c)?;
+        }
         let needs = args.depth.as_ref().map(|_| "--depth").or(args.points.as_ref().map(|_| "--points"));
         let camera = needs.map(|what| args.camera.camera(what)).transpose()?;
         Ok(Extras { camera })
@@ -149,6 +177,7 @@ impl Extras {
             ));
         }
         if let (Some(p), Some(camera)) = (&args.points, &self.camera) {
+            // Unknown pixels (NaN, below --min-confidence) have no depth, so no point.
             let n = ply::write(p, disp, left, camera, |_| true)?;
             said.push(format!("{}: {n} points, in {}", p.display(), camera.unit));
         }
@@ -190,7 +219,7 @@ pub fn run(args: InferArgs) -> Result<()> {
             return Err(Error::missing(p));
         }
     }
-    let mut s = args.run.open()?;
+    let mut s = args.run.open(args.confidence.is_some() || args.min_confidence.is_some())?;
     let started = std::time::Instant::now();
     // A percent bar over the model's FLOPs, on a terminal only (large pairs take minutes on lavapipe
     // and hours on the CPU reference).
@@ -209,11 +238,23 @@ pub fn run(args: InferArgs) -> Result<()> {
         Some(p) => s.engine.infer_with_progress(&l, &r, p)?,
         None => s.engine.infer(&l, &r)?,
     };
-    let disp = &inferred.disparity;
+    let conf = inferred.confidence.as_ref();
+    if let (Some(path), Some(conf)) = (&args.confidence, conf) {
+        disparity::write_confidence(path, conf)?;
+    }
+    let (disp, dropped) = match (args.min_confidence, conf) {
+        (Some(min), Some(conf)) => {
+            let (disp, n) = drop_unconfident(&inferred.disparity, conf, min);
+            (disp, Some((min, n)))
+        }
+        _ => (inferred.disparity.clone(), None),
+    };
+    let disp = &disp;
     write_outputs(disp, &args.output)?;
     let extra = extras.write(&args, disp, &l)?;
     bar.finish_and_clear();
-    let written: Vec<String> = args.output.iter().chain(&args.color).map(|o| o.display().to_string()).collect();
+    let written: Vec<String> =
+        args.output.iter().chain(&args.color).chain(&args.confidence).map(|o| o.display().to_string()).collect();
     let peak = s.engine.peak_bytes().map(|b| format!(", peak memory {:.2} GiB", b as f64 / (1u64 << 30) as f64));
     eprintln!(
         "{} written in {:.2} s by {} on {}{}",
@@ -223,6 +264,12 @@ pub fn run(args: InferArgs) -> Result<()> {
         s.engine.device_name(),
         peak.unwrap_or_default(),
     );
+    if let Some(conf) = conf {
+        eprintln!("confidence: {}", confidence_summary(conf));
+    }
+    if let Some((min, n)) = dropped {
+        eprintln!("{n} of {} pixels below confidence {min} written as unknown", disp.numel());
+    }
     for line in extra {
         eprintln!("{line}");
     }
@@ -233,6 +280,18 @@ pub fn run(args: InferArgs) -> Result<()> {
         eprintln!("{w}");
     }
     Ok(())
+}
+
+/// "median 0.62, 81.0 % of the pixels at 0.5 or more".
+fn confidence_summary(conf: &Tensor<f32>) -> String {
+    let mut v: Vec<f32> = conf.data().to_vec();
+    v.sort_by(f32::total_cmp);
+    let above = v.iter().filter(|&&c| c >= 0.5).count() as f64 / v.len().max(1) as f64;
+    format!(
+        "median {:.2}, {:.1} % of the pixels at 0.5 or more",
+        v.get(v.len() / 2).copied().unwrap_or(0.0),
+        100.0 * above
+    )
 }
 
 /// Time left at the whole run's average rate. Kernels differ several-fold in FLOP/s, so the
@@ -262,7 +321,7 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     if let Some(first) = outputs.first() {
         disparity::Format::of(first)?;
     }
-    let s = args.run.open()?;
+    let s = args.run.open(args.min_confidence.is_some())?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::file(out_dir, e))?;
     let model = format!("{} ({}, {})", s.name, s.arch, s.settings);
     let Model { mut engine, .. } = s;
@@ -283,9 +342,13 @@ fn infer_list(args: &InferArgs, list: &Path) -> Result<()> {
     for (&k, pair) in todo.iter().zip(decoded) {
         let (line, l, _) = &mine[k];
         bar.set_message(l.file_name().unwrap_or_default().to_string_lossy().into_owned());
-        let done = pair
-            .and_then(|(l, r)| engine.infer(&l, &r))
-            .and_then(|d| write_outputs(&d.disparity, std::slice::from_ref(&outputs[k])));
+        let done = pair.and_then(|(l, r)| engine.infer(&l, &r)).and_then(|d| {
+            let disp = match (args.min_confidence, &d.confidence) {
+                (Some(min), Some(conf)) => drop_unconfident(&d.disparity, conf, min).0,
+                _ => d.disparity,
+            };
+            write_outputs(&disp, std::slice::from_ref(&outputs[k]))
+        });
         if let Err(e) = done {
             let message = format!("error: {} line {line}: {e}", list.display());
             if bar.is_hidden() {

@@ -17,6 +17,7 @@ mod evaluate;
 mod infer;
 mod picture;
 mod setup;
+mod sparsification;
 mod training;
 
 #[derive(Parser)]
@@ -29,7 +30,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Computes the disparity of LEFT against RIGHT, or of every pair in a list (--list).
-    Infer(infer::InferArgs),
+    Infer(Box<infer::InferArgs>),
     /// Lists where models can run: the GPU adapters wgpu finds and the CPU backends.
     Devices,
     /// Trains a model (from scratch, or from --init weights) on a list file or synthetic scenes.
@@ -83,7 +84,7 @@ fn main() -> ExitCode {
     let cli = Cli::from_arg_matches(&cli).unwrap_or_else(|e| e.exit());
     let runtime_dir = private_runtime_dir();
     let result = match cli.command {
-        Command::Infer(args) => infer::run(args),
+        Command::Infer(args) => infer::run(*args),
         Command::Devices => devices::run(),
         Command::Bench(args) => bench::run(args),
         Command::Train(args) => training::run(args),

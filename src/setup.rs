@@ -56,8 +56,9 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// The model these flags name, loaded onto its device.
-    pub fn open(&self) -> Result<Model> {
+    /// The model these flags name, loaded onto its device; its maps come with their confidence
+    /// if `confidence`.
+    pub fn open(&self, confidence: bool) -> Result<Model> {
         Model::open(&Options {
             model: self.model.clone(),
             arch: self.arch,
@@ -68,6 +69,7 @@ impl ModelArgs {
             border: self.border,
             device: self.device,
             threads: self.threads,
+            confidence,
         })
     }
 }

@@ -527,3 +527,61 @@ fn cli_depth_points_and_pictures_follow_the_disparity() {
     }
     assert!(image::open(&picture).unwrap().width() > 48, "the colour bar widens the picture");
 }
+
+/// `--confidence` writes the confidence in [0, 1] in each format (16-bit PNG: c·65535); with
+/// `--min-confidence T` the map, the depth and the point cloud leave out exactly the pixels less
+/// confident than T; a bad threshold or an unwritable confidence file fails before the model runs.
+#[test]
+fn cli_confidence_and_min_confidence() {
+    let dir = scratch("confidence");
+    let (left, right, model) = (crop("left.jpg", &dir, 48, 32), crop("right.jpg", &dir, 48, 32), weights(&dir));
+    let (out, conf_npy, conf_png) = (dir.join("d.pfm"), dir.join("c.npy"), dir.join("c.png"));
+    let base = ["infer", s(&left), s(&right), "--model", s(&model)];
+    let o = gastereo(&[&base[..], &["-o", s(&out), "--confidence", s(&conf_npy)]].concat());
+    assert!(o.status.success() && stderr(&o).contains("confidence: median"), "{}", stderr(&o));
+    let o = gastereo(&[&base[..], &["-o", s(&dir.join("same.pfm")), "--confidence", s(&conf_png)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (d, c) = (disparity::read(&out).unwrap(), disparity::read(&conf_npy).unwrap());
+    assert!(c.data().iter().all(|v| (0.0..=1.0 + 1e-6).contains(v)), "a confidence outside [0, 1]");
+    let png = image::open(&conf_png).unwrap().to_luma16();
+    for (p, &v) in png.pixels().zip(c.data()) {
+        assert_eq!(p.0[0], (v * 65535.0).round().clamp(0.0, 65535.0) as u16);
+    }
+    let mut sorted = c.data().to_vec();
+    sorted.sort_by(f32::total_cmp);
+    let t = sorted[sorted.len() / 2];
+    let (kept, cloud, depth) = (dir.join("e.pfm"), dir.join("c.ply"), dir.join("z.npy"));
+    let camera = ["--focal", "500", "--baseline", "0.2", "--doffs", "30"];
+    let threshold = t.to_string();
+    let o = gastereo(
+        &[
+            &base[..],
+            &["-o", s(&kept), "--min-confidence", &threshold, "--points", s(&cloud), "--depth", s(&depth)],
+            &camera[..],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dropped = c.data().iter().filter(|&&v| v < t).count();
+    assert!(dropped > 0 && dropped < c.numel());
+    let said = format!("{dropped} of {} pixels below confidence {threshold} written as unknown", c.numel());
+    assert!(stderr(&o).contains(&said), "{}", stderr(&o));
+    let (e, z) = (disparity::read(&kept).unwrap(), disparity::read(&depth).unwrap());
+    for i in 0..c.numel() {
+        if c.data()[i] < t {
+            assert!(e.data()[i].is_nan() && z.data()[i] == f32::INFINITY, "pixel {i}: kept below the threshold");
+        } else {
+            assert_eq!(e.data()[i], d.data()[i], "pixel {i}");
+        }
+    }
+    let points = (0..c.numel()).filter(|&i| c.data()[i] >= t && d.data()[i] + 30.0 > 0.0).count();
+    let bytes = std::fs::read(&cloud).unwrap();
+    let header = String::from_utf8_lossy(&bytes[..200.min(bytes.len())]).into_owned();
+    assert!(header.contains(&format!("element vertex {points}\n")), "{header}");
+    // A bad value clap parses: its usual error (with its --help line).
+    let o = gastereo(&[&base[..], &["-o", s(&dir.join("f.pfm")), "--min-confidence", "1.5"]].concat());
+    assert!(!o.status.success() && stderr(&o).contains("a confidence from 0 to 1"), "{}", stderr(&o));
+    let nowhere = dir.join("no/such/c.npy");
+    fails_with(&[&base[..], &["-o", s(&dir.join("f.pfm")), "--confidence", s(&nowhere)]].concat(), "--confidence");
+    assert!(!dir.join("f.pfm").exists(), "a failed run wrote its map");
+}

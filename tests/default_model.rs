@@ -12,6 +12,7 @@ use gastereo_data::{Dataset, Sample};
 use gastereo_io::images::RgbImage;
 use gastereo_models::Arch;
 use gastereo_train::metrics::sums;
+use gastereo_train::sparsification::Pixels;
 
 fn engine(max_disp: usize) -> Engine {
     let ckpt = default_model::load().unwrap();
@@ -65,6 +66,39 @@ fn built_in_model_beats_a_constant_guess_on_held_out_scenes() {
     }
     eprintln!("DEFAULTMODEL held-out EPE {:.2} px, the median guess {:.2} px", model / 8.0, median / 8.0);
     assert!(model < 0.75 * median, "EPE {model} against the median guess's {median}");
+}
+
+/// The confidence means something: on held-out synthetic scenes (both generators), removing the
+/// least confident pixels first lowers the bad-2 of the kept ones to at most half of what a
+/// random order keeps (the sparsification area, `eval`), and their EPE to under three quarters
+/// (the EPE's few large errors are often confidently wrong: 0.53× here); the disparity is the one
+/// computed without it, and the confidence lies in [0, 1].
+#[test]
+fn built_in_models_confidence_ranks_its_errors() {
+    let mut sure = engine(192).with_confidence(true);
+    let mut plain = engine(192);
+    let mix = Mix { solid: 0.5, ..Mix::default() };
+    let scenes = Synthetic { seed: 7_000_004, height: 96, width: 224, max_disp: 96.0, zoom: 1.0, mix };
+    let mut pixels = Pixels::default();
+    for i in 0..4 {
+        let s = scenes.get(i).unwrap();
+        let (l, r) = images(&s);
+        let run = sure.infer(&l, &r).unwrap();
+        let conf = run.confidence.expect("a confidence");
+        assert_eq!(run.disparity, plain.infer(&l, &r).unwrap().disparity, "scene {i}: the confidence changed the map");
+        assert!(conf.data().iter().all(|c| (0.0..=1.0 + 1e-6).contains(c)), "scene {i}: a confidence outside [0, 1]");
+        pixels.add(run.disparity.data(), conf.data(), &s.disp);
+    }
+    let curves = pixels.curves().unwrap();
+    for (what, c, most) in [("bad-2", &curves.bad2, 0.5), ("EPE", &curves.epe, 0.75)] {
+        eprintln!(
+            "DEFAULTMODEL sparsification {what}: area {:.3}, random {:.3}, oracle {:.3}",
+            c.area(),
+            c.random,
+            c.oracle_area()
+        );
+        assert!(c.area() <= most * c.random, "{what}: area {} against random's {}", c.area(), c.random);
+    }
 }
 
 /// A pair whose disparities reach 64 is run up-sampled by the model's `max_scale` with its 192

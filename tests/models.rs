@@ -6,6 +6,7 @@
 use gastereo_core::Tensor;
 use gastereo_gpu::runtime::validation;
 use gastereo_gpu::{Gpu, GpuOptions};
+use gastereo_models::ganet::Outputs;
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::{ganet, Arch};
 use safetensors::SafeTensors;
@@ -89,7 +90,7 @@ fn check(arch: Arch) {
     assert!(cpu_err <= 0.01, "{arch} on the CPU: {cpu_err} px from PyTorch");
 
     let native = on_native_cpu(&graph, &feeds);
-    let native_err = max_abs_diff(&native, want);
+    let native_err = max_abs_diff(&native[0], want);
     println!("GOLDEN {arch} native CPU backend: max |disparity error| {native_err:.2e} px");
     assert!(native_err <= 0.01, "{arch} on the native CPU backend: {native_err} px from PyTorch");
 
@@ -110,10 +111,10 @@ fn check(arch: Arch) {
 }
 
 /// The disparity on the native CPU backend with 1, 2 and 3 threads, which must be bit-identical.
-fn on_native_cpu(graph: &gastereo_core::graph::Graph, feeds: &HashMap<String, Tensor<f32>>) -> Tensor<f32> {
-    let runs: Vec<Tensor<f32>> = [1, 2, 3]
+fn on_native_cpu(graph: &gastereo_core::graph::Graph, feeds: &HashMap<String, Tensor<f32>>) -> Vec<Tensor<f32>> {
+    let runs: Vec<Vec<Tensor<f32>>> = [1, 2, 3]
         .iter()
-        .map(|&t| gastereo_cpu::executor::run(&gastereo_cpu::Cpu::new(t), graph, feeds, &mut |_| {}).unwrap().remove(0))
+        .map(|&t| gastereo_cpu::executor::run(&gastereo_cpu::Cpu::new(t), graph, feeds, &mut |_| {}).unwrap())
         .collect();
     assert_eq!(runs[1], runs[0], "2 threads differ from 1");
     assert_eq!(runs[2], runs[0], "3 threads differ from 1");
@@ -131,14 +132,14 @@ fn models_ganet11_matches_pytorch() {
 }
 
 /// A small GA-Net-1 (or GA-Net-1r) with deterministic weights and a random pair drawn from `seed`,
-/// its disparity regressed over `window` planes either side of the most probable one, or all.
+/// computing `outputs`.
 fn ganet1_problem(
     arch: Arch,
     seed: u64,
-    window: Option<usize>,
+    outputs: Outputs,
 ) -> (gastereo_core::graph::Graph, HashMap<String, Tensor<f32>>) {
     let (n, h, w) = (1, 32, 80);
-    let graph = ganet::build_with_window(arch, 16, n, h, w, window).unwrap();
+    let graph = ganet::build_with(arch, 16, n, h, w, outputs).unwrap();
     let mut feeds = synthetic_weights(&graph, SEED);
     let mut rng = gastereo_core::SeededRng::new(seed);
     feeds.insert("left".into(), rng.normal(&[n, 3, h, w], 1.0));
@@ -147,31 +148,37 @@ fn ganet1_problem(
 }
 
 /// GA-Net-1 and GA-Net-1r have no official implementation to compare with: the GPU and the native
-/// CPU backend against the CPU reference (GA-Net-1r also with the windowed regression).
+/// CPU backend against the CPU reference (GA-Net-1r also with the windowed regression and the
+/// confidence, within 1e-4 of the reference).
 #[test]
 fn models_ganet1_gpu_matches_cpu() {
     let gpu = Validated::open();
-    for (arch, window) in [(Arch::Ganet1, None), (Arch::Ganet1Refined, None), (Arch::Ganet1Refined, Some(2))] {
-        let (graph, feeds) = ganet1_problem(arch, 3, window);
-        let cpu = gastereo_ref::executor::run(&graph, &feeds).unwrap().remove(0);
+    let windowed = Outputs { window: Some(2), confidence: Some(2) };
+    for (arch, outputs) in
+        [(Arch::Ganet1, Outputs::default()), (Arch::Ganet1Refined, Outputs::default()), (Arch::Ganet1Refined, windowed)]
+    {
+        let (graph, feeds) = ganet1_problem(arch, 3, outputs);
+        let reference = gastereo_ref::executor::run(&graph, &feeds).unwrap();
         let native = on_native_cpu(&graph, &feeds);
-        let err = max_abs_diff(&native, &cpu.to_f64());
-        println!(
-            "CPUCHECK {arch} (window {window:?}) native CPU vs reference: max |disparity difference| {err:.2e} px"
-        );
-        assert!(err <= 0.01, "{arch}: {err} px");
         let on_device: HashMap<String, _> = feeds.iter().map(|(k, t)| (k.clone(), gpu.upload(t).unwrap())).collect();
-        let disp = gpu.download(&gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap()[0]).unwrap();
-        let err = max_abs_diff(&disp, &cpu.to_f64());
-        println!("GPUCHECK {arch} (window {window:?}) GPU vs CPU: max |disparity difference| {err:.2e} px");
-        assert!(err <= 0.01, "{arch}: {err} px");
+        let device = gastereo_gpu::executor::run(&gpu, &graph, &on_device).unwrap();
+        let device: Vec<Tensor<f32>> = device.iter().map(|t| gpu.download(t).unwrap()).collect();
+        for (k, (what, tolerance)) in [("disparity", 0.01), ("confidence", 1e-4)].into_iter().enumerate() {
+            let Some(want) = reference.get(k) else { continue };
+            let err = max_abs_diff(&native[k], &want.to_f64());
+            println!("CPUCHECK {arch} ({outputs:?}) native CPU vs reference: max |{what} difference| {err:.2e}");
+            assert!(err <= tolerance, "{arch} {what}: {err}");
+            let err = max_abs_diff(&device[k], &want.to_f64());
+            println!("GPUCHECK {arch} ({outputs:?}) GPU vs CPU: max |{what} difference| {err:.2e}");
+            assert!(err <= tolerance, "{arch} {what}: {err}");
+        }
     }
 }
 
 /// Progress reports rise to exactly 1 and change nothing in the result, on both executors.
 #[test]
 fn models_progress_rises_to_one_and_changes_nothing() {
-    let (graph, feeds) = ganet1_problem(Arch::Ganet1, 4, None);
+    let (graph, feeds) = ganet1_problem(Arch::Ganet1, 4, Outputs::default());
     let rising = |told: &[f64], least: usize| {
         assert!(told.len() >= least, "only {} reports", told.len());
         assert!(told.windows(2).all(|p| p[0] < p[1]), "{told:?}");

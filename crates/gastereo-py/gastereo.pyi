@@ -11,7 +11,7 @@ ValueError; the GPU failing RuntimeError. Each names the file, the image or the 
 """
 
 import os
-from typing import Optional, Union
+from typing import Literal, Optional, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -22,6 +22,7 @@ BUILTIN_MODEL: str
 
 Image = Union[str, os.PathLike, npt.NDArray[np.uint8], npt.NDArray[np.uint16], npt.NDArray[np.floating]]
 
+@overload
 def infer(
     left: Image,
     right: Image,
@@ -31,7 +32,31 @@ def infer(
     scale: Optional[float] = None,
     device: str = "auto",
     threads: Optional[int] = None,
-) -> npt.NDArray[np.float32]:
+    confidence: Literal[False] = False,
+) -> npt.NDArray[np.float32]: ...
+@overload
+def infer(
+    left: Image,
+    right: Image,
+    *,
+    model: Optional[Union[str, os.PathLike]] = None,
+    max_disp: Optional[int] = None,
+    scale: Optional[float] = None,
+    device: str = "auto",
+    threads: Optional[int] = None,
+    confidence: Literal[True],
+) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]: ...
+def infer(
+    left: Image,
+    right: Image,
+    *,
+    model: Optional[Union[str, os.PathLike]] = None,
+    max_disp: Optional[int] = None,
+    scale: Optional[float] = None,
+    device: str = "auto",
+    threads: Optional[int] = None,
+    confidence: bool = False,
+) -> Union[npt.NDArray[np.float32], Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]:
     """The disparity of the left view, H×W float32.
 
     model: weights (safetensors, or an official GA-Net .pth); None, the built-in model, which
@@ -41,6 +66,9 @@ def infer(
     scale: the factor the pair is resized by before the model; None, as the range says.
     device: "auto" (a real GPU, else the native CPU backend), "gpu", "cpu" or "ref".
     threads: threads of the native CPU backend; None, one per core.
+    confidence: also return each pixel's confidence, H×W float32 in [0, 1] (the share of the
+        model's probability within ±2 planes of its disparity; 0 on the left border, which the
+        right view does not show): the result is then the tuple (disparity, confidence).
 
     The model loaded for these settings is kept for later calls. The GIL is released while it
     computes, so threads run pairs at once (each on its own gastereo.Model).
@@ -62,8 +90,17 @@ class Model:
         device: str = "auto",
         threads: Optional[int] = None,
     ) -> None: ...
-    def infer(self, left: Image, right: Image) -> npt.NDArray[np.float32]:
-        """The disparity of the left view, H×W float32 (inputs as gastereo.infer takes them)."""
+    @overload
+    def infer(self, left: Image, right: Image, *, confidence: Literal[False] = False) -> npt.NDArray[np.float32]: ...
+    @overload
+    def infer(
+        self, left: Image, right: Image, *, confidence: Literal[True]
+    ) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]: ...
+    def infer(
+        self, left: Image, right: Image, *, confidence: bool = False
+    ) -> Union[npt.NDArray[np.float32], Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]:
+        """The disparity of the left view, H×W float32, or with confidence=True the tuple
+        (disparity, confidence) (inputs as gastereo.infer takes them)."""
     @property
     def arch(self) -> str:
         """"ganet-1r", "ganet-deep", "ganet11" or "ganet-1"."""

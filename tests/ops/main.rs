@@ -9,6 +9,7 @@ mod conv;
 mod conv_transpose;
 mod cost_volume;
 mod cost_volume_conv;
+mod disparity_confidence;
 mod disparity_regression;
 mod elementwise;
 mod l1_normalize;

@@ -150,6 +150,15 @@ fn forward() -> Vec<Case> {
     let around = b.graph.disparity_regression(p, Some(1)).unwrap();
     cases.push(b.done("softmin, disparity_regression (all planes, a window)", &[p, all, around], TOL));
 
+    let mut b = Build::new(15);
+    let x = b.input(&[2, 7, 3, 5], -2.0, 2.0);
+    let p = b.graph.softmin(x).unwrap();
+    // Disparities past both ends of the planes too (clamped to them).
+    let disp = b.input(&[2, 3, 5], -1.5, 8.5);
+    let narrow = b.graph.disparity_confidence(p, disp, 0).unwrap();
+    let wide = b.graph.disparity_confidence(p, disp, 2).unwrap();
+    cases.push(b.done("disparity_confidence (radius 0 and 2)", &[narrow, wide], TOL));
+
     let mut b = Build::new(12);
     let x = b.input(&[2, 3, 4], -1.0, 1.0);
     let fed = b.graph.reshape(x, &[6, 4]).unwrap();
@@ -351,6 +360,25 @@ fn fused() -> Vec<Case> {
         let q = b.graph.softmin(up).unwrap();
         let e = b.graph.disparity_regression(q, window).unwrap();
         cases.push(b.done(&format!("soft argmin, of an up-sampling too (window {window:?})"), &[d, e], TOL));
+    }
+    for radius in [0, 2] {
+        let mut b = Build::new(47);
+        let x = b.input(&[1, 5, 3, 4], -2.0, 2.0);
+        let p = b.graph.softmin(x).unwrap();
+        let d = b.graph.disparity_regression(p, Some(1)).unwrap();
+        // Its own chain, as a model builds it: the fusion needs a softmin only the confidence reads.
+        let p = b.graph.softmin(x).unwrap();
+        let c = b.graph.disparity_confidence(p, d, radius).unwrap();
+        let v = b.input(&[1, 1, 3, 4, 5], -2.0, 2.0);
+        let up = b.graph.resize(v, &[7, 5, 9]).unwrap();
+        let up = b.graph.reshape(up, &[1, 7, 5, 9]).unwrap();
+        let q = b.graph.softmin(up).unwrap();
+        let e = b.graph.disparity_regression(q, None).unwrap();
+        let up = b.graph.resize(v, &[7, 5, 9]).unwrap();
+        let up = b.graph.reshape(up, &[1, 7, 5, 9]).unwrap();
+        let q = b.graph.softmin(up).unwrap();
+        let f = b.graph.disparity_confidence(q, e, radius).unwrap();
+        cases.push(b.done(&format!("soft confidence, of an up-sampling too (radius {radius})"), &[d, c, e, f], TOL));
     }
     cases
 }

@@ -53,6 +53,8 @@ pub enum Fused {
     /// reshaped to (N, D, H, W)) if any: the probabilities and the up-sampled volume are never
     /// built.
     SoftArgmin { resize: Option<Vec<usize>>, window: Option<usize> },
+    /// As `SoftArgmin`, the disparity confidence (x, disparities) of those probabilities instead.
+    SoftConfidence { resize: Option<Vec<usize>>, radius: usize },
 }
 
 impl Fused {
@@ -63,6 +65,7 @@ impl Fused {
             Fused::Sga { .. } => "sga",
             Fused::AddRelu => "add",
             Fused::SoftArgmin { .. } => "soft_argmin",
+            Fused::SoftConfidence { .. } => "soft_confidence",
         }
     }
 }
@@ -195,10 +198,11 @@ fn add_relus(graph: &Graph) -> HashMap<Value, Value> {
         .collect()
 }
 
-/// Disparity regressions of a softmin that only they read, and of a one-channel trilinear
-/// up-sampling (reshaped to (N, D, H, W)) that only the softmin reads, if there is one: an
-/// executor may compute the disparity directly, never building the probabilities (or the
-/// full-resolution volume). Maps the chain's first node to its nodes, the regression last.
+/// Disparity regressions (and confidences) of a softmin that only they read, and of a one-channel
+/// trilinear up-sampling (reshaped to (N, D, H, W)) that only the softmin reads, if there is one:
+/// an executor may compute the disparity (or its confidence) directly, never building the
+/// probabilities (or the full-resolution volume). Maps the chain's first node to its nodes, the
+/// regression last.
 fn soft_argmins(graph: &Graph) -> HashMap<Value, Vec<Value>> {
     let readers = graph.readers();
     let only = |v: Value| match readers.get(&v).map(Vec::as_slice) {
@@ -208,7 +212,9 @@ fn soft_argmins(graph: &Graph) -> HashMap<Value, Vec<Value>> {
     let mut out = HashMap::new();
     for (r, n) in graph.nodes().iter().enumerate() {
         let s = n.inputs.first().copied();
-        let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression(_))) else { continue };
+        let Some(s) = s.filter(|_| matches!(n.op, Op::DisparityRegression(_) | Op::DisparityConfidence(_))) else {
+            continue;
+        };
         if !matches!(graph.node(s).op, Op::Softmin) || only(s) != Some(r) {
             continue;
         }
@@ -261,14 +267,17 @@ fn fused(graph: &Graph, chain: &[Value], sources: &HashMap<Value, Value>) -> (Op
         Op::Add => (Fused::AddRelu, first.inputs.clone()),
         Op::Resize(_) | Op::Softmin => {
             let last = node(chain[chain.len() - 1]);
-            let Op::DisparityRegression(window) = last.op else {
-                unreachable!("a soft argmin ends with its regression")
-            };
             let resize = match &first.op {
                 Op::Resize(size) => Some(size.clone()),
                 _ => None,
             };
-            (Fused::SoftArgmin { resize, window }, first.inputs.clone())
+            match last.op {
+                Op::DisparityRegression(window) => (Fused::SoftArgmin { resize, window }, first.inputs.clone()),
+                Op::DisparityConfidence(radius) => {
+                    (Fused::SoftConfidence { resize, radius }, vec![first.inputs[0], last.inputs[1]])
+                }
+                _ => unreachable!("a soft argmin ends with its regression or confidence"),
+            }
         }
         op => unreachable!("no fusion starts with {}", op.family()),
     };

@@ -76,16 +76,32 @@ pub trait Kernels {
         resize: Option<&[usize]>,
         window: Option<usize>,
     ) -> Result<Self::Tensor> {
-        let p = match resize {
+        let p = self.softmin_of(x, resize)?;
+        self.disparity_regression(&p, window)
+    }
+    /// See [`Fused::SoftConfidence`].
+    fn soft_confidence(
+        &mut self,
+        x: &Self::Tensor,
+        disp: &Self::Tensor,
+        resize: Option<&[usize]>,
+        radius: usize,
+    ) -> Result<Self::Tensor> {
+        let p = self.softmin_of(x, resize)?;
+        self.disparity_confidence(&p, disp, radius)
+    }
+    /// The softmin of x, after a one-channel trilinear up-sampling of x to `resize` (reshaped to
+    /// (N, D, H, W)) if any: the probabilities of a fused soft argmin or confidence.
+    fn softmin_of(&mut self, x: &Self::Tensor, resize: Option<&[usize]>) -> Result<Self::Tensor> {
+        match resize {
             Some(size) => {
                 let up = self.resize(x, size)?;
                 let [n, _, d, h, w] = *Self::shape(&up) else { unreachable!("a one-channel 5D up-sampling") };
                 let up = self.reshape_owned(up, &[n, d, h, w]);
-                self.softmin(&up)?
+                self.softmin(&up)
             }
-            None => self.softmin(x)?,
-        };
-        self.disparity_regression(&p, window)
+            None => self.softmin(x),
+        }
     }
     /// The batch norm and ReLU of an epilogue, applied after the op.
     fn epilogue(&mut self, y: Self::Tensor, epilogue: Option<(Epilogue, Stats<Self::Tensor>)>) -> Result<Self::Tensor> {
@@ -113,6 +129,7 @@ pub trait Kernels {
     fn lga(&mut self, x: &Self::Tensor, filters: &Self::Tensor) -> Result<Self::Tensor>;
     fn softmin(&mut self, x: &Self::Tensor) -> Result<Self::Tensor>;
     fn disparity_regression(&mut self, p: &Self::Tensor, window: Option<usize>) -> Result<Self::Tensor>;
+    fn disparity_confidence(&mut self, p: &Self::Tensor, disp: &Self::Tensor, radius: usize) -> Result<Self::Tensor>;
     /// A copy under another shape (an executor that owns the input at its last use takes it over
     /// instead).
     fn reshape(&mut self, x: &Self::Tensor, shape: &[usize]) -> Result<Self::Tensor>;
@@ -222,6 +239,7 @@ pub fn eval<K: Kernels + ?Sized>(k: &mut K, graph: &Graph, i: usize, a: &[&K::Te
         Op::Lga => vec![k.lga(a[0], a[1])?],
         Op::Softmin => vec![k.softmin(a[0])?],
         Op::DisparityRegression(window) => vec![k.disparity_regression(a[0], *window)?],
+        Op::DisparityConfidence(radius) => vec![k.disparity_confidence(a[0], a[1], *radius)?],
         Op::Reshape(to) => vec![k.reshape(a[0], to)?],
         Op::BatchNormTrain(p) => k.batch_norm_train(a[0], stats(1), *p)?.into(),
         Op::SgaTrain => k.sga_train(a[0], a[1])?.into(),
@@ -258,6 +276,7 @@ fn eval_fused<K: Kernels + ?Sized>(k: &mut K, f: &Fused, a: &[&K::Tensor]) -> Re
         Fused::Sga { epilogue } => k.fused_sga(a[0], a[1], tail(*epilogue)),
         Fused::AddRelu => k.add_relu(a[0], a[1]),
         Fused::SoftArgmin { resize, window } => k.soft_argmin(a[0], resize.as_deref(), *window),
+        Fused::SoftConfidence { resize, radius } => k.soft_confidence(a[0], a[1], resize.as_deref(), *radius),
     }
 }
 

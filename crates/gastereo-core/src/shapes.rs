@@ -54,6 +54,13 @@ pub fn disparity_regression(p: &[usize]) -> Result<[usize; 4]> {
     }
 }
 
+/// Disparity confidence: probabilities (N, D, H, W) and disparities (N, H, W).
+pub fn disparity_confidence(p: &[usize], disp: &[usize]) -> Result<[usize; 4]> {
+    let [n, d, h, w] = disparity_regression(p)?;
+    same_shape("disparity_confidence", "disparities", disp, &[n, h, w])?;
+    Ok([n, d, h, w])
+}
+
 /// Resize of an NCHW or NCDHW tensor to `size`: (N·C slabs, input and output dims in 3-axis form).
 /// Bilinear is (H, 1, W): the first axis is the outermost one that varies.
 pub fn resize(x: &[usize], size: &[usize]) -> Result<(usize, [usize; 3], [usize; 3])> {

@@ -67,20 +67,25 @@ pub fn disparity_regression_backward(p_shape: &[usize], gy: &Tensor) -> Result<T
     Ok(gp)
 }
 
+/// The planes of a soft argmin: `planes[d]` lists the (input plane, factor) pairs whose sum is
+/// plane `d` (an up-sampling along D that is never built), or none for x's own planes.
+pub(crate) fn plane_map(
+    d_in: usize,
+    planes: Option<&[Vec<(usize, f32)>]>,
+) -> std::borrow::Cow<'_, [Vec<(usize, f32)>]> {
+    match planes {
+        Some(p) => std::borrow::Cow::Borrowed(p),
+        None => std::borrow::Cow::Owned((0..d_in).map(|d| vec![(d, 1.0)]).collect()),
+    }
+}
+
 /// `disparity_regression(softmin(x))` of x (N, D, H, W) without the probabilities:
 /// `Σ_d d·e^(m − x_d) / Σ_d e^(m − x_d)`, `m` the minimum; with `window` k, over the planes within
 /// k of the (first) minimum only. With `planes`, x is virtual: plane `d` is `Σ f · x[i]` over
 /// `planes[d]`'s (i, f), e.g. an up-sampling along D that is never built.
 pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>, window: Option<usize>) -> Result<Tensor> {
     let [n, d_in, h, w] = shapes::disparity_regression(x.shape())?;
-    let identity: Vec<Vec<(usize, f32)>>;
-    let planes = match planes {
-        Some(p) => p,
-        None => {
-            identity = (0..d_in).map(|d| vec![(d, 1.0)]).collect();
-            &identity
-        }
-    };
+    let planes = plane_map(d_in, planes);
     let mut disp = Tensor::zeros(&[n, h, w]);
     let dst = Shared::new(disp.data_mut());
     let xd = x.data();
@@ -88,18 +93,21 @@ pub fn soft_argmin(x: &Tensor, planes: Option<&[Vec<(usize, f32)>]>, window: Opt
         // SAFETY: this block of pixels belongs to this task alone.
         let out = unsafe { dst.slice(b * h * w + r.start, r.len()) };
         let k = window.unwrap_or(planes.len());
-        soft_argmin_block(&xd[b * d_in * h * w..][..d_in * h * w], h * w, planes, k, r.start, out);
+        soft_argmin_block(&xd[b * d_in * h * w..][..d_in * h * w], h * w, &planes, k, r.start, out);
     });
     Ok(disp)
 }
 
-/// [`soft_argmin`] of the pixels `start..start + out.len()` of one sample `x` (planes of `plane`
-/// values), compiled for AVX2 and AVX-512 too and picked at run time: the same operations in the
-/// same order on wider vectors, so the result is identical (AVX-512 halves it on a Zen 4 VM:
-/// 0.095 → 0.05 s for GA-Net-1 at 1000×300; the target features need Rust 1.89).
-#[multiversion(targets("x86_64+avx512f+avx512bw+avx512dq+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], k: usize, start: usize, out: &mut [f32]) {
-    let len = out.len();
+/// The pixels `start..start + len` of one sample's virtual planes, one row of `len` a plane, and
+/// each pixel's minimum over them and its (first) plane.
+#[inline(always)]
+pub(crate) fn block_planes(
+    x: &[f32],
+    plane: usize,
+    planes: &[Vec<(usize, f32)>],
+    start: usize,
+    len: usize,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     // The block's planes, built once (D × 1024 values: in L2), their minimum and where it is.
     let mut v = vec![0.0f32; planes.len() * len];
     // Plane numbers as f32 (exact below 2^24) and selects, not branches, so that these loops
@@ -116,6 +124,17 @@ fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], k: u
             *l = if lower { x } else { *l };
         }
     }
+    (v, lowest, at)
+}
+
+/// [`soft_argmin`] of the pixels `start..start + out.len()` of one sample `x` (planes of `plane`
+/// values), compiled for AVX2 and AVX-512 too and picked at run time: the same operations in the
+/// same order on wider vectors, so the result is identical (AVX-512 halves it on a Zen 4 VM:
+/// 0.095 → 0.05 s for GA-Net-1 at 1000×300; the target features need Rust 1.89).
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512dq+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
+fn soft_argmin_block(x: &[f32], plane: usize, planes: &[Vec<(usize, f32)>], k: usize, start: usize, out: &mut [f32]) {
+    let len = out.len();
+    let (v, lowest, at) = block_planes(x, plane, planes, start, len);
     let k = k as f32;
     let (mut total, mut weighted) = (vec![0.0f32; len], vec![0.0f32; len]);
     for (d, row) in v.chunks_exact(len).enumerate() {

@@ -68,7 +68,9 @@ fn scratch_bytes(graph: &Graph, i: usize, threads: usize) -> u64 {
         _ => 0,
     };
     let resized = match &n.op {
-        Op::Resize(size) | Op::Fused(Fused::SoftArgmin { resize: Some(size), .. }) => Some(size),
+        Op::Resize(size)
+        | Op::Fused(Fused::SoftArgmin { resize: Some(size), .. })
+        | Op::Fused(Fused::SoftConfidence { resize: Some(size), .. }) => Some(size),
         _ => None,
     };
     // The passes along W and H of an up-sampling, alive at once (the D pass makes the output).

@@ -3,7 +3,8 @@
 
 use crate::batch_norm::{self, BatchNormTensors};
 use crate::im2col::{self, Source as Read};
-use crate::{conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize};
+use crate::{conv, conv_transpose, cost_volume, cost_volume_conv, disparity_confidence, disparity_regression};
+use crate::{elementwise, l1_normalize};
 use crate::{lga, resize, sga, smooth_l1, softmin};
 use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
@@ -82,6 +83,22 @@ impl Kernels for CpuKernels {
             None => disparity_regression::soft_argmin(x, None, window),
         }
     }
+    fn soft_confidence(
+        &mut self,
+        x: &Tensor,
+        disp: &Tensor,
+        resize: Option<&[usize]>,
+        radius: usize,
+    ) -> Result<Tensor> {
+        match resize {
+            Some(size) => {
+                let (planes, map) = resize::resize_but_depth(x, size)?;
+                let [n, _, d, h, w] = *planes.shape() else { unreachable!("one-channel 5D up-sampling") };
+                disparity_confidence::soft_confidence(&planes.reshape(&[n, d, h, w]), disp, Some(&map), radius)
+            }
+            None => disparity_confidence::soft_confidence(x, disp, None, radius),
+        }
+    }
 
     fn conv(&mut self, x: &Tensor, w: &Tensor, p: ConvParams) -> Result<Tensor> {
         conv::conv(x, w, p)
@@ -127,6 +144,9 @@ impl Kernels for CpuKernels {
             None => disparity_regression::disparity_regression(p),
             Some(k) => disparity_regression::disparity_regression_window(p, k),
         }
+    }
+    fn disparity_confidence(&mut self, p: &Tensor, disp: &Tensor, radius: usize) -> Result<Tensor> {
+        disparity_confidence::disparity_confidence(p, disp, radius)
     }
     fn reshape(&mut self, x: &Tensor, shape: &[usize]) -> Result<Tensor> {
         Ok(x.clone().reshape(shape))

@@ -11,6 +11,7 @@ pub mod conv;
 pub mod conv_transpose;
 pub mod cost_volume;
 pub mod cost_volume_conv;
+pub mod disparity_confidence;
 pub mod disparity_regression;
 pub mod elementwise;
 pub mod executor;

@@ -5,7 +5,7 @@ use crate::runtime::{Gpu, GpuTensor};
 use crate::{
     conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize, lga,
 };
-use crate::{resize, sga, smooth_l1, softmin};
+use crate::{disparity_confidence, resize, sga, smooth_l1, softmin};
 use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Result};
@@ -99,6 +99,9 @@ impl Kernels for GpuKernels<'_> {
             None => disparity_regression::disparity_regression(self.0, p),
             Some(k) => disparity_regression::disparity_regression_window(self.0, p, k),
         }
+    }
+    fn disparity_confidence(&mut self, p: &T, disp: &T, radius: usize) -> Result<T> {
+        disparity_confidence::disparity_confidence(self.0, p, disp, radius)
     }
     fn reshape(&mut self, x: &T, shape: &[usize]) -> Result<T> {
         copy_of(self.0, x, shape)

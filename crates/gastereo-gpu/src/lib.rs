@@ -8,6 +8,7 @@ pub mod resize;
 pub mod runtime;
 
 mod axis;
+pub mod disparity_confidence;
 pub mod disparity_regression;
 pub mod l1_normalize;
 pub mod lga;

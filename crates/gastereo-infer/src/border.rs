@@ -33,10 +33,7 @@ pub fn extrapolate(disp: &Tensor<f32>, fit: usize, max_disp: f32) -> Tensor<f32>
     let [h, w] = *disp.shape() else { unreachable!("a disparity map is (H, W)") };
     let mut out = disp.data().to_vec();
     out.par_chunks_mut(w).for_each(|row| {
-        let Some(x0) = row.iter().enumerate().position(|(x, &d)| x as f32 - d >= 0.0) else { return };
-        if x0 == 0 {
-            return;
-        }
+        let Some(x0) = first_matchable(row).filter(|&x0| x0 > 0) else { return };
         let samples: Vec<(f64, f64)> =
             row[x0..(x0 + fit).min(w)].iter().enumerate().map(|(i, &d)| ((x0 + i) as f64, f64::from(d))).collect();
         let line = theil_sen(&samples).unwrap_or((f64::from(row[x0]), 0.0));
@@ -46,6 +43,24 @@ pub fn extrapolate(disp: &Tensor<f32>, fit: usize, max_disp: f32) -> Tensor<f32>
         }
     });
     Tensor::from_vec(&[h, w], out)
+}
+
+/// The confidence `conf` of `disp` (both H × W) with the pixels [`extrapolate`] replaces at 0:
+/// their match lies outside the right view, so their disparity is a guess.
+pub fn unconfident(disp: &Tensor<f32>, conf: &Tensor<f32>) -> Tensor<f32> {
+    let [h, w] = *disp.shape() else { unreachable!("a disparity map is (H, W)") };
+    let mut out = conf.data().to_vec();
+    for (row, c) in disp.data().chunks_exact(w).zip(out.chunks_exact_mut(w)) {
+        if let Some(x0) = first_matchable(row) {
+            c[..x0].fill(0.0);
+        }
+    }
+    Tensor::from_vec(&[h, w], out)
+}
+
+/// The first pixel of a row whose match `x − d` lies in the right view.
+fn first_matchable(row: &[f32]) -> Option<usize> {
+    row.iter().enumerate().position(|(x, &d)| x as f32 - d >= 0.0)
 }
 
 /// (intercept, slope) of the Theil–Sen line through `samples` (x, y), or `None` below 4 samples.
@@ -98,6 +113,12 @@ mod tests {
             } else {
                 assert!((o - t).abs() < 1e-3, "border pixel x {x}: {o} against the plane's {t}");
             }
+        }
+        let half = Tensor::from_vec(&[h, w], vec![0.5; h * w]);
+        let conf = unconfident(&Tensor::from_vec(&[h, w], guessed), &half);
+        for (i, (&c, &t)) in conf.data().iter().zip(&truth).enumerate() {
+            let x = (i % w) as f32;
+            assert_eq!(c, if x >= t { 0.5 } else { 0.0 }, "confidence at x {x}");
         }
     }
 

@@ -3,14 +3,16 @@
 
 use crate::auto_range::{self, Found};
 use crate::border;
-use crate::scale::{restore, scaled_size, Range};
-use crate::weighted_median::weighted_median;
+use crate::confidence;
+use crate::scale::{restore, restore_values, scaled_size, Range};
+use crate::weighted_median::{weighted_median, weighted_median_confident};
 use gastereo_core::executor::Progress;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
 use gastereo_cpu::CpuExecutor;
 use gastereo_gpu::{Gpu, GpuExecutor, GpuOptions};
 use gastereo_io::images::RgbImage;
+use gastereo_models::ganet::Outputs;
 use gastereo_models::preprocess::prepare;
 use gastereo_models::weights::{bind, Checkpoint};
 use gastereo_models::{ganet, Arch};
@@ -86,6 +88,8 @@ pub enum Planning {
 pub struct Inferred {
     /// The left view's disparity (H × W), in pixels of the pair.
     pub disparity: Tensor<f32>,
+    /// Its confidence (H × W, in [0, 1]) where asked for (see [`crate::confidence`]).
+    pub confidence: Option<Tensor<f32>>,
     /// The pair's range and the factor it ran at.
     pub range: Range,
     /// How the range was set.
@@ -108,8 +112,9 @@ pub struct Engine {
     /// The model's planes.
     planes: usize,
     executor: Box<dyn Executor>,
-    /// The graphs of the last two sizes and plane counts (a pair's first pass and its second).
-    graphs: Vec<((usize, usize, usize), Graph)>,
+    /// The graphs of the last two sizes, plane counts and confidences (a pair's first pass and
+    /// its second).
+    graphs: Vec<(GraphKey, Graph)>,
     planning: Planning,
     /// See [`crate::regression`].
     window: Option<usize>,
@@ -117,6 +122,17 @@ pub struct Engine {
     median: Option<usize>,
     /// The length of the left border's fit (see [`crate::border`]), if any.
     border: Option<usize>,
+    /// Whether maps come with their confidence.
+    confidence: bool,
+}
+
+/// A graph's padded height and width, planes, and whether it computes a confidence.
+type GraphKey = (usize, usize, usize, bool);
+
+/// A disparity map and its confidence, if asked for.
+struct Map {
+    disp: Tensor<f32>,
+    conf: Option<Tensor<f32>>,
 }
 
 impl Engine {
@@ -129,7 +145,17 @@ impl Engine {
         let weights: HashMap<String, Tensor> = bind(ckpt, &probe, arch)?;
         executor.load(&weights)?;
         let planning = Planning::Fixed(Range { max_disp: planes, scale: 1.0, planes });
-        Ok(Engine { arch, planes, executor, graphs: Vec::new(), planning, window: None, median: None, border: None })
+        Ok(Engine {
+            arch,
+            planes,
+            executor,
+            graphs: Vec::new(),
+            planning,
+            window: None,
+            median: None,
+            border: None,
+            confidence: false,
+        })
     }
 
     /// Runs every pair at `range.scale` times its size with `range.planes` planes; disparities
@@ -171,6 +197,17 @@ impl Engine {
     pub fn with_border_fit(mut self, fit: Option<usize>) -> Engine {
         self.border = fit;
         self
+    }
+
+    /// Computes each map's confidence too (see [`crate::confidence`]).
+    pub fn with_confidence(mut self, confidence: bool) -> Engine {
+        self.set_confidence(confidence);
+        self
+    }
+
+    /// [`Engine::with_confidence`] for the pairs from now on.
+    pub fn set_confidence(&mut self, confidence: bool) {
+        self.confidence = confidence;
     }
 
     /// "llvmpipe (…)", "NVIDIA H100 …", "native CPU (2 threads)" or "CPU reference".
@@ -230,27 +267,38 @@ impl Engine {
             let offset = if found == Found::Given { 0.0 } else { 0.1 };
             move |f: f64| p(offset + (1.0 - offset) * f)
         });
-        let mut disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _)).await?;
+        let confident = self.confidence;
+        let mut map =
+            self.run_scaled(left, right, range.scale, range.planes, confident, second.as_mut().map(|p| p as _)).await?;
         // A range found too small clips the nearest surfaces at its ceiling: the pair runs once more
         // with a wider one.
         if let (Planning::Auto { max_scale }, Found::Estimated { percentile, first_scale, .. }) = (self.planning, found)
         {
-            if auto_range::clipped(&disp, &range) {
+            if auto_range::clipped(&map.disp, &range) {
                 let wider = auto_range::WIDEN * percentile;
                 range = auto_range::plan(wider, first_scale, self.planes, max_scale, self.arch.max_disp_multiple());
                 found = Found::Estimated { percentile, first_scale, widened: true };
-                disp = self.run_scaled(left, right, range.scale, range.planes, second.as_mut().map(|p| p as _)).await?;
+                let progress = second.as_mut().map(|p| p as _);
+                map = self.run_scaled(left, right, range.scale, range.planes, confident, progress).await?;
             }
         }
-        let disp = match self.border {
-            Some(fit) => border::extrapolate(&disp, fit, range.max_disp as f32),
-            None => disp,
+        let Map { disp, conf } = map;
+        let (disp, conf) = match self.border {
+            Some(fit) => {
+                let conf = conf.map(|c| border::unconfident(&disp, &c));
+                (border::extrapolate(&disp, fit, range.max_disp as f32), conf)
+            }
+            None => (disp, conf),
         };
-        let disparity = match self.median {
-            Some(radius) => weighted_median(&disp, left, radius)?,
-            None => disp,
+        let (disparity, confidence) = match (self.median, conf) {
+            (Some(radius), Some(conf)) => {
+                let (disp, conf) = weighted_median_confident(&disp, &conf, left, radius)?;
+                (disp, Some(conf))
+            }
+            (Some(radius), None) => (weighted_median(&disp, left, radius)?, None),
+            (None, conf) => (disp, conf),
         };
-        Ok(Inferred { disparity, range, found })
+        Ok(Inferred { disparity, confidence, range, found })
     }
 
     /// The range of a pair from first passes at small factors (halved while one may be clipped),
@@ -268,14 +316,15 @@ impl Engine {
             // Each view's pass gets half of the bar's share (a reborrow for that pass alone).
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 * f));
             let disp = self
-                .run_scaled(left, right, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress))
-                .await?;
+                .run_scaled(left, right, first_scale, self.planes, false, pass.as_mut().map(|p| p as &mut Progress))
+                .await?
+                .disp;
             // The right view's disparity: the mirrored pair's left view is the right view mirrored.
             let (l, r) = (auto_range::mirrored(right), auto_range::mirrored(left));
             let mut pass = progress.as_mut().map(|p| move |f: f64| p(0.5 + 0.5 * f));
-            let of_right =
-                self.run_scaled(&l, &r, first_scale, self.planes, pass.as_mut().map(|p| p as &mut Progress)).await?;
-            let of_right = auto_range::mirrored_map(&of_right);
+            let progress = pass.as_mut().map(|p| p as &mut Progress);
+            let of_right = self.run_scaled(&l, &r, first_scale, self.planes, false, progress).await?;
+            let of_right = auto_range::mirrored_map(&of_right.disp);
             match auto_range::percentile(&disp, &of_right, &trusted, first_scale) {
                 Err(trusted) => {
                     let full = Range { max_disp: self.planes, scale: 1.0, planes: self.planes };
@@ -296,23 +345,27 @@ impl Engine {
         }
     }
 
-    /// The model's disparity of the pair run at `scale` times its size with `planes` planes, back
-    /// at its size.
+    /// The model's disparity of the pair run at `scale` times its size with `planes` planes (and
+    /// its confidence if `confident`), back at its size.
     async fn run_scaled(
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
         scale: f32,
         planes: usize,
+        confident: bool,
         progress: Option<&mut Progress<'_>>,
-    ) -> Result<Tensor<f32>> {
+    ) -> Result<Map> {
         let (width, height) = scaled_size(left.width, left.height, scale);
         if (width, height) == (left.width, left.height) {
-            return self.run_at_size(left, right, planes, progress).await;
+            return self.run_at_size(left, right, planes, confident, progress).await;
         }
         let (l, r) = (left.resized(width, height), right.resized(width, height));
-        let disp = self.run_at_size(&l, &r, planes, progress).await?;
-        Ok(restore(&disp, left.width, left.height))
+        let map = self.run_at_size(&l, &r, planes, confident, progress).await?;
+        Ok(Map {
+            disp: restore(&map.disp, left.width, left.height),
+            conf: map.conf.map(|c| restore_values(&c, left.width, left.height)),
+        })
     }
 
     async fn run_at_size(
@@ -320,19 +373,21 @@ impl Engine {
         left: &RgbImage,
         right: &RgbImage,
         planes: usize,
+        confident: bool,
         progress: Option<&mut Progress<'_>>,
-    ) -> Result<Tensor<f32>> {
+    ) -> Result<Map> {
         let m = self.arch.multiple();
         let l = prepare(&left.planes, left.height, left.width, m)?;
         let r = prepare(&right.planes, right.height, right.width, m)?;
-        let key = (l.tensor.dim(2), l.tensor.dim(3), planes);
+        let key = (l.tensor.dim(2), l.tensor.dim(3), planes, confident);
         let k = match self.graphs.iter().position(|(s, _)| *s == key) {
             Some(k) => k,
             None => {
                 if self.graphs.len() == 2 {
                     self.graphs.remove(0);
                 }
-                let graph = ganet::build_with_window(self.arch, planes, 1, key.0, key.1, self.window)?;
+                let outputs = Outputs { window: self.window, confidence: confident.then_some(confidence::RADIUS) };
+                let graph = ganet::build_with(self.arch, planes, 1, key.0, key.1, outputs)?;
                 self.graphs.push((key, graph));
                 self.graphs.len() - 1
             }
@@ -340,7 +395,8 @@ impl Engine {
         let graph = &self.graphs[k].1;
         let inputs = HashMap::from([("left".to_string(), l.tensor.clone()), ("right".to_string(), r.tensor)]);
         let progress = progress.map(|p| p as &mut Progress);
-        let disp = self.executor.run_async(graph, &inputs, progress).await?.remove(0);
-        Ok(l.crop(&disp))
+        let mut outputs = self.executor.run_async(graph, &inputs, progress).await?.into_iter();
+        let disp = l.crop(&outputs.next().expect("a disparity"));
+        Ok(Map { disp, conf: outputs.next().map(|c| confidence::clamped(l.crop(&c))) })
     }
 }

@@ -25,6 +25,7 @@
 
 pub mod auto_range;
 pub mod border;
+pub mod confidence;
 #[cfg(feature = "builtin")]
 pub mod default_model;
 pub mod devices;

@@ -35,6 +35,8 @@ pub struct Options {
     pub device: Device,
     /// Threads of the native CPU backend (0: one per core).
     pub threads: usize,
+    /// Compute each map's confidence too (see [`crate::confidence`]).
+    pub confidence: bool,
 }
 
 fn open_weights(path: &Path) -> Result<Checkpoint> {
@@ -155,7 +157,11 @@ impl Model {
                 (None, "range found for each pair".to_string())
             }
         };
-        let engine = engine.with_regression_window(window).with_border_fit(fit).with_weighted_median(median);
+        let engine = engine
+            .with_regression_window(window)
+            .with_border_fit(fit)
+            .with_weighted_median(median)
+            .with_confidence(args.confidence);
         let filters =
             format!("{}{}{}", regression::describe(window), border::describe(fit), weighted_median::describe(median));
         let planes = range.map_or(planes, |r| r.planes);

@@ -91,9 +91,18 @@ pub fn scaled_size(width: usize, height: usize, scale: f32) -> (usize, usize) {
 /// A disparity map (H × W) of the resized pair brought back to `height × width`: area-averaged
 /// where it shrinks, linearly interpolated where it grows, and scaled into the pair's pixels.
 pub fn restore(disp: &Tensor<f32>, width: usize, height: usize) -> Tensor<f32> {
+    resample(disp, width, height, width as f32 / disp.dim(1) as f32)
+}
+
+/// A map (H × W) of the resized pair brought back to `height × width` as [`restore`] does, its
+/// values kept as they are (a confidence).
+pub fn restore_values(map: &Tensor<f32>, width: usize, height: usize) -> Tensor<f32> {
+    resample(map, width, height, 1.0)
+}
+
+fn resample(disp: &Tensor<f32>, width: usize, height: usize, unit: f32) -> Tensor<f32> {
     let (h, w) = (disp.dim(0), disp.dim(1));
     let (wx, wy) = (axis_weights(w, width), axis_weights(h, height));
-    let unit = width as f32 / w as f32;
     let mut rows = vec![0.0f32; h * width];
     for y in 0..h {
         let src = &disp.data()[y * w..(y + 1) * w];

@@ -33,9 +33,32 @@ pub fn describe(radius: Option<usize>) -> String {
 /// offsets −r, −r + STRIDE, …, r in each direction (clamped to the image), the smallest disparity
 /// whose samples at or below it carry at least half the weight.
 pub fn weighted_median(disp: &Tensor<f32>, image: &RgbImage, radius: usize) -> Result<Tensor<f32>> {
+    Ok(filter(disp, None, image, radius)?.0)
+}
+
+/// [`weighted_median`], and the confidence `conf` of the sample each pixel took (the
+/// confidence of the disparity it now has).
+pub fn weighted_median_confident(
+    disp: &Tensor<f32>,
+    conf: &Tensor<f32>,
+    image: &RgbImage,
+    radius: usize,
+) -> Result<(Tensor<f32>, Tensor<f32>)> {
+    let (disp, conf) = filter(disp, Some(conf), image, radius)?;
+    Ok((disp, conf.expect("a confidence was given")))
+}
+
+fn filter(
+    disp: &Tensor<f32>,
+    conf: Option<&Tensor<f32>>,
+    image: &RgbImage,
+    radius: usize,
+) -> Result<(Tensor<f32>, Option<Tensor<f32>>)> {
     let (h, w) = (image.height, image.width);
-    if disp.shape() != [h, w] {
-        return Err(Error::Invalid(format!("a {:?} disparity map for a {w}×{h} image", disp.shape())));
+    for (what, t) in [("disparity", Some(disp)), ("confidence", conf)] {
+        if let Some(t) = t.filter(|t| t.shape() != [h, w]) {
+            return Err(Error::Invalid(format!("a {:?} {what} map for a {w}×{h} image", t.shape())));
+        }
     }
     // Colours as integers 0…255, so that a weight is a table look-up.
     let plane = |c: usize| &image.planes[c * h * w..(c + 1) * h * w];
@@ -43,7 +66,9 @@ pub fn weighted_median(disp: &Tensor<f32>, image: &RgbImage, radius: usize) -> R
         (0..h * w).map(|i| [0, 1, 2].map(|c| (plane(c)[i].clamp(0.0, 1.0) * 255.0).round() as i16)).collect();
     let weight: Vec<f32> = (0..=3 * 255).map(|d| (-(d as f32) / SIGMA).exp()).collect();
     let steps: Vec<isize> = (-(radius as isize)..=radius as isize).step_by(STRIDE).collect();
-    let mut out = vec![0.0f32; h * w];
+    let confidence = |q: usize| conf.map_or(0.0, |c| c.data()[q]);
+    // Each pixel's disparity and the confidence of the sample it took.
+    let mut out = vec![(0.0f32, 0.0f32); h * w];
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let mut samples = Vec::with_capacity(steps.len() * steps.len());
         for (x, o) in row.iter_mut().enumerate() {
@@ -54,44 +79,55 @@ pub fn weighted_median(disp: &Tensor<f32>, image: &RgbImage, radius: usize) -> R
                 for &dx in &steps {
                     let q = sy * w + (x as isize + dx).clamp(0, w as isize - 1) as usize;
                     let dist: i16 = (0..3).map(|c| (rgb[q][c] - centre[c]).abs()).sum();
-                    samples.push((disp.data()[q], weight[dist as usize]));
+                    samples.push(Sample { value: disp.data()[q], weight: weight[dist as usize], conf: confidence(q) });
                 }
             }
-            let half = 0.5 * samples.iter().map(|s| s.1).sum::<f32>();
-            *o = select(&mut samples, half);
+            let half = 0.5 * samples.iter().map(|s| s.weight).sum::<f32>();
+            let chosen = select(&mut samples, half);
+            *o = (chosen.value, chosen.conf);
         }
     });
-    Ok(Tensor::from_vec(&[h, w], out))
+    let (values, confs): (Vec<f32>, Vec<f32>) = out.into_iter().unzip();
+    Ok((Tensor::from_vec(&[h, w], values), conf.map(|_| Tensor::from_vec(&[h, w], confs))))
 }
 
-/// The smallest value of `s` (value, weight) whose samples at or below it weigh at least `half`:
-/// quickselect with three-way partitions, on average a few passes over the samples.
-fn select(s: &mut [(f32, f32)], half: f32) -> f32 {
+/// A neighbour's disparity, its weight and its confidence.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    value: f32,
+    weight: f32,
+    conf: f32,
+}
+
+/// The smallest value of `s` whose samples at or below it weigh at least `half` (the first such
+/// sample in `s`'s final order, of those with that value): quickselect with three-way partitions,
+/// on average a few passes over the samples.
+fn select(s: &mut [Sample], half: f32) -> Sample {
     let (mut lo, mut hi, mut below) = (0, s.len(), 0.0f32);
     loop {
         let part = &mut s[lo..hi];
         let n = part.len();
-        let pivot = median_of_three(part[0].0, part[n / 2].0, part[n - 1].0);
+        let pivot = median_of_three(part[0].value, part[n / 2].value, part[n - 1].value);
         // [less | equal | greater] by a Dutch-flag pass.
         let (mut lt, mut i, mut gt) = (0, 0, n);
         while i < gt {
-            if part[i].0 < pivot {
+            if part[i].value < pivot {
                 part.swap(lt, i);
                 lt += 1;
                 i += 1;
-            } else if part[i].0 > pivot {
+            } else if part[i].value > pivot {
                 gt -= 1;
                 part.swap(i, gt);
             } else {
                 i += 1;
             }
         }
-        let less: f32 = part[..lt].iter().map(|s| s.1).sum();
-        let equal: f32 = part[lt..gt].iter().map(|s| s.1).sum();
+        let less: f32 = part[..lt].iter().map(|s| s.weight).sum();
+        let equal: f32 = part[lt..gt].iter().map(|s| s.weight).sum();
         if lt > 0 && below + less >= half {
             hi = lo + lt;
         } else if below + less + equal >= half || gt == n {
-            return pivot;
+            return part[lt];
         } else {
             below += less + equal;
             lo += gt;
@@ -137,6 +173,14 @@ mod tests {
             let want = if bright(i % w) { 30.0 } else { 10.0 };
             assert_eq!(d, want, "pixel ({}, {}): {d}", i % w, i / w);
         }
+        // Each pixel's confidence names it: the filter hands on the confidence of the pixel whose
+        // disparity it took.
+        let named = Tensor::from_vec(&[h, w], (0..h * w).map(|i| i as f32).collect());
+        let (same, conf) = weighted_median_confident(&disp, &named, &image, 6).unwrap();
+        assert_eq!(same, out);
+        for (&c, &d) in conf.data().iter().zip(out.data()) {
+            assert_eq!(disp.data()[c as usize], d, "the confidence of pixel {c}, whose disparity is not {d}");
+        }
         let alike = RgbImage { width: w, height: h, planes: vec![0.5; 3 * h * w] };
         let unguided = weighted_median(&disp, &alike, 6).unwrap();
         assert!((unguided.data()[18] - 10.0).abs() > 2.0 && (unguided.data()[21] - 30.0).abs() > 2.0);
@@ -154,8 +198,15 @@ mod tests {
                 let s: Vec<(f32, f32)> =
                     (0..n).map(|_| (((rng.f32() * 40.0) * 4.0).round() / 4.0, rng.f32())).collect();
                 let half = 0.5 * s.iter().map(|s| s.1).sum::<f32>();
-                let got = select(&mut s.clone(), half);
-                assert_eq!(got, by_sorting(&s), "n {n}, round {round}: {s:?}");
+                // Each sample's confidence says which it was.
+                let mut samples: Vec<Sample> = s
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(value, weight))| Sample { value, weight, conf: i as f32 })
+                    .collect();
+                let got = select(&mut samples, half);
+                assert_eq!(got.value, by_sorting(&s), "n {n}, round {round}: {s:?}");
+                assert_eq!(s[got.conf as usize].0, got.value, "the sample taken carries the value");
             }
         }
     }

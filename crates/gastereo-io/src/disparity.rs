@@ -1,6 +1,7 @@
 //! Disparity maps (H × W, f32) to and from files, the format chosen by the extension:
 //! `.exr` (one f32 channel "Y"), `.pfm` (rows bottom to top, little-endian), `.png` (16-bit, KITTI's
-//! d·256 rounded, at least 1; 0 = invalid) and `.npy` (float32, C order).
+//! d·256 rounded, at least 1; 0 = invalid) and `.npy` (float32, C order); confidence maps alike
+//! (16-bit PNG: c·65535).
 
 use gastereo_core::{Error, Result, Tensor};
 use std::path::Path;
@@ -34,22 +35,39 @@ fn dims(d: &Tensor<f32>) -> (usize, usize) {
 
 /// Writes `disp` (H × W), whole or not at all.
 pub fn write(path: &Path, disp: &Tensor<f32>) -> Result<()> {
-    let format = Format::of(path)?;
-    gastereo_core::files::atomically(path, |tmp| match format {
-        Format::Exr => write_exr(tmp, disp),
-        Format::Pfm => std::fs::write(tmp, pfm_bytes(disp)).map_err(|e| Error::file(path, e)),
-        Format::Png => write_png16(tmp, disp),
-        Format::Npy => std::fs::write(tmp, npy_bytes(disp)).map_err(|e| Error::file(path, e)),
+    write_with(path, disp, "disparity", to_png16)
+}
+
+/// Writes a confidence map (H × W, in [0, 1]) as [`write`] writes a disparity, except in 16-bit
+/// PNG: c·65535 rounded.
+pub fn write_confidence(path: &Path, conf: &Tensor<f32>) -> Result<()> {
+    write_with(path, conf, "confidence", |c| {
+        if c.is_finite() {
+            (c * 65535.0).round().clamp(0.0, 65535.0) as u16
+        } else {
+            0
+        }
     })
 }
 
-fn write_exr(path: &Path, disp: &Tensor<f32>) -> Result<()> {
+/// Writes `map`, its EXR layer named `layer`, its 16-bit PNG values by `png`.
+fn write_with(path: &Path, map: &Tensor<f32>, layer: &str, png: fn(f32) -> u16) -> Result<()> {
+    let format = Format::of(path)?;
+    gastereo_core::files::atomically(path, |tmp| match format {
+        Format::Exr => write_exr(tmp, map, layer),
+        Format::Pfm => std::fs::write(tmp, pfm_bytes(map)).map_err(|e| Error::file(path, e)),
+        Format::Png => png16(map, png).save_with_format(tmp, image::ImageFormat::Png).map_err(|e| Error::file(path, e)),
+        Format::Npy => std::fs::write(tmp, npy_bytes(map)).map_err(|e| Error::file(path, e)),
+    })
+}
+
+fn write_exr(path: &Path, disp: &Tensor<f32>, layer: &str) -> Result<()> {
     use exr::prelude::WritableImage;
     use exr::prelude::{AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec};
     let (h, w) = dims(disp);
     let channel = AnyChannel::new("Y", FlatSamples::F32(disp.data().to_vec()));
     let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));
-    let layer = Layer::new((w, h), LayerAttributes::named("disparity"), Encoding::FAST_LOSSLESS, channels);
+    let layer = Layer::new((w, h), LayerAttributes::named(layer), Encoding::FAST_LOSSLESS, channels);
     Image::from_layer(layer).write().to_file(path).map_err(|e| Error::file(path, e))
 }
 
@@ -74,13 +92,9 @@ fn to_png16(d: f32) -> u16 {
     }
 }
 
-fn write_png16(path: &Path, disp: &Tensor<f32>) -> Result<()> {
-    png16(disp).save_with_format(path, image::ImageFormat::Png).map_err(|e| Error::file(path, e))
-}
-
-fn png16(disp: &Tensor<f32>) -> image::ImageBuffer<image::Luma<u16>, Vec<u16>> {
-    let (h, w) = dims(disp);
-    let data: Vec<u16> = disp.data().iter().map(|&d| to_png16(d)).collect();
+fn png16(map: &Tensor<f32>, png: fn(f32) -> u16) -> image::ImageBuffer<image::Luma<u16>, Vec<u16>> {
+    let (h, w) = dims(map);
+    let data: Vec<u16> = map.data().iter().map(|&d| png(d)).collect();
     image::ImageBuffer::from_raw(w as u32, h as u32, data).expect("sized")
 }
 
@@ -92,7 +106,7 @@ pub fn encode(format: Format, disp: &Tensor<f32>) -> Result<Vec<u8>> {
         Format::Npy => Ok(npy_bytes(disp)),
         Format::Png => {
             let mut out = std::io::Cursor::new(Vec::new());
-            png16(disp)
+            png16(disp, to_png16)
                 .write_to(&mut out, image::ImageFormat::Png)
                 .map_err(|e| Error::Invalid(format!("16-bit PNG: {e}")))?;
             Ok(out.into_inner())

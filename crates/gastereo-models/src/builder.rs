@@ -38,6 +38,17 @@ pub struct Builder {
     pub running: Vec<(String, Value)>,
     /// The disparity regressions' window (`Op::DisparityRegression`); inference only.
     pub regression_window: Option<usize>,
+    /// Where the last disparity head's probabilities come from, for a confidence.
+    pub probabilities: Option<Probabilities>,
+}
+
+/// A disparity head's probabilities: the softmin of a one-channel cost volume up-sampled to
+/// (planes, H, W), rebuilt where wanted so that an executor fuses it (`Fused::SoftConfidence`);
+/// or a value of the graph (after GA-Net's LGA).
+#[derive(Clone, Debug)]
+pub enum Probabilities {
+    Upsampled { cost: Value, size: [usize; 3] },
+    Made(Value),
 }
 
 impl Builder {
@@ -49,6 +60,7 @@ impl Builder {
             training,
             running: Vec::new(),
             regression_window: None,
+            probabilities: None,
         }
     }
 
@@ -223,13 +235,32 @@ impl Builder {
     /// `Disp`, the official disparity head: one channel, trilinear to full resolution and
     /// `max_disp + 1` bins, softmin, regression.
     pub fn disp(&mut self, name: &str, x: Value, scale: usize, max_disp: usize) -> Result<Value> {
-        let [n, _, _, h, w] = *self.graph.shape(x) else { unreachable!("cost volumes are 5D") };
+        let [_, _, _, h, w] = *self.graph.shape(x) else { unreachable!("cost volumes are 5D") };
         self.module(name, |b| {
-            let c = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
-            let c = b.graph.resize(c, &[max_disp + 1, scale * h, scale * w])?;
-            let c = b.graph.reshape(c, &[n, max_disp + 1, scale * h, scale * w])?;
-            let p = b.graph.softmin(c)?;
+            let cost = b.module("conv32x1", |b| b.conv(x, 1, Kind::Conv3d, &[3, 3, 3], 1, 1))?;
+            let size = [max_disp + 1, scale * h, scale * w];
+            b.probabilities = Some(Probabilities::Upsampled { cost, size });
+            let p = b.upsampled_softmin(cost, size)?;
             b.graph.disparity_regression(p, b.regression_window)
         })
+    }
+
+    /// The softmin over D of one-channel `cost` (N, 1, d, h, w) up-sampled to `size` (D, H, W), as
+    /// (N, D, H, W).
+    fn upsampled_softmin(&mut self, cost: Value, size: [usize; 3]) -> Result<Value> {
+        let n = self.graph.shape(cost)[0];
+        let c = self.graph.resize(cost, &size)?;
+        let c = self.graph.reshape(c, &[n, size[0], size[1], size[2]])?;
+        self.graph.softmin(c)
+    }
+
+    /// The confidence (`Op::DisparityConfidence` of this `radius`) of `disp`, the disparity of
+    /// the last head or a refinement of it, from that head's probabilities.
+    pub fn confidence(&mut self, disp: Value, radius: usize) -> Result<Value> {
+        let p = match self.probabilities.clone().expect("a model's head records its probabilities") {
+            Probabilities::Upsampled { cost, size } => self.upsampled_softmin(cost, size)?,
+            Probabilities::Made(p) => p,
+        };
+        self.graph.disparity_confidence(p, disp, radius)
     }
 }

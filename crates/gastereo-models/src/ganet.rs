@@ -1,7 +1,7 @@
 //! `GANet_deep` and `GANet11` exactly as the official `models/GANet_deep.py` and `models/GANet11.py`
 //! in eval mode: the graph's parameter names are the state_dict keys (without `module.`).
 
-use crate::builder::{Builder, Kind};
+use crate::builder::{Builder, Kind, Probabilities};
 use crate::Arch;
 use gastereo_core::graph::{Graph, Value};
 use gastereo_core::{Error, Result};
@@ -11,23 +11,38 @@ use std::collections::HashMap;
 /// `arch.multiple()`) and disparities 0..=`max_disp` (a multiple of `arch.max_disp_multiple()`).
 /// Inputs "left" and "right" (N, 3, H, W), output the disparity (N, H, W).
 pub fn build(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Graph> {
-    build_with_window(arch, max_disp, n, height, width, None)
+    build_with(arch, max_disp, n, height, width, Outputs::default())
 }
 
-/// [`build`] with the disparity regressed over the `window` planes on either side of the most
-/// probable one (`Op::DisparityRegression`): sharper depth edges than the official regression.
-pub fn build_with_window(
+/// What an inference graph computes besides the official disparity.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outputs {
+    /// The disparity regressed over the `window` planes on either side of the most probable one
+    /// (`Op::DisparityRegression`): sharper depth edges than the official regression.
+    pub window: Option<usize>,
+    /// A second output, the disparity's confidence: the mass of its head's probabilities within
+    /// this radius in planes (`Op::DisparityConfidence`).
+    pub confidence: Option<usize>,
+}
+
+/// [`build`] with `outputs`.
+pub fn build_with(
     arch: Arch,
     max_disp: usize,
     n: usize,
     height: usize,
     width: usize,
-    window: Option<usize>,
+    outputs: Outputs,
 ) -> Result<Graph> {
     let mut b = Builder::new(false);
-    b.regression_window = window;
+    b.regression_window = outputs.window;
     let heads = assemble(&mut b, arch, max_disp, n, height, width)?;
-    b.graph.set_outputs(&[heads.last().expect("a model has a head").0]);
+    let disp = heads.last().expect("a model has a head").0;
+    let mut values = vec![disp];
+    if let Some(radius) = outputs.confidence {
+        values.push(b.confidence(disp, radius)?);
+    }
+    b.graph.set_outputs(&values);
     Ok(b.graph)
 }
 
@@ -190,6 +205,7 @@ fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_d
         let p = b.graph.lga(p, f2)?;
         let p = b.graph.lga(p, f2)?;
         let p = b.graph.l1_normalize(p, 1)?;
+        b.probabilities = Some(Probabilities::Made(p));
         b.graph.disparity_regression(p, b.regression_window)
     })
 }

@@ -12,12 +12,14 @@ use gastereo_infer::Device;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// The disparity of the left view, H×W float32, by `model` (None: the built-in model).
+/// The disparity of the left view, H×W float32, by `model` (None: the built-in model); with
+/// `confidence=True` the tuple (disparity, confidence), the confidence H×W float32 in [0, 1]:
+/// the share of the model's probability within ±2 planes of each pixel's disparity.
 ///
 /// The loaded model is kept for later calls with the same `model`, `max_disp`, `scale`,
 /// `device` and `threads`; `gastereo.Model` holds one explicitly.
 #[pyfunction]
-#[pyo3(signature = (left, right, *, model=None, max_disp=None, scale=None, device="auto", threads=None))]
+#[pyo3(signature = (left, right, *, model=None, max_disp=None, scale=None, device="auto", threads=None, confidence=false))]
 #[allow(clippy::too_many_arguments)]
 fn infer<'py>(
     py: Python<'py>,
@@ -28,11 +30,12 @@ fn infer<'py>(
     scale: Option<f32>,
     device: &str,
     threads: Option<usize>,
-) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
+    confidence: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     let options = model::options(model, max_disp, scale, device, threads)?;
     let pair = inputs::Pair::of(left, right)?;
     let shared = model::shared(py, options)?;
-    model::run(py, &shared, pair).map(|(disp, _)| files::to_numpy(py, disp))
+    model::run(py, &shared, pair, confidence)?.to_python(py)
 }
 
 /// Where models can run: a dict per place, GPU adapters first (as `device="auto"` prefers

@@ -61,14 +61,34 @@ pub fn shared(py: Python<'_>, options: Options) -> PyResult<Shared> {
     })
 }
 
-/// The pair's disparity and how it was made ("range found 0–82 px …"), computed without the GIL.
-pub fn run(py: Python<'_>, model: &Shared, pair: Pair) -> PyResult<(Tensor<f32>, String)> {
+/// A disparity map, its confidence if asked for, and how it was made ("range found 0–82 px …").
+pub struct Run {
+    pub disparity: Tensor<f32>,
+    pub confidence: Option<Tensor<f32>>,
+    pub how: String,
+}
+
+impl Run {
+    /// The disparity, or with `confidence` the tuple (disparity, confidence), as numpy arrays.
+    pub fn to_python(self, py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+        let disp = to_numpy(py, self.disparity).into_any();
+        match self.confidence {
+            Some(conf) => Ok((disp, to_numpy(py, conf)).into_pyobject(py)?.into_any()),
+            None => Ok(disp),
+        }
+    }
+}
+
+/// The pair's disparity (and its confidence if `confidence`), computed without the GIL.
+pub fn run(py: Python<'_>, model: &Shared, pair: Pair, confidence: bool) -> PyResult<Run> {
     py.detach(|| {
         guarded(|| {
             let (left, right) = pair.images()?;
-            let inferred = lock(model).infer(&left, &right)?;
+            let mut model = lock(model);
+            model.engine.set_confidence(confidence);
+            let inferred = model.infer(&left, &right)?;
             let how = inferred.describe();
-            Ok((inferred.disparity, how))
+            Ok(Run { disparity: inferred.disparity, confidence: inferred.confidence, how })
         })
     })
 }
@@ -115,17 +135,20 @@ impl Model {
         })
     }
 
-    /// The disparity of the left view, H×W float32 (see `gastereo.infer` for the inputs).
+    /// The disparity of the left view, H×W float32, or with `confidence=True` the tuple
+    /// (disparity, confidence) (see `gastereo.infer`).
+    #[pyo3(signature = (left, right, *, confidence=false))]
     fn infer<'py>(
         &self,
         py: Python<'py>,
         left: &Bound<'py, PyAny>,
         right: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
+        confidence: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let pair = Pair::of(left, right)?;
-        let (disp, how) = run(py, &self.loaded, pair)?;
-        *lock(&self.last_run) = Some(how);
-        Ok(to_numpy(py, disp))
+        let done = run(py, &self.loaded, pair, confidence)?;
+        *lock(&self.last_run) = Some(done.how.clone());
+        done.to_python(py)
     }
 
     /// "ganet-1r", "ganet-deep", "ganet11", "ganet-1".

@@ -150,3 +150,17 @@ def test_no_runtime_dir_complaints_without_one(pair_files):
     assert "XDG_RUNTIME_DIR" not in done.stderr, done.stderr
     private = Path(done.stdout.strip())
     assert private.name.startswith("gastereo-runtime-") and not private.exists()
+
+
+def test_confidence_comes_with_the_same_map_and_matches_the_command(pair_files, cli, tmp_path):
+    left, right = pair_files
+    disp, conf = gastereo.infer(left, right, device="cpu", confidence=True)
+    assert np.array_equal(disp, gastereo.infer(left, right, device="cpu"))
+    assert conf.dtype == np.float32 and conf.shape == disp.shape
+    assert conf.min() >= 0.0 and conf.max() <= 1.0 + 1e-6
+    cli(left, right, tmp_path / "d.npy", "--device", "cpu", "--confidence", str(tmp_path / "c.npy"))
+    assert np.array_equal(conf, np.load(tmp_path / "c.npy"))
+    model = gastereo.Model(device="cpu")
+    again, sure = model.infer(left, right, confidence=True)
+    assert np.array_equal(again, disp) and np.array_equal(sure, conf)
+    assert np.array_equal(model.infer(left, right), disp)

@@ -2,7 +2,7 @@
 
 use crate::batch_norm::{self, BatchNormState};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{resize, sga, smooth_l1, softmin};
+use crate::{disparity_confidence, resize, sga, smooth_l1, softmin};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Real, Result, Tensor};
 use std::marker::PhantomData;
@@ -74,6 +74,9 @@ impl<T: Real> Kernels for RefKernels<T> {
             None => disparity_regression::disparity_regression(p),
             Some(k) => disparity_regression::disparity_regression_window(p, k),
         }
+    }
+    fn disparity_confidence(&mut self, p: &Tensor<T>, disp: &Tensor<T>, radius: usize) -> Result<Tensor<T>> {
+        disparity_confidence::disparity_confidence(p, disp, radius)
     }
     fn reshape(&mut self, x: &Tensor<T>, shape: &[usize]) -> Result<Tensor<T>> {
         Ok(x.clone().reshape(shape))

@@ -5,16 +5,20 @@
 use gastereo_core::fusion::{rewrite, Fused, Fusions};
 use gastereo_core::ops::Op;
 use gastereo_core::{interpreter, SeededRng};
+use gastereo_models::ganet::Outputs;
 use gastereo_models::synthetic::synthetic_weights;
 use gastereo_models::{ganet, Arch};
 use gastereo_ref::kernels::RefKernels;
 
 #[test]
 fn rewritten_models_compute_their_plain_graphs_values() {
-    for (arch, h, w, max_disp, window) in
-        [(Arch::Ganet1Refined, 32, 64, 16, Some(2)), (Arch::Ganet1, 16, 48, 8, None), (Arch::Ganet11, 48, 48, 12, None)]
-    {
-        let graph = ganet::build_with_window(arch, max_disp, 1, h, w, window).unwrap();
+    let confident = Outputs { window: Some(2), confidence: Some(2) };
+    for (arch, h, w, max_disp, outputs) in [
+        (Arch::Ganet1Refined, 32, 64, 16, confident),
+        (Arch::Ganet1, 16, 48, 8, Outputs::default()),
+        (Arch::Ganet11, 48, 48, 12, Outputs { window: None, confidence: Some(1) }),
+    ] {
+        let graph = ganet::build_with(arch, max_disp, 1, h, w, outputs).unwrap();
         let mut feeds = synthetic_weights(&graph, 5);
         let mut rng = SeededRng::new(9);
         for view in ["left", "right"] {
@@ -38,6 +42,8 @@ fn rewritten_models_compute_their_plain_graphs_values() {
         // GA-Net11's regression reads an LGA, not the softmin: no soft argmin there.
         let argmin = arch != Arch::Ganet11;
         assert!(kinds.contains(&"conv epilogue") && kinds.contains(&"soft_argmin") == argmin, "{arch}: {kinds:?}");
+        let soft_confidence = argmin && outputs.confidence.is_some();
+        assert_eq!(kinds.contains(&"soft_confidence"), soft_confidence, "{arch}: {kinds:?}");
         assert!(fused.graph.nodes().len() < plain.graph.nodes().len());
         assert_eq!(fused.flops.iter().sum::<f64>(), graph.flops(), "{arch}");
         let run = |plan| interpreter::run(&mut RefKernels::default(), plan, &feeds, &mut |_, _, _| Ok(())).unwrap();

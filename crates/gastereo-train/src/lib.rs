@@ -7,4 +7,5 @@ pub mod init;
 pub mod metrics;
 pub mod optim;
 pub mod run;
+pub mod sparsification;
 pub mod step;

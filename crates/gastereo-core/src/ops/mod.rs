@@ -8,6 +8,7 @@ mod batch_norm;
 mod conv;
 mod conv_transpose;
 mod cost_volume;
+mod disparity_confidence;
 mod disparity_regression;
 mod elementwise;
 mod l1_normalize;
@@ -53,6 +54,10 @@ pub enum Op {
     /// probable one (the first, on ties), renormalized: an inference-only sharpening, since a
     /// distribution with two modes (depth edges) otherwise regresses to a disparity between them.
     DisparityRegression(Option<usize>),
+    /// probabilities (N, D, H, W), disparities (N, H, W) → the mass on the planes within this
+    /// radius of each disparity's nearest plane (clamped to the planes there are): how much of its
+    /// distribution a pixel's disparity carries. Inference only.
+    DisparityConfidence(usize),
     /// The same values under another shape.
     Reshape(Vec<usize>),
 
@@ -129,6 +134,7 @@ impl Op {
             Op::Lga => "lga",
             Op::Softmin => "softmin",
             Op::DisparityRegression(_) => "disparity_regression",
+            Op::DisparityConfidence(_) => "disparity_confidence",
             Op::Reshape(_) => "reshape",
             Op::Output(_) => "output",
             Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => "batch_norm",
@@ -175,6 +181,7 @@ pub fn backward(g: &mut Graph, v: Value, gy: Value, needs: &[bool]) -> Result<Ve
         Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => {
             return refused("in inference mode")
         }
+        Op::DisparityConfidence(_) => return refused("(inference only)"),
         Op::ConvBackwardInput(_)
         | Op::ConvBackwardWeight(_)
         | Op::ConvTransposeBackwardInput(_)
@@ -215,6 +222,7 @@ pub fn flops(g: &Graph, v: Value) -> f64 {
         Op::L1NormalizeBackward(_) => l1_normalize::backward_flops(g, v),
         Op::DisparityRegression(_) => disparity_regression::flops(g, v),
         Op::DisparityRegressionBackward => disparity_regression::backward_flops(g, v),
+        Op::DisparityConfidence(_) => disparity_confidence::flops(g, v),
         // Copies, values of other nodes, the loss (a few per pixel) and the fused ops, whose
         // FLOPs the rewrite keeps from the nodes it replaced (`fusion::Plan`).
         Op::Input(_)
