@@ -178,7 +178,7 @@ impl Extras {
         }
         if let (Some(p), Some(camera)) = (&args.points, &self.camera) {
             // Unknown pixels (NaN, below --min-confidence) have no depth, so no point.
-            let n = ply::write(p, disp, left, camera, |_| true)?;
+            let n = ply::write(p, disp, left, camera)?;
             said.push(format!("{}: {n} points, in {}", p.display(), camera.unit));
         }
         Ok(said)

@@ -7,15 +7,9 @@ use crate::images::RgbImage;
 use gastereo_core::{Error, Result, Tensor};
 use std::path::Path;
 
-/// The points of every pixel with a finite depth where `keep` holds (a pixel index, row by
-/// row), coloured from `left`; returns how many were written. Written whole or not at all.
-pub fn write(
-    path: &Path,
-    disp: &Tensor<f32>,
-    left: &RgbImage,
-    camera: &Camera,
-    keep: impl Fn(usize) -> bool,
-) -> Result<usize> {
+/// The points of every pixel with a finite depth (unknown pixels, NaN, have none), coloured from
+/// `left`; returns how many were written. Written whole or not at all.
+pub fn write(path: &Path, disp: &Tensor<f32>, left: &RgbImage, camera: &Camera) -> Result<usize> {
     let [h, w] = *disp.shape() else { panic!("a disparity map is H × W") };
     if (left.width, left.height) != (w, h) {
         return Err(Error::Invalid(format!(
@@ -28,7 +22,7 @@ pub fn write(
     let mut count = 0;
     for (i, &d) in disp.data().iter().enumerate() {
         let z = camera.depth(d);
-        if !z.is_finite() || !keep(i) {
+        if !z.is_finite() {
             continue;
         }
         let (u, v) = ((i % w) as f64, (i / w) as f64);

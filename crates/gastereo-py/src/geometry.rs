@@ -42,8 +42,9 @@ pub fn depth<'py>(
 
 /// Writes the point cloud of `disparity` (H×W) as binary PLY to `path`: x y z in the left camera's
 /// coordinates (x right, y down, z forward, in the baseline's unit) and the colour of `left` (a
-/// path or an array of the map's size) for every pixel with a depth; returns how many points.
-/// The calibration as for `depth`.
+/// path or an array of the map's size) for every pixel with a depth (a NaN disparity has none:
+/// `disp[conf < t] = nan` leaves out the unconfident); returns how many points. The calibration
+/// as for `depth`.
 #[pyfunction]
 #[pyo3(signature = (path, disparity, left, focal=None, baseline=None, doffs=0.0, calib=None, kitti_cameras=(2, 3)))]
 #[allow(clippy::too_many_arguments)]
@@ -64,7 +65,7 @@ pub fn write_ply(
         guarded(|| {
             outputs::check_file("write_ply", &path)?;
             let camera = camera(calib, kitti_cameras, focal, baseline, doffs, "write_ply()")?;
-            ply::write(&path, &disp, &left.decode()?, &camera, |_| true)
+            ply::write(&path, &disp, &left.decode()?, &camera)
         })
     })
 }
