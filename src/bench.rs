@@ -362,7 +362,7 @@ fn stream(
     (h, w): (usize, usize),
     frames: usize,
 ) -> Result<f64> {
-    let gpu = Gpu::new(&GpuOptions { adapter, max_binding_bytes: None })?;
+    let gpu = Gpu::new(&GpuOptions { adapter, ..GpuOptions::default() })?;
     let executor = Box::new(gastereo_gpu::GpuExecutor::new(gpu));
     let mut engine = gastereo::engine::Engine::new(ckpt, arch, 192, executor)?;
     let mut rng = SeededRng::new(3);
@@ -381,7 +381,7 @@ fn stream(
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
-    let gpu = Gpu::new(&GpuOptions { adapter: args.adapter.clone(), max_binding_bytes: None })?;
+    let gpu = Gpu::new(&GpuOptions { adapter: args.adapter.clone(), ..GpuOptions::default() })?;
     let (size, max_disp) = if args.quick { ((48, 96), 48) } else { (parse_size(&args.size)?, args.max_disp) };
     if size.0 % 48 != 0 || size.1 % 48 != 0 || max_disp % 12 != 0 {
         return Err(Error::Invalid(format!(

@@ -13,6 +13,8 @@ mod convert;
 mod curves;
 mod depth;
 mod devices;
+#[cfg(feature = "mpi")]
+mod distributed;
 mod evaluate;
 mod infer;
 mod picture;

@@ -6,6 +6,7 @@ use gastereo_core::{Error, Result};
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::Dataset;
+use gastereo_gpu::GpuOptions;
 use gastereo_io::disparity;
 use gastereo_models::weights::load_safetensors;
 use gastereo_models::{ganet, Arch};
@@ -144,7 +145,8 @@ fn data_spec(args: &TrainArgs) -> Result<String> {
     }
 }
 
-fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
+/// A new run's state; `writes` (rank 0, or alone) makes its folder.
+fn new_state(args: &TrainArgs, writes: bool) -> Result<(State, PathBuf, Option<String>)> {
     // Where the run goes is checked before anything is built or read.
     gastereo_io::outputs::check_folder("--out", args.out.as_deref().expect("clap requires it"))?;
     let crop = parse_size(&args.crop)?;
@@ -194,27 +196,82 @@ fn new_state(args: &TrainArgs) -> Result<(State, PathBuf, Option<String>)> {
     if gastereo_train::checkpoint::checkpoint_path(&out).exists() {
         return Err(Error::file(&out, "holds a run already: --resume it, or choose another --out"));
     }
-    std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, e))?;
+    if writes {
+        std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, e))?;
+    }
     Ok((State { settings, weights, optimizer: Optimizer::new(optimizer) }, out, note))
 }
 
+/// This process's place in a data-parallel run.
+#[derive(Clone, Copy, Debug)]
+pub struct Ranks {
+    pub rank: usize,
+    pub count: usize,
+    /// The rank among those on its node (which GPU it takes).
+    pub local: usize,
+}
+
+impl Ranks {
+    const ALONE: Ranks = Ranks { rank: 0, count: 1, local: 0 };
+
+    /// Rank 0 speaks for the run.
+    fn speaks(&self) -> bool {
+        self.rank == 0
+    }
+
+    /// Ends a data-parallel run for an error every rank finds alike before the ranks
+    /// communicate: rank 0 says it, once, and no rank waits for another (no MPI_Abort).
+    fn refuse(&self, why: String) -> ! {
+        if self.speaks() {
+            eprintln!("error: {why}");
+        }
+        std::process::exit(2)
+    }
+}
+
 pub fn run(args: TrainArgs) -> Result<()> {
+    #[cfg(feature = "mpi")]
+    {
+        let (_universe, mpi) = gastereo_train::mpi::init()?;
+        if gastereo_core::collective::Collective::ranks(&mpi) > 1 {
+            return crate::distributed::run(args, mpi);
+        }
+    }
+    run_as(args, Ranks::ALONE)
+}
+
+/// `train` as one of `ranks` (its collective installed) or alone.
+pub fn run_as(args: TrainArgs, ranks: Ranks) -> Result<()> {
     let (mut state, dir, note) = match &args.resume {
         Some(dir) => (State::load(dir)?, dir.clone(), None),
-        None => new_state(&args)?,
+        None => new_state(&args, ranks.speaks())?,
+    };
+    let say = |line: &str| {
+        if ranks.speaks() {
+            eprintln!("{line}");
+        }
     };
     if let Some(note) = note {
-        eprintln!("{note}");
+        say(&note);
     }
     let done = state.optimizer.step;
     if done >= args.steps {
         return Err(Error::Invalid(format!("{} is at step {done} already; --steps is the run's total", dir.display())));
     }
     let s = state.settings.clone();
+    if !s.batch.is_multiple_of(ranks.count) {
+        let n = ranks.count;
+        ranks.refuse(format!("--batch {} is the batch of all {n} ranks: it needs a multiple of {n}", s.batch));
+    }
     let data = dataset(&s.data, &s)?;
-    let (mut exec, why) = executor(args.device, args.threads)?;
-    eprintln!(
-        "training {} on {} ({}), crop {}×{}, batch {}×{}, steps {}..{}",
+    let gpu = GpuOptions { index: (ranks.count > 1).then_some(ranks.local), ..GpuOptions::default() };
+    let (mut exec, why) = executor(args.device, args.threads, &gpu)?;
+    let place = match ranks.count {
+        1 => String::new(),
+        n => format!(" on {n} ranks ({} per rank; rank 0's backend)", s.batch / n),
+    };
+    say(&format!(
+        "training {} on {} ({}), crop {}×{}, batch {}×{}{place}, steps {}..{}",
         s.arch,
         data.describe(),
         exec.name(),
@@ -224,9 +281,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         s.accumulate,
         done + 1,
         args.steps
-    );
+    ));
     if let Some(why) = why {
-        eprintln!("{why}");
+        say(&why);
     }
     let interrupt = Arc::new(AtomicBool::new(false));
     let flag = interrupt.clone();
@@ -234,10 +291,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\ninterrupted: writing a checkpoint after this step (Ctrl-C again to quit at once)");
+        if ranks.speaks() {
+            eprintln!("\ninterrupted: writing a checkpoint after this step (Ctrl-C again to quit at once)");
+        }
     })
     .map_err(|e| Error::Invalid(format!("cannot catch Ctrl-C: {e}")))?;
-    let bar = indicatif::ProgressBar::new(args.steps);
+    let bar = match ranks.speaks() {
+        true => indicatif::ProgressBar::new(args.steps),
+        false => indicatif::ProgressBar::hidden(),
+    };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} step {pos}/{len}  {msg}  eta {eta}")
             .expect("a valid template"),
@@ -246,10 +308,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
     // Without a terminal (a job's log) the bar is hidden: a plain line every minute instead.
     let (started, mut last_line) = (std::time::Instant::now(), std::time::Instant::now());
     let mut on_step = |l: &gastereo_train::run::StepLog| {
-        let rate = format!("{:.2} steps/s ({:.1} s/step)", 1.0 / l.seconds.max(1e-9), l.seconds);
+        let mut rate = format!("{:.2} steps/s ({:.1} s/step)", 1.0 / l.seconds.max(1e-9), l.seconds);
+        if let Some((all, gradients)) = l.communication {
+            let share = 100.0 * all / l.seconds.max(1e-9);
+            rate += &format!(", communication {all:.2} s ({share:.0} %; the gradients' all-reduce {gradients:.3} s)");
+        }
         bar.set_message(format!("loss {:.3}  EPE {:.2} px  {rate}", l.loss, l.epe));
         bar.set_position(l.step);
-        if bar.is_hidden() && (last_line.elapsed().as_secs() >= 60 || l.step == args.steps) {
+        if ranks.speaks() && bar.is_hidden() && (last_line.elapsed().as_secs() >= 60 || l.step == args.steps) {
             last_line = std::time::Instant::now();
             let per_step = started.elapsed().as_secs_f64() / (l.step - done).max(1) as f64;
             let left = std::time::Duration::from_secs_f64(per_step * (args.steps - l.step) as f64);
@@ -273,16 +339,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
         exec.peak_bytes().map(|b| format!(", peak {:.2} GiB", b as f64 / (1u64 << 30) as f64)).unwrap_or_default();
     match stop {
         Stop::Finished => {
-            eprintln!("step {} done{peak}: {}", state.optimizer.step, dir.join("model.safetensors").display())
+            say(&format!("step {} done{peak}: {}", state.optimizer.step, dir.join("model.safetensors").display()))
         }
-        Stop::Interrupted => {
-            eprintln!(
-                "stopped at step {}: `gastereo train --resume {} --steps {}` continues",
-                state.optimizer.step,
-                dir.display(),
-                args.steps
-            )
-        }
+        Stop::Interrupted => say(&format!(
+            "stopped at step {}: `gastereo train --resume {} --steps {}` continues",
+            state.optimizer.step,
+            dir.display(),
+            args.steps
+        )),
     }
     Ok(())
 }

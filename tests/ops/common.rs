@@ -70,7 +70,8 @@ pub fn gpus_binding(tiny: u64) -> [&'static Gpu; 2] {
             return g;
         }
         gastereo_gpu::runtime::validation::watch();
-        let gpu = Gpu::new(&GpuOptions { adapter: None, max_binding_bytes: max }).expect("a GPU adapter (lavapipe)");
+        let gpu = Gpu::new(&GpuOptions { max_binding_bytes: max, ..GpuOptions::default() })
+            .expect("a GPU adapter (lavapipe)");
         let gpu: &'static Gpu = Box::leak(Box::new(gpu));
         open.push((max, gpu));
         gpu

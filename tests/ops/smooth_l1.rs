@@ -10,8 +10,8 @@ fn smooth_l1_gradcheck() {
     gradcheck(
         "smooth_l1",
         &[pred],
-        |t| Tensor::from_vec(&[1], vec![smooth_l1(&t[0], &target, 4.0).unwrap()]),
-        |t, g| vec![smooth_l1_backward(&t[0], &target, 4.0, g.data()[0]).unwrap()],
+        |t| Tensor::from_vec(&[1], vec![smooth_l1(&t[0], &target, 4.0).unwrap().0]),
+        |t, g| vec![smooth_l1_backward(&t[0], &target, 4.0, g.data()[0], count_valid(&target, 4.0)).unwrap()],
         1e-8,
     );
 }
@@ -22,8 +22,9 @@ fn smooth_l1_means_over_valid_pixels_only() {
     let target = Tensor::from_vec(&[7], vec![0.5, 1.0, 1.0, 300.0, 0.0, f64::INFINITY, f64::NAN]);
     // 0.5·0.25 + (2 − 0.5) + 0 over 3 valid pixels; target ≥ 192, 0 (KITTI), +inf (Middlebury)
     // and NaN are unknown.
-    let loss = smooth_l1(&pred, &target, 192.0).unwrap();
+    let (loss, count) = smooth_l1(&pred, &target, 192.0).unwrap();
     assert!((loss - (0.125 + 1.5) / 3.0).abs() < 1e-12);
+    assert_eq!(count, 3);
 }
 
 /// `t` with every 7th element 0 (KITTI's unknown) and every 11th +inf (Middlebury's).
@@ -51,9 +52,9 @@ mod gpu {
         for shape in [vec![2, 31, 47], vec![1, 1, 5]] {
             let pred = uniform32(120, &shape, 0.0, 10.0);
             let target = with_unknowns(uniform32(121, &shape, 0.0, 12.0));
-            let loss = r::smooth_l1(&pred, &target, 9.0).unwrap();
-            let count = r::count_valid(&target, 9.0) as f32;
-            let grad = r::smooth_l1_backward(&pred, &target, 9.0, 0.6).unwrap();
+            let (loss, count) = r::smooth_l1(&pred, &target, 9.0).unwrap();
+            let grad = r::smooth_l1_backward(&pred, &target, 9.0, 0.6, count).unwrap();
+            let count = count as f32;
             for gpu in gpus() {
                 let (pd, td) = (gpu.upload(&pred).unwrap(), gpu.upload(&target).unwrap());
                 let total = g::smooth_l1(gpu, &pd, &td, 9.0).unwrap();
@@ -78,9 +79,9 @@ fn smooth_l1_matches_pytorch() {
     use crate::common::{assert_close64, torch_cases};
     for case in torch_cases("smooth_l1") {
         let (pred, target, max_disp) = (case.get("pred"), case.get("target"), case.param("max_disp") as f64);
-        let loss = Tensor::from_vec(&[1], vec![smooth_l1(pred, target, max_disp).unwrap()]);
-        assert_close64(&case.name, &loss, case.get("out"), 1e-12, 1e-12);
-        let g = smooth_l1_backward(pred, target, max_disp, case.get("grad_out").data()[0]).unwrap();
+        let (loss, count) = smooth_l1(pred, target, max_disp).unwrap();
+        assert_close64(&case.name, &Tensor::from_vec(&[1], vec![loss]), case.get("out"), 1e-12, 1e-12);
+        let g = smooth_l1_backward(pred, target, max_disp, case.get("grad_out").data()[0], count).unwrap();
         assert_close64(&format!("{} grad", case.name), &g, case.get("grad_pred"), 1e-12, 1e-12);
     }
 }
@@ -93,12 +94,14 @@ fn smooth_l1_cpu_matches_ref() {
         let pred = uniform32(120, &shape, 0.0, 10.0);
         let target = with_unknowns(uniform32(121, &shape, 0.0, 12.0));
         let name = format!("smooth_l1 {shape:?}");
-        let want = gastereo_ref::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap();
-        let (got, _) = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap());
+        let (want, count) = gastereo_ref::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap();
+        let (got, got_count) = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1(&pred, &target, 10.0).unwrap());
         assert!((got - want).abs() <= 1e-5 * want.abs(), "{name}: {got} vs {want}");
+        assert_eq!(got_count, count);
         println!("CPUCHECK {name}: loss {got} vs {want}");
-        let gx = gastereo_ref::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7).unwrap();
-        let got = on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7).unwrap());
+        let gx = gastereo_ref::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7, count).unwrap();
+        let got =
+            on_cpu(&name, || gastereo_cpu::smooth_l1::smooth_l1_backward(&pred, &target, 10.0, 0.7, count).unwrap());
         assert_close_cpu(&format!("{name} backward"), &got, &gx, 1e-7, 1e-5);
     }
 }

@@ -4,6 +4,7 @@
 //! own tests (`cargo test -p gastereo-cpu`, `-p gastereo-gpu`).
 
 mod cases;
+mod synchronized;
 
 use gastereo_core::fusion::{rewrite, Fusions};
 use gastereo_core::graph::Graph;
@@ -57,9 +58,13 @@ fn check<K: Kernels>(backend: &mut Backend<K>, case: &Case) -> Result<Option<Str
 }
 
 /// Runs every case on `backend`; returns the failures (a case that cannot run is one).
+/// Runs every case on `backend`, and the synchronized kernels of a data-parallel run; returns the
+/// failures (a case that cannot run is one).
 pub fn run_all<K: Kernels>(backend: &mut Backend<K>) -> Vec<String> {
-    cases::all()
+    let mut failures: Vec<String> = cases::all()
         .iter()
         .filter_map(|case| check(backend, case).unwrap_or_else(|e| Some(format!("{}: {e}", case.name))))
-        .collect()
+        .collect();
+    failures.extend(synchronized::check(backend).unwrap_or_else(|e| Some(format!("synchronized kernels: {e}"))));
+    failures
 }

@@ -3,6 +3,7 @@
 //! Tensors are row-major (C order) like PyTorch's contiguous tensors: NCHW for 2D feature maps,
 //! NCDHW for cost volumes.
 
+pub mod collective;
 mod error;
 pub mod executor;
 pub mod files;

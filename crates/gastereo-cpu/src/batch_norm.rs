@@ -3,7 +3,7 @@
 //! task, so they do not depend on the number of threads.
 
 use gastereo_core::shapes::same_shape;
-use gastereo_core::{BatchNormParams, Result, Tensor};
+use gastereo_core::{collective, BatchNormParams, Result, Tensor};
 use rayon::prelude::*;
 
 /// The parameters and running statistics of one batch-norm layer.
@@ -109,19 +109,25 @@ fn column(sums: &[[f64; 2]], k: usize) -> Tensor {
     Tensor::from_vec(&[sums.len()], sums.iter().map(|s| s[k] as f32).collect())
 }
 
-/// Mean and biased variance per channel (two passes, in f64).
-fn batch_stats(x: &Tensor, d: Dims) -> (Vec<f32>, Vec<f32>) {
-    let count = (d.0 * d.2) as f64;
-    let mean: Vec<f64> = channel_sums(x, x, d, |_, x, _| [x as f64, 0.0]).iter().map(|s| s[0] / count).collect();
-    let var = channel_sums(x, x, d, |ch, x, _| [(x as f64 - mean[ch]).powi(2), 0.0]);
-    (mean.iter().map(|&m| m as f32).collect(), var.iter().map(|v| (v[0] / count) as f32).collect())
+/// Mean and biased variance per channel (two passes, in f64), and the elements per channel they
+/// are over: the batch's, or every rank's in a data-parallel run (the official `sync_bn`; the
+/// sums in the sequence `gastereo-ref/src/batch_norm.rs` gives).
+fn batch_stats(x: &Tensor, d: Dims) -> (Vec<f32>, Vec<f32>, f64) {
+    let count = collective::total(d.0 * d.2) as f64;
+    let mut mean: Vec<f64> = channel_sums(x, x, d, |_, x, _| [x as f64, 0.0]).iter().map(|s| s[0]).collect();
+    collective::sum(&mut mean);
+    mean.iter_mut().for_each(|m| *m /= count);
+    let mut var: Vec<f64> =
+        channel_sums(x, x, d, |ch, x, _| [(x as f64 - mean[ch]).powi(2), 0.0]).iter().map(|s| s[0]).collect();
+    collective::sum(&mut var);
+    (mean.iter().map(|&m| m as f32).collect(), var.iter().map(|v| (v / count) as f32).collect(), count)
 }
 
 /// Training forward: the output, normalized with the batch statistics, and the running mean and
 /// variance updated with the biased variance and momentum.
 pub fn batch_norm_train(x: &Tensor, bn: &BatchNormTensors, p: BatchNormParams) -> Result<(Tensor, Tensor, Tensor)> {
     let d = dims(x, bn)?;
-    let (mean, var) = batch_stats(x, d);
+    let (mean, var, _) = batch_stats(x, d);
     let std: Vec<f32> = var.iter().map(|&v| (v + p.eps as f32).sqrt()).collect();
     let y = normalize(x, d, bn, &mean, &std);
     let m = p.momentum as f32;
@@ -140,15 +146,20 @@ pub fn batch_norm_train_backward(
 ) -> Result<(Tensor, Tensor, Tensor)> {
     let d = dims(x, bn)?;
     same_shape("batch_norm_train_backward", "output gradient", gy.shape(), x.shape())?;
-    let (mean, var) = batch_stats(x, d);
+    let (mean, var, count) = batch_stats(x, d);
     let std: Vec<f32> = var.iter().map(|&v| (v + p.eps as f32).sqrt()).collect();
-    let sums = channel_sums(x, gy, d, |ch, x, g| [g as f64, (g * ((x - mean[ch]) / std[ch])) as f64]);
-    let count = (d.0 * d.2) as f32;
-    let gamma = bn.weight.data();
+    // Σg and Σg·(x − μ): this rank's are β's and γ's gradients (the run sums gradients over the
+    // ranks); the input's gradient takes every rank's.
+    let sums = channel_sums(x, gy, d, |ch, x, g| [g as f64, g as f64 * (x - mean[ch]) as f64]);
+    let mut global: Vec<f64> = sums.iter().map(|s| s[0]).chain(sums.iter().map(|s| s[1])).collect();
+    collective::sum(&mut global);
+    let c = d.1;
+    let sum_gx: Vec<f32> = (0..c).map(|ch| (global[c + ch] / std[ch] as f64) as f32).collect();
+    let (count, gamma) = (count as f32, bn.weight.data());
     let gx = map_slabs(x, gy, d, |ch, x, g| {
         let xhat = (x - mean[ch]) / std[ch];
-        let (sum_g, sum_gx) = (sums[ch][0] as f32, sums[ch][1] as f32);
-        gamma[ch] / std[ch] * (g - sum_g / count - xhat * sum_gx / count)
+        gamma[ch] / std[ch] * (g - global[ch] as f32 / count - xhat * sum_gx[ch] / count)
     });
-    Ok((gx, column(&sums, 1), column(&sums, 0)))
+    let gg = Tensor::from_vec(&[c], sums.iter().zip(&std).map(|(s, &sd)| (s[1] / sd as f64) as f32).collect());
+    Ok((gx, gg, column(&sums, 0)))
 }

@@ -229,10 +229,10 @@ impl Kernels for CpuKernels {
         &mut self,
         pred: &Tensor,
         target: &Tensor,
-        _loss: &Tensor,
+        loss: &Tensor,
         max_disp: f64,
         weight: f64,
     ) -> Result<Tensor> {
-        smooth_l1::smooth_l1_backward(pred, target, max_disp, weight as f32)
+        smooth_l1::smooth_l1_backward(pred, target, max_disp, weight as f32, loss.data()[1] as usize)
     }
 }

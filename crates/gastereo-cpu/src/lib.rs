@@ -47,8 +47,13 @@ impl Cpu {
         self.pool.current_num_threads()
     }
 
-    /// Runs `f` with this pool's threads serving the ops it calls.
+    /// Runs `f` with this pool's threads serving the ops it calls, and the caller's collective
+    /// (a data-parallel run's) installed on the thread it runs on.
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        self.pool.install(f)
+        let collective = gastereo_core::collective::current();
+        self.pool.install(move || {
+            let _on = collective.map(gastereo_core::collective::install);
+            f()
+        })
     }
 }

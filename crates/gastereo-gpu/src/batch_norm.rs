@@ -4,7 +4,7 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{shapes, BatchNormParams, Error, Result};
+use gastereo_core::{collective, shapes, BatchNormParams, Error, Result};
 
 shader!("batch_norm");
 
@@ -40,6 +40,8 @@ struct Layout {
     c: usize,
     spatial: usize,
     per: usize,
+    /// The elements per channel of the batch, or of every rank's in a data-parallel run.
+    count: usize,
 }
 
 impl Layout {
@@ -51,7 +53,8 @@ impl Layout {
             ("running_var", bn.running_var.shape()),
         ];
         let (n, c, spatial) = shapes::batch_norm(x.shape(), &per_channel)?;
-        Ok(Layout { n, c, spatial, per: gpu.units_per_window(spatial, "batch_norm")? })
+        let per = gpu.units_per_window(spatial, "batch_norm")?;
+        Ok(Layout { n, c, spatial, per, count: collective::total(n * spatial) })
     }
 
     /// (sample, first channel, channels) of every dispatch of a pass over the input.
@@ -89,6 +92,22 @@ fn sums(gpu: &Gpu, l: &Layout, a: &GpuTensor, b: &GpuTensor, st: &GpuTensor, (ca
     Ok(())
 }
 
+/// In a data-parallel run, the sums of every rank's batch in place of this one's in the state's
+/// `slots` (the official `sync_bn`), through the host, a few numbers per channel: in the sequence
+/// `gastereo-ref/src/batch_norm.rs` gives, so that ranks on other backends can train with this one.
+fn synchronized(gpu: &Gpu, l: &Layout, st: &GpuTensor, slots: std::ops::Range<usize>) -> Result<()> {
+    if collective::current().is_none() {
+        return Ok(());
+    }
+    let (start, end) = (slots.start * l.c, slots.end * l.c);
+    let mut host = gpu.download(st)?;
+    let mut sums: Vec<f64> = host.data()[start..end].iter().map(|&v| v as f64).collect();
+    collective::sum(&mut sums);
+    host.data_mut()[start..end].iter_mut().zip(sums).for_each(|(v, s)| *v = s as f32);
+    gpu.copy(&gpu.upload(&host)?, start, st, start, end - start);
+    Ok(())
+}
+
 fn finish(
     gpu: &Gpu,
     l: &Layout,
@@ -97,7 +116,7 @@ fn finish(
     mode: Finish,
     p: BatchNormParams,
 ) -> Result<()> {
-    let count = (l.n * l.spatial) as f32;
+    let count = l.count as f32;
     let extra = [0, 0, 0, mode as u32, count.to_bits(), (p.eps as f32).to_bits(), (p.momentum as f32).to_bits()];
     let windows = [
         bn.weight.whole(gpu)?,
@@ -122,8 +141,10 @@ fn statistics(
     let st = gpu.zeros(&[SLOTS, l.c])?;
     if train {
         sums(gpu, l, x, x, &st, (ZERO, ZERO))?;
+        synchronized(gpu, l, &st, 0..1)?;
         finish(gpu, l, bn, &st, Finish::Mean, p)?;
         sums(gpu, l, x, x, &st, (MEAN, MEAN))?;
+        synchronized(gpu, l, &st, 1..2)?;
         finish(gpu, l, bn, &st, Finish::Train, p)?;
     } else {
         finish(gpu, l, bn, &st, Finish::Inference, p)?;
@@ -174,9 +195,17 @@ fn gradients(
     let st = statistics(gpu, l, x, bn, train, p)?;
     // Σg and Σg·(x − mean), then the coefficients of gx and the parameter gradients.
     sums(gpu, l, gy, x, &st, (ZERO, MEAN))?;
-    finish(gpu, l, bn, &st, if train { Finish::GradTrain } else { Finish::GradInference }, p)?;
+    let mode = if train { Finish::GradTrain } else { Finish::GradInference };
+    finish(gpu, l, bn, &st, mode, p)?;
+    // γ's and β's gradients are this rank's sums (the run sums gradients over the ranks); in a
+    // data-parallel run the input's gradient takes every rank's, so they are copied out first.
+    let (gg, gb) = (slot(gpu, &st, GRAD_GAMMA, l.c)?, slot(gpu, &st, GRAD_BETA, l.c)?);
+    if train && collective::current().is_some() {
+        synchronized(gpu, l, &st, 0..2)?;
+        finish(gpu, l, bn, &st, mode, p)?;
+    }
     let gx = elementwise(gpu, l, "bn_backward_apply", &[x, gy], &st)?;
-    Ok((gx, slot(gpu, &st, GRAD_GAMMA, l.c)?, slot(gpu, &st, GRAD_BETA, l.c)?))
+    Ok((gx, gg, gb))
 }
 
 pub fn batch_norm_inference(gpu: &Gpu, x: &GpuTensor, bn: &BatchNormTensors, p: BatchNormParams) -> Result<GpuTensor> {

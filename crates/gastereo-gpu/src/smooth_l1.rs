@@ -2,7 +2,7 @@
 
 use crate::runtime::{grid, pieces, Gpu, GpuTensor, Kernel};
 use crate::shader;
-use gastereo_core::{Error, Result};
+use gastereo_core::{collective, Error, Result, Tensor};
 
 shader!("smooth_l1");
 
@@ -42,7 +42,20 @@ pub fn smooth_l1(gpu: &Gpu, pred: &GpuTensor, target: &GpuTensor, max_disp: f64)
     let total = gpu.empty(&[2])?;
     let p = words(0, max_disp, 0.0, 0, partials, [0; 3]);
     gpu.dispatch(kernel("smooth_l1_total"), &p, &[ws, total.whole(gpu)?], [1, 1, 1]);
-    Ok(total)
+    synchronized(gpu, total)
+}
+
+/// In a data-parallel run, this rank's sum over every rank's count of valid pixels (see
+/// gastereo-ref), through the host.
+fn synchronized(gpu: &Gpu, total: GpuTensor) -> Result<GpuTensor> {
+    if collective::current().is_none() {
+        return Ok(total);
+    }
+    let local = gpu.download(&total)?;
+    let (mean, count) = (local.data()[0] as f64, local.data()[1] as usize);
+    let all = collective::total(count);
+    let mean = if all == 0 { 0.0 } else { mean * count as f64 / all as f64 };
+    gpu.upload(&Tensor::from_vec(&[2], vec![mean as f32, all as f32]))
 }
 
 /// Gradient for the prediction, `grad · clamp(e, −1, 1) / count`; `total` is [`smooth_l1`]'s output.

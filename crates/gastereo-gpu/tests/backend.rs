@@ -11,7 +11,8 @@ use gastereo_gpu::{Gpu, GpuOptions};
 fn every_op_and_fusion_matches_the_reference() {
     let validating = gastereo_gpu::runtime::validation::watch();
     for max_binding_bytes in [None, Some(8 << 10)] {
-        let gpu = Gpu::new(&GpuOptions { adapter: None, max_binding_bytes }).expect("a GPU adapter (lavapipe)");
+        let gpu =
+            Gpu::new(&GpuOptions { max_binding_bytes, ..GpuOptions::default() }).expect("a GPU adapter (lavapipe)");
         let (upload, download) = (|t: &_| gpu.upload(t), |t: &_| gpu.download(t));
         let mut backend = Backend { kernels: GpuKernels(&gpu), fusions: FUSIONS, upload: &upload, download: &download };
         let failures = run_all(&mut backend);

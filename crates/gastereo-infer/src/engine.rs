@@ -53,12 +53,12 @@ impl std::str::FromStr for Device {
 
 /// The executor for `device`; `threads` for the native CPU backend (0: one per core). Also says
 /// why, where `auto` passed over an adapter.
-pub fn executor(device: Device, threads: usize) -> Result<(Box<dyn Executor>, Option<String>)> {
+pub fn executor(device: Device, threads: usize, gpu: &GpuOptions) -> Result<(Box<dyn Executor>, Option<String>)> {
     Ok(match device {
-        Device::Gpu => (Box::new(GpuExecutor::new(Gpu::new(&GpuOptions::default())?)), None),
+        Device::Gpu => (Box::new(GpuExecutor::new(Gpu::new(gpu)?)), None),
         Device::Cpu => (Box::new(CpuExecutor::new(threads)), None),
         Device::Ref => (Box::<RefExecutor>::default(), None),
-        Device::Auto => match Gpu::new(&GpuOptions::default()) {
+        Device::Auto => match Gpu::new(gpu) {
             Ok(gpu) if !gpu.emulated() => (Box::new(GpuExecutor::new(gpu)), None),
             Ok(gpu) => {
                 let cpu = CpuExecutor::new(threads);

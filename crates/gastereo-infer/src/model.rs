@@ -120,7 +120,7 @@ impl Model {
     /// The model `options` say, loaded onto its device.
     pub fn open(args: &Options) -> Result<Model> {
         let (ckpt, name) = weights(args.model.as_deref())?;
-        let (executor, note) = executor(args.device, args.threads)?;
+        let (executor, note) = executor(args.device, args.threads, &Default::default())?;
         Model::on(ckpt, name, args, executor, note)
     }
 

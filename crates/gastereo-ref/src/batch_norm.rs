@@ -4,9 +4,14 @@
 //! `std = sqrt((running_var + mean²) − mean² + eps)`. Training uses the batch statistics over
 //! (N, spatial) with the biased variance, and updates the running statistics with that biased
 //! variance (stock PyTorch would use the unbiased one).
+//!
+//! In a data-parallel run the sums are every rank's (`gastereo_core::collective`), in the same
+//! sequence on every backend, so that ranks on different backends can train together: forward,
+//! the element count, Σx (C values), Σ(x − μ)² (C); backward, those three, then Σg (C) and
+//! Σg·(x − μ) (C) in one sum.
 
 use gastereo_core::shapes::same_shape;
-use gastereo_core::{BatchNormParams, Real, Result, Tensor};
+use gastereo_core::{collective, BatchNormParams, Real, Result, Tensor};
 
 /// Per-channel parameters and statistics of one batch-norm layer.
 #[derive(Clone, Debug)]
@@ -23,6 +28,8 @@ pub struct BatchStats<T> {
     pub mean: Vec<T>,
     /// Biased variance.
     pub var: Vec<T>,
+    /// The elements per channel they are over (every rank's).
+    pub count: T,
 }
 
 /// (N, C, spatial) of an NC… tensor, checked against a state with C channels.
@@ -123,17 +130,19 @@ pub fn batch_norm_train<T: Real>(
     Ok(BatchNormTrain { y, stats, running_mean, running_var })
 }
 
+/// Mean and biased variance per channel over the batch, or over every rank's batch in a
+/// data-parallel run (the official `sync_bn`).
 fn batch_stats<T: Real>(x: &Tensor<T>, st: &BatchNormState<T>) -> Result<BatchStats<T>> {
     let (n, c, s) = dims(x, st)?;
-    let count = T::of((n * s) as f64);
-    let mut mean = vec![T::zero(); c];
-    let mut var = vec![T::zero(); c];
-    for ch in 0..c {
-        let values = || (0..n).flat_map(move |b| x.data()[(b * c + ch) * s..][..s].iter().copied());
-        mean[ch] = values().sum::<T>() / count;
-        var[ch] = values().map(|v| (v - mean[ch]) * (v - mean[ch])).sum::<T>() / count;
-    }
-    Ok(BatchStats { mean, var })
+    let count = T::of(collective::total(n * s) as f64);
+    let values = |ch: usize| (0..n).flat_map(move |b| x.data()[(b * c + ch) * s..][..s].iter().copied());
+    let mut mean: Vec<T> = (0..c).map(|ch| values(ch).sum::<T>()).collect();
+    collective::sum_reals(&mut mean);
+    mean.iter_mut().for_each(|m| *m = *m / count);
+    let mut var: Vec<T> = (0..c).map(|ch| values(ch).map(|v| (v - mean[ch]) * (v - mean[ch])).sum::<T>()).collect();
+    collective::sum_reals(&mut var);
+    var.iter_mut().for_each(|v| *v = *v / count);
+    Ok(BatchStats { mean, var, count })
 }
 
 /// Gradients of [`batch_norm_train`] for the input, γ and β, through the batch statistics.
@@ -146,21 +155,26 @@ pub fn batch_norm_train_backward<T: Real>(
 ) -> Result<(Tensor<T>, Tensor<T>, Tensor<T>)> {
     let (n, c, s) = dims(x, st)?;
     same_shape("batch_norm_train_backward", "output gradient", gy.shape(), x.shape())?;
-    let count = T::of((n * s) as f64);
+    let count = stats.count;
+    let std: Vec<T> = stats.var.iter().map(|&v| (v + T::of(p.eps)).sqrt()).collect();
+    let centred = |ch: usize, i: usize| x.data()[i] - stats.mean[ch];
+    let idx = |ch: usize| (0..n).flat_map(move |b| (b * c + ch) * s..(b * c + ch + 1) * s);
+    // This rank's Σg and Σg·x̂ are β's and γ's gradients (the run sums gradients over the ranks);
+    // the input's gradient takes every rank's.
+    let sum_g = (0..c).map(|ch| idx(ch).map(|i| gy.data()[i]).sum());
+    let sum_gc = (0..c).map(|ch| idx(ch).map(|i| gy.data()[i] * centred(ch, i)).sum());
+    let local: Vec<T> = sum_g.chain(sum_gc).collect();
+    let mut global = local.clone();
+    collective::sum_reals(&mut global);
     let mut gx = Tensor::zeros(x.shape());
-    let (mut gg, mut gb) = (Tensor::zeros(&[c]), Tensor::zeros(&[c]));
     for ch in 0..c {
-        let std = (stats.var[ch] + T::of(p.eps)).sqrt();
-        let xhat = |i: usize| (x.data()[i] - stats.mean[ch]) / std;
-        let idx = || (0..n).flat_map(move |b| (b * c + ch) * s..(b * c + ch + 1) * s);
-        let sum_g: T = idx().map(|i| gy.data()[i]).sum();
-        let sum_gx: T = idx().map(|i| gy.data()[i] * xhat(i)).sum();
-        let scale = st.weight.data()[ch] / std;
-        for i in idx() {
-            gx.data_mut()[i] = scale * (gy.data()[i] - sum_g / count - xhat(i) * sum_gx / count);
+        let (sum_g, sum_gx) = (global[ch], global[c + ch] / std[ch]);
+        let scale = st.weight.data()[ch] / std[ch];
+        for i in idx(ch) {
+            let xhat = centred(ch, i) / std[ch];
+            gx.data_mut()[i] = scale * (gy.data()[i] - sum_g / count - xhat * sum_gx / count);
         }
-        gg.data_mut()[ch] = sum_gx;
-        gb.data_mut()[ch] = sum_g;
     }
-    Ok((gx, gg, gb))
+    let gg = Tensor::from_vec(&[c], (0..c).map(|ch| local[c + ch] / std[ch]).collect());
+    Ok((gx, gg, Tensor::from_vec(&[c], local[..c].to_vec())))
 }

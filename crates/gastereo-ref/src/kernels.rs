@@ -97,9 +97,8 @@ impl<T: Real> Kernels for RefKernels<T> {
         Ok([y, won])
     }
     fn smooth_l1(&mut self, pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -> Result<Tensor<T>> {
-        let loss = smooth_l1::smooth_l1(pred, target, max_disp)?;
-        let count = T::of(smooth_l1::count_valid(target, max_disp) as f64);
-        Ok(Tensor::from_vec(&[2], vec![loss, count]))
+        let (loss, count) = smooth_l1::smooth_l1(pred, target, max_disp)?;
+        Ok(Tensor::from_vec(&[2], vec![loss, T::of(count as f64)]))
     }
 
     fn conv_backward_input(&mut self, x: &[usize], w: &Tensor<T>, gy: &Tensor<T>, p: ConvParams) -> Result<Tensor<T>> {
@@ -185,10 +184,11 @@ impl<T: Real> Kernels for RefKernels<T> {
         &mut self,
         pred: &Tensor<T>,
         target: &Tensor<T>,
-        _loss: &Tensor<T>,
+        loss: &Tensor<T>,
         max_disp: f64,
         weight: f64,
     ) -> Result<Tensor<T>> {
-        smooth_l1::smooth_l1_backward(pred, target, max_disp, T::of(weight))
+        let count = loss.data()[1].to_usize().expect("a count");
+        smooth_l1::smooth_l1_backward(pred, target, max_disp, T::of(weight), count)
     }
 }

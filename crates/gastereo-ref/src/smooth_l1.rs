@@ -4,7 +4,7 @@
 //! valid pixel the loss is 0 (PyTorch would give NaN).
 
 use gastereo_core::shapes::same_shape;
-use gastereo_core::{Real, Result, Tensor};
+use gastereo_core::{collective, Real, Result, Tensor};
 
 fn valid<T: Real>(target: T, max_disp: f64) -> bool {
     target > T::zero() && target < T::of(max_disp)
@@ -14,9 +14,11 @@ pub fn count_valid<T: Real>(target: &Tensor<T>, max_disp: f64) -> usize {
     target.data().iter().filter(|&&t| valid(t, max_disp)).count()
 }
 
-pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -> Result<T> {
+/// The mean loss and the count of valid pixels it is over: in a data-parallel run, every rank's
+/// (the loss of the global batch is the sum of the ranks' shares, each its sum over that count).
+pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -> Result<(T, usize)> {
     same_shape("smooth_l1", "prediction and target", pred.shape(), target.shape())?;
-    let count = count_valid(target, max_disp);
+    let count = collective::total(count_valid(target, max_disp));
     let sum: T = pred
         .data()
         .iter()
@@ -31,13 +33,20 @@ pub fn smooth_l1<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64) -
             }
         })
         .sum();
-    Ok(if count == 0 { T::zero() } else { sum / T::of(count as f64) })
+    Ok((if count == 0 { T::zero() } else { sum / T::of(count as f64) }, count))
 }
 
-/// Gradient for the prediction, scaled by the loss gradient `g`: `g · clamp(e, −1, 1) / count`.
-pub fn smooth_l1_backward<T: Real>(pred: &Tensor<T>, target: &Tensor<T>, max_disp: f64, g: T) -> Result<Tensor<T>> {
+/// Gradient for the prediction, scaled by the loss gradient `g`: `g · clamp(e, −1, 1) / count`,
+/// `count` the forward's.
+pub fn smooth_l1_backward<T: Real>(
+    pred: &Tensor<T>,
+    target: &Tensor<T>,
+    max_disp: f64,
+    g: T,
+    count: usize,
+) -> Result<Tensor<T>> {
     same_shape("smooth_l1_backward", "prediction and target", pred.shape(), target.shape())?;
-    let count = T::of(count_valid(target, max_disp).max(1) as f64);
+    let count = T::of(count.max(1) as f64);
     let data = pred
         .data()
         .iter()

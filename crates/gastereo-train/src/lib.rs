@@ -5,6 +5,8 @@ pub mod autodiff;
 pub mod checkpoint;
 pub mod init;
 pub mod metrics;
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod optim;
 pub mod run;
 pub mod sparsification;

@@ -1,11 +1,12 @@
 //! The training loop: batches from the background loader, one optimizer step each (of
 //! `accumulate` passes), a line of `log.jsonl` per step and a checkpoint every `save_every` steps,
-//! at the end and on interruption.
+//! at the end and on interruption. In a data-parallel run (a [`collective`] installed) every rank
+//! runs it on its share of each batch; rank 0 alone writes, and the ranks stop together.
 
 use crate::autodiff::with_backward;
 use crate::checkpoint::State;
 use crate::step::{step, Batch};
-use gastereo_core::{Error, Executor, Result, Tensor};
+use gastereo_core::{collective, Error, Executor, Result, Tensor};
 use gastereo_data::loader::{Loader, Plan};
 use gastereo_data::{Dataset, Sample};
 use gastereo_models::ganet;
@@ -23,14 +24,21 @@ pub struct StepLog {
     pub epe: f64,
     pub lr: f32,
     pub seconds: f64,
+    /// In a data-parallel run, the step's seconds in collective calls (waiting for the other
+    /// ranks included), and of those the gradients' all-reduce.
+    pub communication: Option<(f64, f64)>,
 }
 
 impl StepLog {
     pub fn json(&self) -> String {
         let num = |v: f64| if v.is_finite() { format!("{v}") } else { "null".into() };
         let terms: Vec<String> = self.terms.iter().map(|&t| num(t)).collect();
+        let communication = self
+            .communication
+            .map(|(all, gradients)| format!(",\"communication\":{all:.3},\"gradients\":{gradients:.4}"))
+            .unwrap_or_default();
         format!(
-            "{{\"step\":{},\"loss\":{},\"terms\":[{}],\"epe\":{},\"lr\":{},\"seconds\":{:.3}}}",
+            "{{\"step\":{},\"loss\":{},\"terms\":[{}],\"epe\":{},\"lr\":{},\"seconds\":{:.3}{communication}}}",
             self.step,
             num(self.loss),
             terms.join(","),
@@ -73,10 +81,17 @@ fn trim_log(path: &Path, step: u64) -> Result<()> {
     std::fs::write(path, keep).map_err(|e| Error::file(path, e))
 }
 
+/// Whether any rank's flag is set (this one's alone in a single process).
+fn any_rank(flag: bool) -> bool {
+    let mut v = [flag as u8 as f64];
+    collective::sum(&mut v);
+    v[0] > 0.0
+}
+
 /// Trains `state` on `exec` until its step count reaches `steps`, writing into `dir`; stops early
-/// (after a checkpoint) once `interrupt` is set. `on_step` sees every step; `on_save` runs after
-/// every checkpoint. A loss that is not finite stops the run with an error naming the step and
-/// leaves the last checkpoint as it was.
+/// (after a checkpoint) once `interrupt` is set, on any rank. `on_step` sees every step; `on_save`
+/// runs after every checkpoint (rank 0's). A loss that is not finite stops the run with an error
+/// naming the step and leaves the last checkpoint as it was.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     exec: &mut dyn Executor,
@@ -89,19 +104,31 @@ pub fn train(
     on_save: &mut dyn FnMut(&State) -> Result<()>,
 ) -> Result<Stop> {
     let s = state.settings.clone();
+    let ranks = collective::current();
+    let share = ranks.as_ref().map_or((0, 1), |c| (c.rank(), c.ranks()));
+    if !s.batch.is_multiple_of(share.1) {
+        return Err(Error::Invalid(format!("--batch {} is not a multiple of the {} ranks", s.batch, share.1)));
+    }
+    let writes = share.0 == 0;
     let (h, w) = s.crop;
-    let forward = ganet::build_training(s.arch, s.max_disp, s.batch, h, w)?;
+    let forward = ganet::build_training(s.arch, s.max_disp, s.batch / share.1, h, w)?;
     let tg = with_backward(forward, s.max_disp as f64)?;
     let log_path = dir.join("log.jsonl");
     let done = state.optimizer.step;
-    trim_log(&log_path, done)?;
-    let mut log =
-        std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| Error::file(&log_path, e))?;
+    let mut log = match writes {
+        true => {
+            trim_log(&log_path, done)?;
+            let file = std::fs::OpenOptions::new().create(true).append(true).open(&log_path);
+            Some(file.map_err(|e| Error::file(&log_path, e))?)
+        }
+        false => None,
+    };
     let k = s.accumulate.max(1) as u64;
-    let plan = Plan { batch: s.batch, crop: s.crop, seed: s.seed, augment: s.augment };
+    let plan = Plan { batch: s.batch, crop: s.crop, seed: s.seed, augment: s.augment, share };
     let mut loader = Loader::start(dataset, plan, done * k + 1, 2);
     for n in done + 1..=steps {
         let started = std::time::Instant::now();
+        let waited = ranks.as_ref().map(|c| c.seconds());
         let batches: Vec<Batch> = (0..k).map(|_| loader.next_batch().map(|b| batch_of(&b))).collect::<Result<_>>()?;
         let lr = s.lr.at(n);
         let report = step(exec, &tg, &batches, &mut state.weights, &mut state.optimizer, lr, s.max_disp as f64)
@@ -113,11 +140,17 @@ pub fn train(
             epe: report.epe,
             lr,
             seconds: started.elapsed().as_secs_f64(),
+            communication: ranks
+                .as_ref()
+                .zip(waited)
+                .map(|(c, before)| (c.seconds() - before, report.gradients_seconds.unwrap_or(0.0))),
         };
-        writeln!(log, "{}", entry.json()).map_err(|e| Error::file(&log_path, e))?;
+        if let Some(log) = log.as_mut() {
+            writeln!(log, "{}", entry.json()).map_err(|e| Error::file(&log_path, e))?;
+        }
         on_step(&entry);
-        let stop = interrupt.load(Ordering::SeqCst);
-        if stop || n == steps || n % s.save_every.max(1) == 0 {
+        let stop = any_rank(interrupt.load(Ordering::SeqCst));
+        if writes && (stop || n == steps || n % s.save_every.max(1) == 0) {
             state.save(dir)?;
             on_save(state)?;
         }

@@ -14,6 +14,9 @@ pub struct GpuOptions {
     /// Use at most this many bytes per storage binding, below the device's own limit. Tests set a
     /// few KiB to run every op on tensors far larger than one binding.
     pub max_binding_bytes: Option<u64>,
+    /// Of the adapters of the most preferred kind, the one at this index (modulo their number):
+    /// a data-parallel run gives each rank on a node its own GPU by its rank there.
+    pub index: Option<usize>,
 }
 
 /// A wgpu device with everything the kernels need.
@@ -96,6 +99,11 @@ impl Gpu {
             found.retain(|a| a.get_info().name.to_lowercase().contains(&w.to_lowercase()));
         }
         found.sort_by_key(|a| preference(a.get_info().device_type));
+        if let (Some(i), Some(best)) = (options.index, found.first().map(|a| a.get_info().device_type)) {
+            found.retain(|a| a.get_info().device_type == best);
+            let first = i % found.len();
+            found.rotate_left(first);
+        }
         let adapter = found.into_iter().next().ok_or_else(|| {
             Error::Gpu(match &wanted {
                 Some(w) => format!("no adapter matches {w:?}; found {names:?}"),
