@@ -2,7 +2,7 @@
 
 use gastereo::engine::{executor, Device};
 use gastereo_core::shapes::parse_size;
-use gastereo_core::{Error, Result};
+use gastereo_core::{Error, Executor, Result};
 use gastereo_data::dataset::Synthetic;
 use gastereo_data::synth::Mix;
 use gastereo_data::Dataset;
@@ -219,14 +219,77 @@ impl Ranks {
         self.rank == 0
     }
 
-    /// Ends a data-parallel run for an error every rank finds alike before the ranks
-    /// communicate: rank 0 says it, once, and no rank waits for another (no MPI_Abort).
-    fn refuse(&self, why: String) -> ! {
-        if self.speaks() {
-            eprintln!("error: {why}");
+    /// A run's set-up, as every rank found it: where it failed on any rank, the first such rank
+    /// says why in one line (most such errors, a flag or a file, are every rank's alike) and every
+    /// rank ends, none left waiting for another.
+    fn agreed<T>(&self, setup: Result<T>) -> Result<T> {
+        if self.count == 1 {
+            return setup;
+        }
+        let mut failed = vec![0.0; self.count];
+        failed[self.rank] = setup.is_err() as u8 as f64;
+        gastereo_core::collective::sum(&mut failed);
+        let Some(first) = failed.iter().position(|&f| f > 0.0) else { return setup };
+        if let (true, Err(e)) = (first == self.rank, &setup) {
+            let who = if first == 0 { String::new() } else { format!("rank {first} of {}: ", self.count) };
+            eprintln!("error: {who}{e}");
         }
         std::process::exit(2)
     }
+}
+
+/// What a run needs before its first step, and what it has to say of it.
+struct Prepared {
+    state: State,
+    dir: PathBuf,
+    data: Arc<dyn Dataset>,
+    exec: Box<dyn Executor>,
+    notes: Vec<String>,
+}
+
+fn prepare(args: &TrainArgs, ranks: Ranks) -> Result<Prepared> {
+    let shared = |batch: usize| match batch.is_multiple_of(ranks.count) {
+        true => Ok(()),
+        false => {
+            let n = ranks.count;
+            Err(Error::Invalid(format!("--batch {batch} is the batch of all {n} ranks: it needs a multiple of {n}")))
+        }
+    };
+    let (state, dir, note) = match &args.resume {
+        Some(dir) => (State::load(dir)?, dir.clone(), None),
+        None => {
+            // Before the run's folder is made.
+            shared(args.batch.max(1))?;
+            new_state(args, ranks.speaks())?
+        }
+    };
+    let done = state.optimizer.step;
+    if done >= args.steps {
+        return Err(Error::Invalid(format!("{} is at step {done} already; --steps is the run's total", dir.display())));
+    }
+    let s = state.settings.clone();
+    shared(s.batch)?;
+    let data = dataset(&s.data, &s)?;
+    let gpu = GpuOptions { index: (ranks.count > 1).then_some(ranks.local), ..GpuOptions::default() };
+    let (exec, why) = executor(args.device, args.threads, &gpu)?;
+    let place = match ranks.count {
+        1 => String::new(),
+        n => format!(" on {n} ranks ({} per rank; rank 0's backend)", s.batch / n),
+    };
+    let training = format!(
+        "training {} on {} ({}), crop {}×{}, batch {}×{}{place}, steps {}..{}",
+        s.arch,
+        data.describe(),
+        exec.name(),
+        s.crop.0,
+        s.crop.1,
+        s.batch,
+        s.accumulate,
+        done + 1,
+        args.steps
+    );
+    let notes = note.into_iter().chain([training]).chain(why).collect();
+    Ok(Prepared { state, dir, data, exec, notes })
 }
 
 pub fn run(args: TrainArgs) -> Result<()> {
@@ -242,49 +305,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
 
 /// `train` as one of `ranks` (its collective installed) or alone.
 pub fn run_as(args: TrainArgs, ranks: Ranks) -> Result<()> {
-    let (mut state, dir, note) = match &args.resume {
-        Some(dir) => (State::load(dir)?, dir.clone(), None),
-        None => new_state(&args, ranks.speaks())?,
-    };
+    let Prepared { mut state, dir, data, mut exec, notes } = ranks.agreed(prepare(&args, ranks))?;
     let say = |line: &str| {
         if ranks.speaks() {
             eprintln!("{line}");
         }
     };
-    if let Some(note) = note {
-        say(&note);
-    }
+    notes.iter().for_each(|n| say(n));
     let done = state.optimizer.step;
-    if done >= args.steps {
-        return Err(Error::Invalid(format!("{} is at step {done} already; --steps is the run's total", dir.display())));
-    }
-    let s = state.settings.clone();
-    if !s.batch.is_multiple_of(ranks.count) {
-        let n = ranks.count;
-        ranks.refuse(format!("--batch {} is the batch of all {n} ranks: it needs a multiple of {n}", s.batch));
-    }
-    let data = dataset(&s.data, &s)?;
-    let gpu = GpuOptions { index: (ranks.count > 1).then_some(ranks.local), ..GpuOptions::default() };
-    let (mut exec, why) = executor(args.device, args.threads, &gpu)?;
-    let place = match ranks.count {
-        1 => String::new(),
-        n => format!(" on {n} ranks ({} per rank; rank 0's backend)", s.batch / n),
-    };
-    say(&format!(
-        "training {} on {} ({}), crop {}×{}, batch {}×{}{place}, steps {}..{}",
-        s.arch,
-        data.describe(),
-        exec.name(),
-        s.crop.0,
-        s.crop.1,
-        s.batch,
-        s.accumulate,
-        done + 1,
-        args.steps
-    ));
-    if let Some(why) = why {
-        say(&why);
-    }
     let interrupt = Arc::new(AtomicBool::new(false));
     let flag = interrupt.clone();
     ctrlc::set_handler(move || {

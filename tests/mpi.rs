@@ -243,7 +243,7 @@ fn a_batch_the_ranks_cannot_share_is_refused_in_one_line() {
     assert!(!run.status.success());
     let ours: Vec<&str> = err.lines().filter(|l| l.contains("--batch")).collect();
     assert_eq!(ours, ["error: --batch 3 is the batch of all 2 ranks: it needs a multiple of 2"], "{err}");
-    assert!(!out.join("checkpoint.safetensors").exists());
+    assert!(!out.exists(), "the run's folder was made");
 }
 
 /// The process of `rank` among those writing into `out` (its command line names the folder;
