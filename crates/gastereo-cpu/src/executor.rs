@@ -186,7 +186,10 @@ impl CpuExecutor {
 
 impl Executor for CpuExecutor {
     fn name(&self) -> String {
-        format!("native CPU ({} threads)", self.cpu.threads())
+        match self.cpu.threads() {
+            1 => "native CPU (1 thread)".to_string(),
+            n => format!("native CPU ({n} threads)"),
+        }
     }
 
     fn load(&mut self, weights: &HashMap<String, Tensor>) -> Result<()> {

@@ -67,6 +67,22 @@ fn runtime_unknown_adapter_is_an_error_listing_the_adapters() {
     assert!(msg.contains("no-such-gpu") && msg.contains("found"), "{msg}");
 }
 
+/// A data-parallel run's ranks on a node take the adapters of the most preferred kind in turn,
+/// the index wrapping around their number (where there is one, every index opens it).
+#[test]
+fn runtime_adapter_index_wraps_around_the_adapters_of_the_preferred_kind() {
+    let preferred = gpu().info().device_type;
+    let of_kind: Vec<String> =
+        gastereo_gpu::adapters().into_iter().filter(|a| a.device_type == preferred).map(|a| a.name).collect();
+    let names: Vec<String> = (0..of_kind.len() + 2)
+        .map(|index| Gpu::new(&GpuOptions { index: Some(index), ..Default::default() }).unwrap().name().to_string())
+        .collect();
+    for (index, name) in names.iter().enumerate() {
+        assert_eq!(name, &names[index % of_kind.len()], "index {index}");
+        assert!(of_kind.contains(name), "{name} is not among {of_kind:?}");
+    }
+}
+
 /// Threads sharing one device record into its one encoder and reuse each other's freed buffers:
 /// work must still run in the order it was recorded (a submission racing a later one did not).
 #[test]
