@@ -9,6 +9,9 @@ weighted median's radius in the metadata.
         --name gastereo-ganet1-synthetic-1 --max-disp 192 --trained "…"
 
 Only the safetensors header changes (8-byte length, JSON, data), so nothing but Python is needed.
+With --half the float32 tensors are stored as float16 (half the bytes; gastereo reads them back as
+float32): run 17's step 300 scored within 0.02 points of bad-2 and 0.006 px of EPE of its float32
+weights on every held-out set (docs/model-card.md).
 """
 import argparse
 import json
@@ -49,6 +52,7 @@ def main():
         help="matchable pixels of each row the left border's line is fitted to (infer --border)",
     )
     ap.add_argument("--settings", help="a training checkpoint whose train.* settings the model lacks")
+    ap.add_argument("--half", action="store_true", help="store the float32 tensors as float16")
     a = ap.parse_args()
     raw = open(a.model, "rb").read()
     header = read_header(raw)
@@ -66,11 +70,32 @@ def main():
         meta["border_fit"] = str(a.border_fit)
     if a.median_radius is not None:
         meta["median_radius"] = str(a.median_radius)
+    data = raw[8 + n :]
+    if a.half:
+        header, data = halved(header, data)
     header["__metadata__"] = dict(sorted(meta.items()))
     text = json.dumps(header, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 8)  # the data stays 8-byte aligned
     with open(a.out, "wb") as f:
-        f.write(struct.pack("<Q", len(text)) + text + raw[8 + n :])
+        f.write(struct.pack("<Q", len(text)) + text + data)
+
+
+def halved(header, data):
+    """The header and data with every F32 tensor as F16 (IEEE half, round to nearest)."""
+    out, chunks, at = {}, [], 0
+    for name, t in sorted(header.items(), key=lambda kv: kv[0]):
+        if name == "__metadata__":
+            continue
+        start, end = t["data_offsets"]
+        blob = data[start:end]
+        if t["dtype"] == "F32":
+            count = len(blob) // 4
+            blob = struct.pack(f"<{count}e", *struct.unpack(f"<{count}f", blob))
+            t = dict(t, dtype="F16")
+        out[name] = dict(t, data_offsets=[at, at + len(blob)])
+        chunks.append(blob)
+        at += len(blob)
+    return out, b"".join(chunks)
 
 
 if __name__ == "__main__":

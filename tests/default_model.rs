@@ -232,3 +232,34 @@ fn built_in_model_falls_back_to_its_full_range_on_a_flat_pair() {
     assert_eq!((inferred.range.scale, inferred.range.planes), (1.0, ckpt.max_disp.unwrap()));
     assert!(inferred.describe().contains("no range found"), "{}", inferred.describe());
 }
+
+/// `scripts/package_default_model.py --half` (how a larger built-in model fits the assets): the
+/// same tensors as float16, each value its float32 rounded to the nearest half, and the metadata.
+#[test]
+fn packaging_in_half_precision_rounds_every_weight_to_the_nearest_half() {
+    let dir = std::env::temp_dir().join(format!("gastereo-half-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (full, half) = ("assets/default-model/ganet1-synthetic.safetensors", dir.join("half.safetensors"));
+    let status = std::process::Command::new("python3")
+        .args(["scripts/package_default_model.py", full])
+        .arg(&half)
+        .args(["--name", "half-test", "--max-disp", "192", "--trained", "a test", "--half"])
+        .status()
+        .expect("python3");
+    assert!(status.success());
+    assert!(std::fs::metadata(&half).unwrap().len() < std::fs::metadata(full).unwrap().len() * 6 / 10);
+    let a = gastereo_models::weights::load_safetensors(std::path::Path::new(full)).unwrap();
+    let b = gastereo_models::weights::load_safetensors(&half).unwrap();
+    assert_eq!(b.meta["name"], "half-test");
+    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+    for (name, t) in &a.tensors {
+        let h = &b.tensors[name];
+        assert_eq!(t.shape(), h.shape(), "{name}");
+        for (&x, &y) in t.data().iter().zip(h.data()) {
+            // Half has 11 significant bits; below 2^-14 it is subnormal, spaced 2^-24.
+            let spacing = (x.abs() * 2f32.powi(-10)).max(2f32.powi(-24));
+            assert!((x - y).abs() <= spacing / 2.0, "{name}: {x} became {y}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
