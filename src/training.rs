@@ -35,6 +35,8 @@ pub struct TrainArgs {
     /// Crop HxW (multiples of the architecture's 16 or 48).
     #[arg(long, default_value = "240x576")]
     crop: String,
+    /// Samples a step; under `mpirun` (a build with `--features mpi`) the batch of all ranks
+    /// together, each taking its share.
     #[arg(long, default_value_t = 1)]
     batch: usize,
     /// The run's total number of optimizer steps.
@@ -54,6 +56,7 @@ pub struct TrainArgs {
     /// auto (a real GPU, else the native CPU backend), gpu, cpu or ref (the CPU reference).
     #[arg(long, default_value = "auto")]
     device: Device,
+    /// Threads of the native CPU backend (0: one per core); under `mpirun`, each rank's.
     #[arg(long, default_value_t = 0)]
     threads: usize,
     #[arg(long, default_value_t = 192)]
