@@ -10,7 +10,7 @@ use gastereo_train::mpi::Mpi;
 use std::sync::Arc;
 
 pub fn run(args: TrainArgs, mpi: Mpi) -> Result<()> {
-    let ranks = Ranks { rank: mpi.rank(), count: mpi.ranks(), local: mpi.local_rank() };
+    let ranks = Ranks { rank: mpi.rank(), count: mpi.ranks(), local: mpi.local_rank(), on_node: mpi.local_ranks() };
     let mpi = Arc::new(mpi);
     let result = {
         let _on = collective::install(mpi.clone());

@@ -56,7 +56,8 @@ pub struct TrainArgs {
     /// auto (a real GPU, else the native CPU backend), gpu, cpu or ref (the CPU reference).
     #[arg(long, default_value = "auto")]
     device: Device,
-    /// Threads of the native CPU backend (0: one per core); under `mpirun`, each rank's.
+    /// Threads of the native CPU backend (0: one per core; under `mpirun`, the node's cores
+    /// shared by its ranks).
     #[arg(long, default_value_t = 0)]
     threads: usize,
     #[arg(long, default_value_t = 192)]
@@ -210,12 +211,25 @@ fn new_state(args: &TrainArgs, writes: bool) -> Result<(State, PathBuf, Option<S
 pub struct Ranks {
     pub rank: usize,
     pub count: usize,
-    /// The rank among those on its node (which GPU it takes).
+    /// The rank among those on its node (which GPU it takes), and how many share the node.
     pub local: usize,
+    pub on_node: usize,
 }
 
 impl Ranks {
-    const ALONE: Ranks = Ranks { rank: 0, count: 1, local: 0 };
+    const ALONE: Ranks = Ranks { rank: 0, count: 1, local: 0, on_node: 1 };
+
+    /// The native CPU backend's threads: `--threads`, or by default the node's cores shared by
+    /// the ranks on it (each rank taking them all would oversubscribe the node).
+    fn threads(&self, asked: usize) -> usize {
+        match asked {
+            0 if self.on_node > 1 => {
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                (cores / self.on_node).max(1)
+            }
+            n => n,
+        }
+    }
 
     /// Rank 0 speaks for the run.
     fn speaks(&self) -> bool {
@@ -274,7 +288,7 @@ fn prepare(args: &TrainArgs, ranks: Ranks) -> Result<Prepared> {
     shared(s.batch)?;
     let data = dataset(&s.data, &s)?;
     let gpu = GpuOptions { index: (ranks.count > 1).then_some(ranks.local), ..GpuOptions::default() };
-    let (exec, why) = executor(args.device, args.threads, &gpu)?;
+    let (exec, why) = executor(args.device, ranks.threads(args.threads), &gpu)?;
     let place = match ranks.count {
         1 => String::new(),
         n => format!(" on {n} ranks ({} per rank; rank 0's backend)", s.batch / n),

@@ -236,6 +236,20 @@ fn a_cpu_rank_and_a_gpu_rank_train_as_one_process() {
 }
 
 #[test]
+fn ranks_share_the_cores_of_their_node_by_default() {
+    let out = folder("cores");
+    let mut given: Vec<String> = args(2, "cpu", 1, &out, &["--steps", "1"]);
+    let at = given.iter().position(|a| a == "--threads").unwrap();
+    given.drain(at..at + 2);
+    let said = run(mpirun(&[given.clone(), given]), "2 ranks without --threads");
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = (cores / 2).max(1);
+    let each = if threads == 1 { "(1 thread)".to_string() } else { format!("({threads} threads)") };
+    assert!(said.contains(&format!("native CPU {each}")), "{cores} cores, 2 ranks:\n{said}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
 fn a_batch_the_ranks_cannot_share_is_refused_in_one_line() {
     let out = folder("odd");
     let run = mpirun(&vec![args(3, "cpu", 1, &out, &["--steps", "1"]); 2]).output().expect("mpirun");

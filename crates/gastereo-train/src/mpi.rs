@@ -20,8 +20,9 @@ pub struct Mpi {
     world: Mutex<SimpleCommunicator>,
     rank: usize,
     ranks: usize,
-    /// The rank on its node, for choosing its GPU.
+    /// The rank on its node (which GPU it takes), and the ranks there (how many cores are its).
     local_rank: usize,
+    local_ranks: usize,
     /// Nanoseconds spent in MPI calls, waiting for the other ranks included.
     nanos: AtomicU64,
 }
@@ -40,13 +41,19 @@ pub fn init() -> Result<(Universe, Mpi)> {
     }
     let world = universe.world();
     let (rank, ranks) = (world.rank() as usize, world.size() as usize);
-    let local_rank = world.split_shared(world.rank()).rank() as usize;
-    Ok((universe, Mpi { world: Mutex::new(world), rank, ranks, local_rank, nanos: AtomicU64::new(0) }))
+    let node = world.split_shared(world.rank());
+    let (local_rank, local_ranks) = (node.rank() as usize, node.size() as usize);
+    let world = Mutex::new(world);
+    Ok((universe, Mpi { world, rank, ranks, local_rank, local_ranks, nanos: AtomicU64::new(0) }))
 }
 
 impl Mpi {
     pub fn local_rank(&self) -> usize {
         self.local_rank
+    }
+
+    pub fn local_ranks(&self) -> usize {
+        self.local_ranks
     }
 
     /// Ends every rank of the job (MPI_Abort): for an error on one rank, which the others,
