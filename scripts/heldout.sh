@@ -4,7 +4,8 @@
 # model and flags given after DIR (for example `--model runs/run11/model.safetensors`) three
 # times: at the pair's size with the model's own range (`--scale 1`), with the range given (each
 # set's ceiling as --max-disp), and with none (the range found for each pair). Prints bad-2.0
-# (frame means) and EPE (all pixels) of each set, and its confidence's sparsification areas. MODES="found" runs only the last.
+# (frame means) and EPE (all pixels) of each set, and its confidence's sparsification areas. MODES="found" runs only the last;
+# SAVE=FOLDER keeps each evaluation's maps and pictures (`eval --save`) in FOLDER/SET-MODE.
 #
 #     bash scripts/heldout.sh DIR [EVAL FLAGS...]
 set -euo pipefail
@@ -40,6 +41,7 @@ for s in "${sets[@]}"; do
         range=()
         [ "$mode" = size ] && range=(--scale 1)
         [ "$mode" = given ] && range=(--max-disp "$max")
+        [ -n "${SAVE:-}" ] && range+=(--save "$SAVE/$name-$mode")
         out=$("$gastereo" eval --data "$dir/$name/list.txt" "${range[@]}" "$@" 2>/dev/null)
         line=$(echo "$out" | grep 'pixels with ground truth')
         bad2=$(echo "$line" | sed -E 's/.*frame means: EPE [0-9.]+ px, bad-2 ([0-9.]+) %.*/\1/')

@@ -441,6 +441,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             vec![
                 (Arch::Ganet1, full, 192),
                 (Arch::Ganet1Refined, full, 192),
+                (Arch::Ganet1Refined2, full, 192),
                 (Arch::Ganet11, size, max_disp),
                 (Arch::GanetDeep, size, max_disp),
             ]

@@ -34,9 +34,9 @@ fn images(s: &Sample) -> (RgbImage, RgbImage) {
 #[test]
 fn built_in_model_says_what_it_is() {
     let ckpt = default_model::load().unwrap();
-    assert_eq!(ckpt.arch, Some(Arch::Ganet1Refined));
+    assert_eq!(ckpt.arch, Some(Arch::Ganet1Refined2));
     assert_eq!(ckpt.max_disp, Some(192));
-    assert!(default_model::name().unwrap().starts_with("gastereo-ganet1r-synthetic-"));
+    assert!(default_model::name().unwrap().starts_with("gastereo-ganet1r2-synthetic-"));
     for key in ["trained", "train.step", "train.seed", "train.crop"] {
         assert!(ckpt.meta.get(key).is_some_and(|v| !v.is_empty()), "no {key} in the metadata");
     }

@@ -84,7 +84,7 @@ def test_the_map_finds_the_shift(pair):
 
 def test_a_model_is_kept_and_describes_itself(pair):
     model = gastereo.Model(device="cpu", threads=1)
-    assert model.arch == "ganet-1r"
+    assert model.arch == "ganet-1r2"
     assert model.max_disp == 192
     assert model.metadata["name"] == gastereo.BUILTIN_MODEL
     assert "CPU" in model.device
@@ -104,7 +104,7 @@ def test_the_version_and_the_built_in_model_are_the_commands(cli):
     printed = subprocess.run([cli.command, "--version"], check=True, capture_output=True, text=True).stdout
     assert gastereo.__version__ in printed
     assert gastereo.BUILTIN_MODEL in printed
-    assert gastereo.BUILTIN_MODEL.startswith("gastereo-ganet1r-synthetic")
+    assert gastereo.BUILTIN_MODEL.startswith("gastereo-ganet1r2-synthetic")
 
 
 def test_devices_end_with_the_cpu_backends():

@@ -34,7 +34,8 @@ pub struct Stereo {
 #[wasm_bindgen]
 impl Stereo {
     /// Opens the browser's WebGPU adapter and puts `weights` (a safetensors file's bytes, such as
-    /// the built-in model's) on it, with the settings the weights record. `max_binding_bytes`
+    /// the built-in model's; `name` says what they are, followed by the name their metadata
+    /// records, if any) on it, with the settings the weights record. `max_binding_bytes`
     /// (optional) binds at most that much of a tensor at once, below the adapter's limit: tensors
     /// larger than it are split as on a device whose limit it is.
     pub async fn open(weights: Vec<u8>, name: String, max_binding_bytes: Option<f64>) -> Result<Stereo, JsError> {
@@ -43,6 +44,11 @@ impl Stereo {
         let options = GpuOptions { max_binding_bytes: max_binding_bytes.map(|b| b as u64), ..GpuOptions::default() };
         let gpu = Gpu::new_async(&options).await.map_err(js)?;
         let executor = Box::new(GpuExecutor::new(gpu));
+        // Weights that carry their name (the built-in model's do) are shown by it.
+        let name = match ckpt.meta.get("name") {
+            Some(own) => format!("{name} {own}"),
+            None => name,
+        };
         let model = Model::on(ckpt, name, &Options::default(), executor, None).map_err(js)?;
         let description = format!("{} ({}, {})", model.name, model.arch, model.settings);
         Ok(Stereo { model: Rc::new(RefCell::new(Some(model))), description })

@@ -92,7 +92,7 @@ async function main() {
   await init({ module_or_path: new URL('pkg/gastereo_web_bg.wasm', import.meta.url) });
   const weights = await bytesOf('model.safetensors');
   const maxBinding = params.has('max-binding') ? Number(params.get('max-binding')) : undefined;
-  stereo = await Stereo.open(weights, 'the built-in model (model.safetensors)', maxBinding);
+  stereo = await Stereo.open(weights, 'the built-in model', maxBinding);
   $('model').textContent = stereo.model;
   status('ready: choose two images or the Aloe pair');
   choose(pair.left, pair.right);
