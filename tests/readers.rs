@@ -36,6 +36,33 @@ fn disparity_formats_round_trip() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The bytes the browser offers for download are the files the command writes, for disparities
+/// and confidences alike (16-bit PNG: d·256 and c·65535).
+#[test]
+fn encoded_bytes_are_the_written_files() {
+    let dir = scratch("encoded");
+    let disp = map();
+    let mut conf = SeededRng::new(4).uniform(&[5, 7], 0.0, 1.0);
+    conf.data_mut()[3] = f32::NAN;
+    for format in [disparity::Format::Pfm, disparity::Format::Png, disparity::Format::Npy] {
+        let ext = format!("{format:?}").to_lowercase();
+        let (d, c) = (dir.join(format!("d.{ext}")), dir.join(format!("c.{ext}")));
+        disparity::write(&d, &disp).unwrap();
+        disparity::write_confidence(&c, &conf).unwrap();
+        assert_eq!(disparity::encode(format, &disp).unwrap(), std::fs::read(&d).unwrap(), "{ext} disparity");
+        assert_eq!(
+            disparity::encode_confidence(format, &conf).unwrap(),
+            std::fs::read(&c).unwrap(),
+            "{ext} confidence"
+        );
+    }
+    let png = image::load_from_memory(&disparity::encode_confidence(disparity::Format::Png, &conf).unwrap()).unwrap();
+    let values = png.into_luma16().into_raw();
+    assert_eq!(values[3], 0, "no confidence is 0");
+    assert_eq!(values[0], (conf.data()[0] * 65535.0).round() as u16);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 fn touch_pair(left: &Path, right: &Path, disp: &Path, disp_value: &Tensor<f32>) {
     for p in [left, right] {
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();

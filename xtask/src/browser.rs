@@ -81,28 +81,33 @@ fn unique() -> u64 {
     NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
-/// What a page in report mode (`?report`) posted: its status line (JSON, or what went wrong) and
-/// the disparity's values, if it got that far; and its console's lines.
+/// What a page in report mode (`?report`) posted: its status line (JSON, or what went wrong), the
+/// disparity's values if it got that far, and its confidence's with `&confidence`; and its
+/// console's lines.
 pub struct Report {
     pub status: String,
     pub disparity: Option<Vec<f32>>,
+    pub confidence: Option<Vec<f32>>,
     pub console: Vec<String>,
+}
+
+fn floats(body: &[u8]) -> Vec<f32> {
+    body.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect()
 }
 
 /// Opens `query` (such as `?report&left=…&right=…`) of `server`'s page with `flags` and waits up
 /// to `timeout` for its status report.
 pub fn drive(server: &Server, query: &str, flags: &[&str], timeout: Duration) -> Result<Report> {
     let browser = open(&format!("{}{query}", server.url()), flags)?;
-    let mut disparity = None;
+    let (mut disparity, mut confidence) = (None, None);
     let status = loop {
         let (name, body) = server.report(timeout)?;
         match name.as_str() {
-            "disparity" => {
-                disparity = Some(body.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect())
-            }
+            "disparity" => disparity = Some(floats(&body)),
+            "confidence" => confidence = Some(floats(&body)),
             "status" => break String::from_utf8_lossy(&body).into_owned(),
             other => return Err(format!("the page posted an unknown report {other:?}")),
         }
     };
-    Ok(Report { status, disparity, console: browser.close() })
+    Ok(Report { status, disparity, confidence, console: browser.close() })
 }

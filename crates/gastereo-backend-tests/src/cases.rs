@@ -159,6 +159,14 @@ fn forward() -> Vec<Case> {
     let wide = b.graph.disparity_confidence(p, disp, 2).unwrap();
     cases.push(b.done("disparity_confidence (radius 0 and 2)", &[narrow, wide], TOL));
 
+    // A volume of 16 KB, past the 8 KiB bindings the GPU suite also runs on: split over them.
+    let mut b = Build::new(16);
+    let x = b.input(&[1, 24, 13, 13], -2.0, 2.0);
+    let p = b.graph.softmin(x).unwrap();
+    let disp = b.input(&[1, 13, 13], -1.5, 25.5);
+    let c = b.graph.disparity_confidence(p, disp, 2).unwrap();
+    cases.push(b.done("disparity_confidence of a volume past a binding", &[c], TOL));
+
     let mut b = Build::new(12);
     let x = b.input(&[2, 3, 4], -1.0, 1.0);
     let fed = b.graph.reshape(x, &[6, 4]).unwrap();

@@ -41,13 +41,16 @@ pub fn write(path: &Path, disp: &Tensor<f32>) -> Result<()> {
 /// Writes a confidence map (H × W, in [0, 1]) as [`write`] writes a disparity, except in 16-bit
 /// PNG: c·65535 rounded.
 pub fn write_confidence(path: &Path, conf: &Tensor<f32>) -> Result<()> {
-    write_with(path, conf, "confidence", |c| {
-        if c.is_finite() {
-            (c * 65535.0).round().clamp(0.0, 65535.0) as u16
-        } else {
-            0
-        }
-    })
+    write_with(path, conf, "confidence", confidence_png16)
+}
+
+/// A confidence's 16-bit PNG value: c·65535 rounded, 0 where there is none.
+fn confidence_png16(c: f32) -> u16 {
+    if c.is_finite() {
+        (c * 65535.0).round().clamp(0.0, 65535.0) as u16
+    } else {
+        0
+    }
 }
 
 /// Writes `map`, its EXR layer named `layer`, its 16-bit PNG values by `png`.
@@ -101,12 +104,21 @@ fn png16(map: &Tensor<f32>, png: fn(f32) -> u16) -> image::ImageBuffer<image::Lu
 /// `disp` as the bytes of a file of `format` (a download in the browser, where there are no
 /// files), except EXR.
 pub fn encode(format: Format, disp: &Tensor<f32>) -> Result<Vec<u8>> {
+    encode_with(format, disp, to_png16)
+}
+
+/// A confidence map's file bytes, as [`write_confidence`] writes them (EXR: files only).
+pub fn encode_confidence(format: Format, conf: &Tensor<f32>) -> Result<Vec<u8>> {
+    encode_with(format, conf, confidence_png16)
+}
+
+fn encode_with(format: Format, disp: &Tensor<f32>, png: fn(f32) -> u16) -> Result<Vec<u8>> {
     match format {
         Format::Pfm => Ok(pfm_bytes(disp)),
         Format::Npy => Ok(npy_bytes(disp)),
         Format::Png => {
             let mut out = std::io::Cursor::new(Vec::new());
-            png16(disp, to_png16)
+            png16(disp, png)
                 .write_to(&mut out, image::ImageFormat::Png)
                 .map_err(|e| Error::Invalid(format!("16-bit PNG: {e}")))?;
             Ok(out.into_inner())

@@ -9,11 +9,11 @@
 use gastereo_core::{Error, Tensor};
 use gastereo_gpu::{Gpu, GpuExecutor, GpuOptions};
 use gastereo_infer::{Model, Options};
-use gastereo_io::colormap;
-use gastereo_io::disparity::{encode, Format};
+use gastereo_io::colormap::{self, paint, Colormap, Span};
+use gastereo_io::disparity::{encode, encode_confidence, Format};
 use gastereo_io::images::decode_rgb;
 use gastereo_models::weights::parse_safetensors;
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::path::Path;
 use std::rc::Rc;
 use wasm_bindgen::prelude::*;
@@ -29,6 +29,8 @@ pub struct Stereo {
     /// Taken out while a pair runs, so that a second call meanwhile is told so.
     model: Rc<RefCell<Option<Model>>>,
     description: String,
+    /// Whether the next pairs' maps come with their confidence.
+    confident: Rc<Cell<bool>>,
 }
 
 #[wasm_bindgen]
@@ -51,7 +53,19 @@ impl Stereo {
         };
         let model = Model::on(ckpt, name, &Options::default(), executor, None).map_err(js)?;
         let description = format!("{} ({}, {})", model.name, model.arch, model.settings);
-        Ok(Stereo { model: Rc::new(RefCell::new(Some(model))), description })
+        Ok(Stereo { model: Rc::new(RefCell::new(Some(model))), description, confident: Rc::new(Cell::new(false)) })
+    }
+
+    /// Whether each map comes with its confidence (`infer --confidence`: the share of the model's
+    /// probability within ±2 planes of the disparity, in [0, 1]); off by default.
+    #[wasm_bindgen(getter)]
+    pub fn confidence(&self) -> bool {
+        self.confident.get()
+    }
+
+    #[wasm_bindgen(setter)]
+    pub fn set_confidence(&self, on: bool) {
+        self.confident.set(on);
     }
 
     /// The model's name and settings.
@@ -64,15 +78,17 @@ impl Stereo {
     /// of one size): a promise of a [`Disparity`].
     pub fn infer(&self, left: Vec<u8>, right: Vec<u8>) -> js_sys::Promise {
         let model = self.model.clone();
+        let confident = self.confident.get();
         wasm_bindgen_futures::future_to_promise(async move {
             let left = decode_rgb("left image", &left).map_err(js)?;
             let right = decode_rgb("right image", &right).map_err(js)?;
             let mut running = model.take().ok_or_else(|| JsError::new("the model is still running a pair"))?;
+            running.engine.set_confidence(confident);
             let inferred = running.infer_async(&left, &right).await;
             model.replace(Some(running));
             let inferred = inferred.map_err(js)?;
             let summary = inferred.describe();
-            Ok(Disparity { map: inferred.disparity, summary }.into())
+            Ok(Disparity { map: inferred.disparity, confidence: inferred.confidence, summary }.into())
         })
     }
 }
@@ -81,6 +97,7 @@ impl Stereo {
 #[wasm_bindgen]
 pub struct Disparity {
     map: Tensor<f32>,
+    confidence: Option<Tensor<f32>>,
     summary: String,
 }
 
@@ -127,5 +144,43 @@ impl Disparity {
     /// The bytes of a 16-bit PNG of the map (KITTI's d·256).
     pub fn png16(&self) -> Result<Vec<u8>, JsError> {
         encode(Format::Png, &self.map).map_err(js)
+    }
+
+    /// Whether the map came with its confidence ([`Stereo::set_confidence`]).
+    #[wasm_bindgen(getter, js_name = hasConfidence)]
+    pub fn has_confidence(&self) -> bool {
+        self.confidence.is_some()
+    }
+
+    /// The confidence, row by row (empty without one).
+    #[wasm_bindgen(js_name = confidenceValues)]
+    pub fn confidence_values(&self) -> Vec<f32> {
+        self.confidence.as_ref().map(|c| c.data().to_vec()).unwrap_or_default()
+    }
+
+    /// The confidence in magma from 0 (black) to 1 as RGBA bytes, for a canvas (empty without one).
+    #[wasm_bindgen(js_name = confidenceRgba)]
+    pub fn confidence_rgba(&self) -> Vec<u8> {
+        let Some(c) = &self.confidence else { return Vec::new() };
+        let rgb = paint(c, Colormap::Magma, Span { lo: 0.0, hi: 1.0 });
+        rgb.chunks(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect()
+    }
+
+    /// The bytes of a PFM file of the confidence.
+    #[wasm_bindgen(js_name = confidencePfm)]
+    pub fn confidence_pfm(&self) -> Result<Vec<u8>, JsError> {
+        encode_confidence(Format::Pfm, self.confident_map()?).map_err(js)
+    }
+
+    /// The bytes of a 16-bit PNG of the confidence (c·65535).
+    #[wasm_bindgen(js_name = confidencePng16)]
+    pub fn confidence_png16(&self) -> Result<Vec<u8>, JsError> {
+        encode_confidence(Format::Png, self.confident_map()?).map_err(js)
+    }
+}
+
+impl Disparity {
+    fn confident_map(&self) -> Result<&Tensor<f32>, JsError> {
+        self.confidence.as_ref().ok_or_else(|| JsError::new("this map was made without its confidence"))
     }
 }

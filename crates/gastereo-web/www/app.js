@@ -1,7 +1,8 @@
 // The page: the built-in model on the browser's WebGPU adapter (crates/gastereo-web). With
 // ?report it runs one pair (?left=URL&right=URL, else the Aloe pair) and posts what it got to
 // /report/… of the server that serves it: how the browser test reads it back. ?max-binding=BYTES
-// binds at most that much of a tensor at once (the test splits tensors with it).
+// binds at most that much of a tensor at once (the test splits tensors with it); ?confidence
+// ticks the confidence box.
 import init, { Stereo } from './pkg/gastereo_web.js';
 
 const $ = (id) => document.getElementById(id);
@@ -47,6 +48,12 @@ function download(link, bytes, type) {
   link.href = URL.createObjectURL(new Blob([bytes], { type }));
 }
 
+function draw(canvas, width, height, rgba) {
+  canvas.width = width;
+  canvas.height = height;
+  canvas.getContext('2d').putImageData(new ImageData(new Uint8ClampedArray(rgba), width, height), 0, 0);
+}
+
 async function run() {
   const { left, right } = pair;
   $('run').disabled = true;
@@ -54,14 +61,18 @@ async function run() {
     status('running…');
     const [l, r] = await Promise.all([bytesOf(left), bytesOf(right)]);
     $('left-view').src = URL.createObjectURL(new Blob([l]));
+    stereo.confidence = $('confident').checked;
     const started = performance.now();
     const d = await stereo.infer(l, r);
     const ms = performance.now() - started;
-    const canvas = $('disparity');
-    canvas.width = d.width;
-    canvas.height = d.height;
-    const pixels = new ImageData(new Uint8ClampedArray(d.rgba()), d.width, d.height);
-    canvas.getContext('2d').putImageData(pixels, 0, 0);
+    draw($('disparity'), d.width, d.height, d.rgba());
+    $('confidence-view').hidden = !d.hasConfidence;
+    $('confidence-downloads').hidden = !d.hasConfidence;
+    if (d.hasConfidence) {
+      draw($('confidence'), d.width, d.height, d.confidenceRgba());
+      download($('conf-pfm'), d.confidencePfm(), 'application/octet-stream');
+      download($('conf-png'), d.confidencePng16(), 'image/png');
+    }
     $('scale').textContent = `disparity, ${d.width}×${d.height}: KITTI colours from 0 (black) to ${d.top.toFixed(1)} px (white)`;
     $('time').textContent = `${(ms / 1000).toFixed(2)} s`;
     $('summary').textContent = d.summary;
@@ -70,6 +81,7 @@ async function run() {
     $('downloads').hidden = false;
     status('done');
     await report('disparity', new Uint8Array(d.values().buffer));
+    if (d.hasConfidence) await report('confidence', new Uint8Array(d.confidenceValues().buffer));
     await report('status', JSON.stringify({
       adapter: $('adapter').textContent, ms, summary: d.summary, width: d.width, height: d.height,
     }));
@@ -96,6 +108,7 @@ async function main() {
   $('model').textContent = stereo.model;
   status('ready: choose two images or the Aloe pair');
   choose(pair.left, pair.right);
+  $('confident').checked = params.has('confidence');
   if (reporting) {
     choose(params.get('left') || 'aloe/left.png', params.get('right') || 'aloe/right.png');
     await run();
