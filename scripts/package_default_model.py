@@ -2,7 +2,7 @@
 """Writes a trained run's weights as gastereo's built-in model: the same tensors, with the model's
 name, how it was trained, the maximum disparity `infer` uses by default, the largest
 up-sampling it may apply, the disparity regression's window, the left border's fit and the
-weighted median's radius in the metadata.
+weighted median's radius and confidence exponent in the metadata.
 
     python3 scripts/package_default_model.py runs/finetune/model.safetensors \
         assets/default-model/ganet1-synthetic.safetensors \
@@ -47,6 +47,11 @@ def main():
         help="the radius of the weighted median of the disparity, guided by the left image (infer --median)",
     )
     ap.add_argument(
+        "--median-confidence",
+        type=float,
+        help="the weighted median also weighs each neighbour by its confidence to this power (infer --median-confidence)",
+    )
+    ap.add_argument(
         "--border-fit",
         type=int,
         help="matchable pixels of each row the left border's line is fitted to (infer --border)",
@@ -70,6 +75,8 @@ def main():
         meta["border_fit"] = str(a.border_fit)
     if a.median_radius is not None:
         meta["median_radius"] = str(a.median_radius)
+    if a.median_confidence is not None:
+        meta["median_confidence"] = f"{a.median_confidence:g}"
     data = raw[8 + n :]
     if a.half:
         header, data = halved(header, data)

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct ModelArgs {
     /// Weights (safetensors, or an official .pth: `gastereo convert` makes safetensors of it); by
-    /// default the built-in model (GA-Net-1r trained by gastereo on synthetic scenes; `gastereo
+    /// default the built-in model (GA-Net-1r2 trained by gastereo on synthetic scenes; `gastereo
     /// --version` names it).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -42,6 +42,11 @@ pub struct ModelArgs {
     /// metadata says (6 for the built-in model), else none.
     #[arg(long)]
     pub median: Option<usize>,
+    /// The weighted median also weighs each neighbour by the network's confidence in it to this
+    /// power, so that the pixels it is sure of outvote the others; 0 for unweighted; by default as
+    /// the weights' metadata says (0.5 for the built-in model), else 0.
+    #[arg(long)]
+    pub median_confidence: Option<f32>,
     /// The left border, which the right image never shows, continues the surface beside it: each
     /// row's border takes the line fitted to its first this many matchable pixels; 0 leaves the
     /// network's guess; by default as the weights' metadata says (48 for the built-in model), else 0.
@@ -66,6 +71,7 @@ impl ModelArgs {
             scale: self.scale,
             window: self.window,
             median: self.median,
+            median_confidence: self.median_confidence,
             border: self.border,
             device: self.device,
             threads: self.threads,

@@ -211,7 +211,7 @@ fn cli_infers_with_the_built_in_model() {
     let ckpt = gastereo::default_model::load().unwrap();
     let (name, arch) = (gastereo::default_model::name().unwrap(), ckpt.arch.unwrap());
     let window = gastereo::regression::window(&ckpt, None).unwrap();
-    let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
+    let median = gastereo::weighted_median::settings(&ckpt, None, None).unwrap();
     let fit = gastereo::border::fit(&ckpt, None).unwrap();
     assert!(window.is_some() && median.is_some() && fit.is_some(), "the built-in model records its filters");
     let filters = format!(
@@ -250,6 +250,16 @@ fn cli_infers_with_the_built_in_model() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("({arch}, max disparity 192)")), "{}", stderr(&o));
     assert_ne!(disparity::read(&plain).unwrap(), d);
+    // `--median-confidence 0`: the plain weighted median, another map, and the summary says so.
+    let unweighed = dir.join("unweighed.pfm");
+    let o =
+        gastereo(&["infer", s(&left), s(&right), "-o", s(&unweighed), "--device", "cpu", "--median-confidence", "0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plain_median = gastereo::weighted_median::settings(&ckpt, None, Some(0.0)).unwrap();
+    assert!(plain_median.is_some_and(|m| m.by_confidence.is_none()));
+    let says = format!("{}) on native CPU", gastereo::weighted_median::describe(plain_median));
+    assert!(stderr(&o).contains(&says) && !stderr(&o).contains("by confidence"), "{}", stderr(&o));
+    assert_ne!(disparity::read(&unweighed).unwrap(), d);
     // A pair said to stay within 64 px runs up-sampled by the model's max_scale with its 192
     // planes, and comes back at its size.
     let o = gastereo(&["infer", s(&left), s(&right), "-o", s(&out), "--device", "cpu", "--max-disp", "64"]);

@@ -17,7 +17,7 @@ use gastereo_train::sparsification::Pixels;
 fn engine(max_disp: usize) -> Engine {
     let ckpt = default_model::load().unwrap();
     let window = gastereo::regression::window(&ckpt, None).unwrap();
-    let median = gastereo::weighted_median::radius(&ckpt, None).unwrap();
+    let median = gastereo::weighted_median::settings(&ckpt, None, None).unwrap();
     let fit = gastereo::border::fit(&ckpt, None).unwrap();
     Engine::new(&ckpt, ckpt.arch.unwrap(), max_disp, Box::new(CpuExecutor::new(0)))
         .unwrap()
@@ -41,7 +41,8 @@ fn built_in_model_says_what_it_is() {
         assert!(ckpt.meta.get(key).is_some_and(|v| !v.is_empty()), "no {key} in the metadata");
     }
     assert!(gastereo::regression::window(&ckpt, None).unwrap().is_some(), "no regression window");
-    assert!(gastereo::weighted_median::radius(&ckpt, None).unwrap().is_some(), "no weighted median");
+    let median = gastereo::weighted_median::settings(&ckpt, None, None).unwrap().expect("a weighted median");
+    assert!(median.by_confidence.is_some(), "a weighted median not weighed by confidence");
     assert!(gastereo::border::fit(&ckpt, None).unwrap().is_some(), "no fit of the left border");
 }
 
@@ -233,13 +234,14 @@ fn built_in_model_falls_back_to_its_full_range_on_a_flat_pair() {
     assert!(inferred.describe().contains("no range found"), "{}", inferred.describe());
 }
 
-/// `scripts/package_default_model.py --half` (how a larger built-in model fits the assets): the
-/// same tensors as float16, each value its float32 rounded to the nearest half, and the metadata.
+/// `scripts/package_default_model.py --half` (how the built-in model fits the assets): the same
+/// tensors as float16, each value its float32 rounded to the nearest half, and the metadata; on the
+/// float32 weights the built-in model was packaged from.
 #[test]
 fn packaging_in_half_precision_rounds_every_weight_to_the_nearest_half() {
     let dir = std::env::temp_dir().join(format!("gastereo-half-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let (full, half) = ("assets/default-model/ganet1-synthetic.safetensors", dir.join("half.safetensors"));
+    let (full, half) = ("checkpoints/run18-step300.safetensors", dir.join("half.safetensors"));
     let status = std::process::Command::new("python3")
         .args(["scripts/package_default_model.py", full])
         .arg(&half)

@@ -1,4 +1,4 @@
-//! The built-in model: GA-Net-1r trained by gastereo on its own synthetic scenes
+//! The built-in model: GA-Net-1r2 trained by gastereo on its own synthetic scenes
 //! (docs/model-card.md says how), embedded so that `infer` and `eval` need no weights file.
 
 use gastereo_core::{Error, Result};

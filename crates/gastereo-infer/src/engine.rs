@@ -5,7 +5,7 @@ use crate::auto_range::{self, Found};
 use crate::border;
 use crate::confidence;
 use crate::scale::{restore, restore_values, scaled_size, Range};
-use crate::weighted_median::{weighted_median, weighted_median_confident};
+use crate::weighted_median::{weighted_median, weighted_median_confident, Median};
 use gastereo_core::executor::Progress;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
@@ -118,8 +118,8 @@ pub struct Engine {
     planning: Planning,
     /// See [`crate::regression`].
     window: Option<usize>,
-    /// The radius of the weighted median (see [`crate::weighted_median`]), if any.
-    median: Option<usize>,
+    /// The weighted median (see [`crate::weighted_median`]), if any.
+    median: Option<Median>,
     /// The length of the left border's fit (see [`crate::border`]), if any.
     border: Option<usize>,
     /// Whether maps come with their confidence.
@@ -184,10 +184,11 @@ impl Engine {
         self
     }
 
-    /// Filters each disparity map by the weighted median of this radius, guided by the left image
-    /// (see [`crate::weighted_median`]); `None`, no filter.
-    pub fn with_weighted_median(mut self, radius: Option<usize>) -> Engine {
-        self.median = radius;
+    /// Filters each disparity map by this weighted median, guided by the left image (and weighed
+    /// by the confidence, which the engine then computes whether or not maps come with it; see
+    /// [`crate::weighted_median`]); `None`, no filter.
+    pub fn with_weighted_median(mut self, median: Option<Median>) -> Engine {
+        self.median = median;
         self
     }
 
@@ -267,7 +268,8 @@ impl Engine {
             let offset = if found == Found::Given { 0.0 } else { 0.1 };
             move |f: f64| p(offset + (1.0 - offset) * f)
         });
-        let confident = self.confidence;
+        let by_confidence = self.median.and_then(|m| m.by_confidence);
+        let confident = self.confidence || by_confidence.is_some();
         let mut map =
             self.run_scaled(left, right, range.scale, range.planes, confident, second.as_mut().map(|p| p as _)).await?;
         // A range found too small clips the nearest surfaces at its ceiling: the pair runs once more
@@ -291,13 +293,15 @@ impl Engine {
             None => (disp, conf),
         };
         let (disparity, confidence) = match (self.median, conf) {
-            (Some(radius), Some(conf)) => {
-                let (disp, conf) = weighted_median_confident(&disp, &conf, left, radius)?;
+            (Some(m), Some(conf)) => {
+                let (disp, conf) = weighted_median_confident(&disp, &conf, left, m.radius, m.by_confidence)?;
                 (disp, Some(conf))
             }
-            (Some(radius), None) => (weighted_median(&disp, left, radius)?, None),
+            (Some(m), None) => (weighted_median(&disp, left, m.radius)?, None),
             (None, conf) => (disp, conf),
         };
+        // Computed for the median alone, it is not handed on.
+        let confidence = confidence.filter(|_| self.confidence);
         Ok(Inferred { disparity, confidence, range, found })
     }
 

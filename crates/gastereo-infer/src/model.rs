@@ -30,6 +30,9 @@ pub struct Options {
     pub window: Option<Window>,
     /// See [`crate::weighted_median`] (0: none); `None`, as the weights say.
     pub median: Option<usize>,
+    /// The exponent of the confidence that weighs the weighted median's samples (0: unweighted);
+    /// `None`, as the weights say.
+    pub median_confidence: Option<f32>,
     /// See [`crate::border`] (0: none); `None`, as the weights say.
     pub border: Option<usize>,
     pub device: Device,
@@ -143,7 +146,7 @@ impl Model {
             _ => Planning::Fixed(Range::plan(&ckpt, arch, args.max_disp, args.scale)?),
         };
         let window = regression::window(&ckpt, args.window)?;
-        let median = weighted_median::radius(&ckpt, args.median)?;
+        let median = weighted_median::settings(&ckpt, args.median, args.median_confidence)?;
         let fit = border::fit(&ckpt, args.border)?;
         let planes = scale::model_planes(&ckpt);
         let mut engine = Engine::new(&ckpt, arch, planes, executor)?;
