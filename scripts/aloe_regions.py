@@ -4,7 +4,7 @@ the right image never shows, the leaves (ground truth above 42 px) and their nea
 background beside them and the far background, the regions taken from the ground truth.
 
     pip install opencv-python-headless numpy pillow
-    gastereo eval --data assets/middlebury2006-aloe/half/list.txt --max-disp 112 --save out/
+    gastereo eval --data assets/middlebury2006-aloe/half/list.txt --save out/
     python3 scripts/aloe_regions.py out/000000.pfm
 """
 import sys
