@@ -78,7 +78,12 @@ fn save(dir: &Path, i: usize, s: &Sample, disp: &Tensor<f32>, conf: &Tensor<f32>
     disparity::write(&dir.join(format!("{i:06}.pfm")), disp)?;
     picture::write(&dir.join(format!("{i:06}.png")), disp, &look)?;
     colormap::write_error_png(&dir.join(format!("{i:06}-errors.png")), disp, &gt, 2.0)?;
-    let sure = PictureArgs { colormap: Colormap::Magma, range: Some(Span { lo: 0.0, hi: 1.0 }), colorbar: false };
+    let sure = PictureArgs {
+        colormap: Colormap::Magma,
+        range: Some(Span { lo: 0.0, hi: 1.0 }),
+        colorbar: false,
+        unit: String::new(),
+    };
     picture::write(&dir.join(format!("{i:06}-confidence.png")), conf, &sure)?;
     Ok(())
 }

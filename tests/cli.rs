@@ -377,6 +377,24 @@ fn cli_colorize_draws_maps_and_errors() {
     fails_with(&["colorize", "nope.pfm", "-o", s(&dir.join("x.png"))], "nope.pfm");
 }
 
+/// `colorize --unit` names what a depth or confidence map is in, on the scale and in the summary.
+#[test]
+fn cli_colorize_writes_the_maps_unit() {
+    let dir = scratch("colorize-unit");
+    let (conf, depth, out) = (dir.join("c.pfm"), dir.join("z.pfm"), dir.join("c.png"));
+    disparity::write(&conf, &Tensor::from_vec(&[40, 30], (0..1200).map(|i| i as f32 / 1199.0).collect())).unwrap();
+    disparity::write(&depth, &Tensor::from_vec(&[40, 30], (0..1200).map(|i| 2.0 + i as f32 / 100.0).collect()))
+        .unwrap();
+    let o = gastereo(&["colorize", s(&conf), "-o", s(&out), "--range", "0:1", "--colorbar", "--unit", ""]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("kitti, 0–1 (--range)"), "{}", stderr(&o));
+    assert!(image::open(&out).unwrap().width() > 30, "the colour bar widens the picture");
+    let o = gastereo(&["colorize", s(&depth), "-o", s(&out), "--range", "0:14", "--unit", "m"]);
+    assert!(stderr(&o).contains("kitti, 0–14 m (--range)"), "{}", stderr(&o));
+    let o = gastereo(&["colorize", s(&depth), "-o", s(&out), "--range", "0:14"]);
+    assert!(stderr(&o).contains("kitti, 0–14 px (--range)"), "{}", stderr(&o));
+}
+
 /// `gastereo bench --quick --stream` on the default adapter: the JSON names the adapter, its
 /// ceilings and every kernel family forward and backward, each with a positive time and share of
 /// its ceiling, a model and the streaming rate.

@@ -90,9 +90,31 @@ impl Span {
         (v - self.lo) / (self.hi - self.lo)
     }
 
-    /// "0–62.4 px".
-    pub fn describe(&self) -> String {
-        format!("{}–{} px", short(self.lo), short(self.hi))
+    /// "0–62.4 px" in `unit`: px for disparities, the baseline's for depth, "" for confidence.
+    pub fn describe(&self, unit: &str) -> String {
+        with_unit(format!("{}–{}", short(self.lo), short(self.hi)), unit)
+    }
+}
+
+/// `text` followed by `unit`, where there is one.
+pub fn with_unit(text: String, unit: &str) -> String {
+    if unit.is_empty() {
+        text
+    } else {
+        format!("{text} {unit}")
+    }
+}
+
+/// A scale's number `v` on ticks `step` apart: one decimal, more where the ticks are closer than 1
+/// (0.25, not 0.3, on a 0–1 scale), trailing zeros dropped.
+pub fn tick(v: f32, step: f32) -> String {
+    let decimals = if step >= 1.0 { 1 } else { (1 - step.log10().floor() as i32).min(4) as usize };
+    let text = format!("{v:.decimals$}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    if text == "-0" {
+        "0".into()
+    } else {
+        text.into()
     }
 }
 
@@ -245,7 +267,20 @@ mod tests {
         v.push(f32::INFINITY);
         let span = Span::of(&Tensor::from_vec(&[1, 102], v));
         assert_eq!(span, Span { lo: 0.0, hi: 99.0 });
-        assert_eq!(span.describe(), "0–99 px");
+        assert_eq!(span.describe("px"), "0–99 px");
+        assert_eq!(Span { lo: 0.0, hi: 1.0 }.describe(""), "0–1");
         assert_eq!(short(62.44), "62.4");
+    }
+
+    #[test]
+    fn ticks_have_the_decimals_their_spacing_needs() {
+        let five = |span: Span| -> Vec<String> {
+            let step = (span.hi - span.lo) / 4.0;
+            (0..5).map(|k| tick(span.lo + k as f32 * step, step)).collect()
+        };
+        assert_eq!(five(Span { lo: 0.0, hi: 62.4 }), ["0", "15.6", "31.2", "46.8", "62.4"]);
+        assert_eq!(five(Span { lo: 0.0, hi: 1.0 }), ["0", "0.25", "0.5", "0.75", "1"]);
+        assert_eq!(five(Span { lo: 0.0, hi: 0.1 }), ["0", "0.025", "0.05", "0.075", "0.1"]);
+        assert_eq!(five(Span { lo: 0.0, hi: 192.0 }), ["0", "48", "96", "144", "192"]);
     }
 }
