@@ -92,7 +92,8 @@ impl Span {
 
     /// "0–62.4 px" in `unit`: px for disparities, the baseline's for depth, "" for confidence.
     pub fn describe(&self, unit: &str) -> String {
-        with_unit(format!("{}–{}", short(self.lo), short(self.hi)), unit)
+        let step = self.hi - self.lo;
+        with_unit(format!("{}–{}", tick(self.lo, step), tick(self.hi, step)), unit)
     }
 }
 
@@ -105,8 +106,8 @@ pub fn with_unit(text: String, unit: &str) -> String {
     }
 }
 
-/// A scale's number `v` on ticks `step` apart: one decimal, more where the ticks are closer than 1
-/// (0.25, not 0.3, on a 0–1 scale), trailing zeros dropped.
+/// A number `v` on a scale with ticks (or ends) `step` apart: one decimal, more where they are
+/// closer than 1 (0.25, not 0.3, on a 0–1 scale), trailing zeros dropped.
 pub fn tick(v: f32, step: f32) -> String {
     let decimals = if step >= 1.0 { 1 } else { (1 - step.log10().floor() as i32).min(4) as usize };
     let text = format!("{v:.decimals$}");
@@ -115,16 +116,6 @@ pub fn tick(v: f32, step: f32) -> String {
         "0".into()
     } else {
         text.into()
-    }
-}
-
-/// A number with at most one decimal, and none where it has none.
-pub fn short(v: f32) -> String {
-    let r = (v * 10.0).round() / 10.0;
-    if r.fract() == 0.0 {
-        format!("{r:.0}")
-    } else {
-        format!("{r:.1}")
     }
 }
 
@@ -269,7 +260,8 @@ mod tests {
         assert_eq!(span, Span { lo: 0.0, hi: 99.0 });
         assert_eq!(span.describe("px"), "0–99 px");
         assert_eq!(Span { lo: 0.0, hi: 1.0 }.describe(""), "0–1");
-        assert_eq!(short(62.44), "62.4");
+        assert_eq!(Span { lo: 0.0, hi: 62.44 }.describe("px"), "0–62.4 px");
+        assert_eq!(Span { lo: 0.0, hi: 0.025 }.describe(""), "0–0.025");
     }
 
     #[test]
