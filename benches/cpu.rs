@@ -216,6 +216,14 @@ fn ops(pool: &Cpu, only: Option<String>) -> Vec<Row> {
         cpu::batch_norm::batch_norm_train_backward(&x, &bn, &gy, p).unwrap()
     });
     t.row("relu [1,32,65,128,416]", numel(&vol), 3, || cpu::elementwise::relu(&x));
+    // GA-Net-1r3's warp: 16 channels at full resolution, disparities across the row.
+    let feats = [1, 16, 384, 1248];
+    let (fx, gyw) = (r(&feats), r(&feats));
+    let disp = SeededRng::new(6).uniform(&[1, 384, 1248], 0.0, 192.0);
+    t.row("warp [1,16,384,1248]", 4.0 * numel(&feats), 5, || cpu::warp::warp(&fx, &disp).unwrap());
+    t.row("warp backward (input and disparity gradients)", 7.0 * numel(&feats), 3, || {
+        cpu::warp::warp_backward(&fx, &disp, &gyw).unwrap()
+    });
     t.rows
 }
 

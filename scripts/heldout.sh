@@ -4,8 +4,9 @@
 # model and flags given after DIR (for example `--model runs/run11/model.safetensors`) three
 # times: at the pair's size with the model's own range (`--scale 1`), with the range given (each
 # set's ceiling as --max-disp), and with none (the range found for each pair). Prints bad-2.0
-# (frame means) and EPE (all pixels) of each set, and its confidence's sparsification areas. MODES="found" runs only the last;
-# SAVE=FOLDER keeps each evaluation's maps and pictures (`eval --save`) in FOLDER/SET-MODE.
+# (frame means), EPE and bad-1 (all pixels) of each set, and its confidence's sparsification areas. MODES="found" runs only the last;
+# SAVE=FOLDER keeps each evaluation's maps and pictures (`eval --save`) in FOLDER/SET-MODE;
+# SETS="L M" evaluates only those sets.
 #
 #     bash scripts/heldout.sh DIR [EVAL FLAGS...]
 set -euo pipefail
@@ -26,6 +27,8 @@ sets=(
     "I 9000000 192x448 24"
     "J 10000000 192x448 128 --solid 1"
     "K 11000000 192x704 256 --solid 1"
+    "L 12000000 192x448 128 --solid 0.5 --camera 1"
+    "M 13000000 192x448 128 --solid 1 --thin 1"
 )
 for s in "${sets[@]}"; do
     read -r name seed size max extra <<<"$s $(true)"
@@ -37,6 +40,7 @@ for s in "${sets[@]}"; do
 done
 for s in "${sets[@]}"; do
     read -r name seed size max _ <<<"$s"
+    if [ -n "${SETS:-}" ] && [[ " $SETS " != *" $name "* ]]; then continue; fi
     for mode in ${MODES:-size given found}; do
         range=()
         [ "$mode" = size ] && range=(--scale 1)
@@ -46,7 +50,8 @@ for s in "${sets[@]}"; do
         line=$(echo "$out" | grep 'pixels with ground truth')
         bad2=$(echo "$line" | sed -E 's/.*frame means: EPE [0-9.]+ px, bad-2 ([0-9.]+) %.*/\1/')
         epe=$(echo "$line" | sed -E 's/.*pixels with ground truth: EPE ([0-9.]+) px.*/\1/')
+        bad1=$(echo "$line" | sed -E 's/.*pixels with ground truth: EPE [0-9.]+ px, bad-1 ([0-9.]+) %.*/\1/')
         sparse=$(echo "$out" | grep '^sparsification' | sed -E 's/^sparsification \(the least confident 0 to 95 % removed\): //')
-        echo "$name (up to $max px) range $mode: bad-2 $bad2 %, EPE $epe px; $sparse"
+        echo "$name (up to $max px) range $mode: bad-2 $bad2 %, EPE $epe px, bad-1 $bad1 % (all pixels); $sparse"
     done
 done

@@ -7,7 +7,7 @@ use gastereo_core::shapes::parse_size;
 use gastereo_core::{ConvParams, Error, Result, SeededRng, Tensor};
 use gastereo_gpu::{
     conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, lga, matmul, resize, sga,
-    softmin,
+    softmin, warp,
 };
 use gastereo_gpu::{Gpu, GpuOptions, GpuTensor};
 use gastereo_models::synthetic::synthetic_weights;
@@ -173,7 +173,7 @@ impl Bench<'_> {
 }
 
 /// Rows of [`kernels`].
-const KERNEL_ROWS: usize = 22;
+const KERNEL_ROWS: usize = 24;
 
 /// The kernel families at GA-Net-deep's shapes for an `h × w` pair and `max_disp`.
 fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()> {
@@ -302,6 +302,18 @@ fn kernels(b: &mut Bench, (h, w): (usize, usize), max_disp: usize) -> Result<()>
         let p = softmin::softmin(g, &xf)?;
         disparity_regression::disparity_regression(g, &p).map(drop)
     })?;
+    // GA-Net-1r3's warp of 16 full-resolution channels by a disparity map.
+    let feats = [1, 16, h, w];
+    let (fw, gw) = (b.tensor(&feats, 1.0)?, b.tensor(&feats, 1.0)?);
+    let dw = b.gpu.upload(&b.rng.uniform(&map, 0.0, max_disp as f32))?;
+    let warp_bytes = 4.0 * (2.0 * numel(&feats) + numel(&map));
+    b.run("warp_forward", &feats, (4.0 * numel(&feats), warp_bytes), Bound::Memory, |g| {
+        warp::warp(g, &fw, &dw).map(drop)
+    })?;
+    b.run("warp_backward", &feats, (7.0 * numel(&feats), 2.0 * warp_bytes), Bound::Memory, |g| {
+        warp::warp_backward(g, &fw, &dw, &gw).map(drop)
+    })?;
+    drop((fw, gw, dw));
     let prob = softmin::softmin(b.gpu, &xf)?;
     let gmap = b.tensor(&map, 1.0)?;
     b.run("softmin_regression_backward", &full, (6.0 * numel(&full), 3.0 * sm_bytes), Bound::Memory, |g| {
@@ -442,6 +454,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 (Arch::Ganet1, full, 192),
                 (Arch::Ganet1Refined, full, 192),
                 (Arch::Ganet1Refined2, full, 192),
+                (Arch::Ganet1Refined3, full, 192),
                 (Arch::Ganet11, size, max_disp),
                 (Arch::GanetDeep, size, max_disp),
             ]

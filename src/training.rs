@@ -105,17 +105,40 @@ pub struct MixArgs {
     /// at depths drawn in disparity, lit, ray cast in each view) instead of painted in layers.
     #[arg(long, default_value_t = 0.0)]
     solid: f32,
+    /// Synthetic scenes only: the share of the scenes built in 3D (0…1) with thin and see-through
+    /// structures (fences, lattices, wheels with spokes, wires, plant stems) and an object at the
+    /// left border.
+    #[arg(long, default_value_t = 0.0)]
+    thin: f32,
+    /// Synthetic scenes only: the share of scenes (0…1) seen through real cameras: the right
+    /// view up to 1.8 px off vertically (imperfect rectification), defocus and motion blur,
+    /// vignetting, sensor noise and JPEG, drawn for each view.
+    #[arg(long, default_value_t = 0.0)]
+    camera: f32,
 }
 
 impl MixArgs {
     /// The mix, refused unless each share lies in 0…1.
     fn mix(self) -> Result<Mix> {
-        for (flag, share) in [("--near", self.near), ("--perspective", self.perspective), ("--solid", self.solid)] {
+        let shares = [
+            ("--near", self.near),
+            ("--perspective", self.perspective),
+            ("--solid", self.solid),
+            ("--thin", self.thin),
+            ("--camera", self.camera),
+        ];
+        for (flag, share) in shares {
             if !(0.0..=1.0).contains(&share) {
                 return Err(Error::Invalid(format!("{flag} {share}: a share of the scenes, 0 to 1")));
             }
         }
-        Ok(Mix { near: self.near, perspective: self.perspective, solid: self.solid })
+        Ok(Mix {
+            near: self.near,
+            perspective: self.perspective,
+            solid: self.solid,
+            thin: self.thin,
+            camera: self.camera,
+        })
     }
 }
 
@@ -167,7 +190,8 @@ fn new_state(args: &TrainArgs, writes: bool) -> Result<(State, PathBuf, Option<S
     let mix = args.mix.mix()?;
     if mix != Mix::default() && args.data.as_deref() != Some("synthetic") {
         return Err(Error::Invalid(
-            "--near, --perspective and --solid change synthetic scenes; they need --data synthetic".into(),
+            "--near, --perspective, --solid, --thin and --camera change synthetic scenes; they need --data synthetic"
+                .into(),
         ));
     }
     let drops = args.lr_drop.iter().map(|d| parse_drop(d)).collect::<Result<Vec<_>>>()?;

@@ -147,16 +147,20 @@ fn ganet1_problem(
     (graph, feeds)
 }
 
-/// GA-Net-1 and GA-Net-1r have no official implementation to compare with: the GPU and the native
-/// CPU backend against the CPU reference (GA-Net-1r also with the windowed regression and the
-/// confidence, within 1e-4 of the reference).
+/// GA-Net-1, GA-Net-1r and GA-Net-1r3 have no official implementation to compare with: the GPU
+/// and the native CPU backend against the CPU reference (GA-Net-1r and -1r3 also with the
+/// windowed regression and the confidence, within 1e-4 of the reference).
 #[test]
 fn models_ganet1_gpu_matches_cpu() {
     let gpu = Validated::open();
     let windowed = Outputs { window: Some(2), confidence: Some(2) };
-    for (arch, outputs) in
-        [(Arch::Ganet1, Outputs::default()), (Arch::Ganet1Refined, Outputs::default()), (Arch::Ganet1Refined, windowed)]
-    {
+    let cases = [
+        (Arch::Ganet1, Outputs::default()),
+        (Arch::Ganet1Refined, Outputs::default()),
+        (Arch::Ganet1Refined, windowed),
+        (Arch::Ganet1Refined3, windowed),
+    ];
+    for (arch, outputs) in cases {
         let (graph, feeds) = ganet1_problem(arch, 3, outputs);
         let reference = gastereo_ref::executor::run(&graph, &feeds).unwrap();
         let native = on_native_cpu(&graph, &feeds);

@@ -21,7 +21,7 @@ struct Tiny {
 }
 
 fn tiny(arch: Arch, n: usize, h: usize, w: usize) -> Tiny {
-    let max_disp = if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined) { 8 } else { 12 };
+    let max_disp = if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined3) { 8 } else { 12 };
     let graph = ganet::build_training(arch, max_disp, n, h, w).unwrap().graph;
     let weights = synthetic_weights(&graph, 3);
     let mut rng = SeededRng::new(11);
@@ -123,6 +123,13 @@ fn ganet1_gradient_matches_finite_differences() {
 #[test]
 fn ganet1r_gradient_matches_finite_differences() {
     gradient_check(Arch::Ganet1Refined, 32, 64, 1);
+}
+
+/// GA-Net-1r3: every tensor through its three heads, the matching refinement's through the warp
+/// (the right features' gradient and the refined disparity's, back into `refine`).
+#[test]
+fn ganet1r3_gradient_matches_finite_differences() {
+    gradient_check(Arch::Ganet1Refined3, 32, 64, 1);
 }
 
 #[test]
@@ -267,7 +274,7 @@ mod runs {
             save_every: 100,
             augment: true,
             zoom: 1.5,
-            mix: Mix { near: 0.25, perspective: 0.5, solid: 0.25 },
+            mix: Mix { near: 0.25, perspective: 0.5, solid: 0.25, thin: 0.5, camera: 0.5 },
         }
     }
 

@@ -19,3 +19,4 @@ mod resize;
 mod sga;
 mod smooth_l1;
 mod softmin;
+mod warp;

@@ -167,6 +167,20 @@ fn forward() -> Vec<Case> {
     let c = b.graph.disparity_confidence(p, disp, 2).unwrap();
     cases.push(b.done("disparity_confidence of a volume past a binding", &[c], TOL));
 
+    // Disparities from past the left border to negative ones (samples right of the row).
+    let mut b = Build::new(17);
+    let x = b.input(&[2, 3, 5, 7], -1.0, 1.0);
+    let disp = b.input(&[2, 5, 7], -2.5, 9.5);
+    let y = b.graph.warp(x, disp).unwrap();
+    cases.push(b.done("warp", &[y], TOL));
+
+    // Channels of 9.3 KB, past the 8 KiB bindings: split by rows.
+    let mut b = Build::new(18);
+    let x = b.input(&[1, 2, 21, 113], -1.0, 1.0);
+    let disp = b.input(&[1, 21, 113], -1.5, 40.0);
+    let y = b.graph.warp(x, disp).unwrap();
+    cases.push(b.done("warp of channels past a binding", &[y], TOL));
+
     let mut b = Build::new(12);
     let x = b.input(&[2, 3, 4], -1.0, 1.0);
     let fed = b.graph.reshape(x, &[6, 4]).unwrap();
@@ -275,6 +289,17 @@ fn backward() -> Vec<Case> {
     let gd = b.input(&[1, 3, 4], -1.0, 1.0);
     let regression = b.graph.gradient(Op::DisparityRegressionBackward, &[gd], vec![vec![1, 5, 3, 4]]);
     cases.push(b.done("softmin and disparity_regression backward", &[softmin, regression].concat(), TOL));
+
+    for (name, x, seed) in [("warp backward", [2, 3, 5, 7], 30), ("warp backward past a binding", [1, 3, 21, 113], 31)]
+    {
+        let mut b = Build::new(seed);
+        let (n, h, w) = (x[0], x[2], x[3]);
+        let xs = b.input(&x, -1.0, 1.0);
+        let disp = b.input(&[n, h, w], -2.5, w as f32 / 3.0);
+        let gy = b.input(&x, -1.0, 1.0);
+        let g = b.graph.gradient(Op::WarpBackward, &[xs, disp, gy], vec![x.to_vec(), vec![n, h, w]]);
+        cases.push(b.done(name, &g, TOL));
+    }
 
     let mut b = Build::new(29);
     let pred = b.input(&[1, 4, 5], 0.0, 10.0);

@@ -130,6 +130,8 @@ pub trait Kernels {
     fn softmin(&mut self, x: &Self::Tensor) -> Result<Self::Tensor>;
     fn disparity_regression(&mut self, p: &Self::Tensor, window: Option<usize>) -> Result<Self::Tensor>;
     fn disparity_confidence(&mut self, p: &Self::Tensor, disp: &Self::Tensor, radius: usize) -> Result<Self::Tensor>;
+    /// See [`Op::Warp`].
+    fn warp(&mut self, x: &Self::Tensor, disp: &Self::Tensor) -> Result<Self::Tensor>;
     /// A copy under another shape (an executor that owns the input at its last use takes it over
     /// instead).
     fn reshape(&mut self, x: &Self::Tensor, shape: &[usize]) -> Result<Self::Tensor>;
@@ -207,6 +209,8 @@ pub trait Kernels {
     /// From the softmin's output and its gradient.
     fn softmin_backward(&mut self, p: &Self::Tensor, gy: &Self::Tensor) -> Result<Self::Tensor>;
     fn disparity_regression_backward(&mut self, p_shape: &[usize], gy: &Self::Tensor) -> Result<Self::Tensor>;
+    /// The gradients of x and the disparities.
+    fn warp_backward(&mut self, x: &Self::Tensor, disp: &Self::Tensor, gy: &Self::Tensor) -> Result<[Self::Tensor; 2]>;
     /// The prediction's gradient of the loss times `weight`; `loss` is [`Kernels::smooth_l1`]'s output.
     fn smooth_l1_backward(
         &mut self,
@@ -240,6 +244,7 @@ pub fn eval<K: Kernels + ?Sized>(k: &mut K, graph: &Graph, i: usize, a: &[&K::Te
         Op::Softmin => vec![k.softmin(a[0])?],
         Op::DisparityRegression(window) => vec![k.disparity_regression(a[0], *window)?],
         Op::DisparityConfidence(radius) => vec![k.disparity_confidence(a[0], a[1], *radius)?],
+        Op::Warp => vec![k.warp(a[0], a[1])?],
         Op::Reshape(to) => vec![k.reshape(a[0], to)?],
         Op::BatchNormTrain(p) => k.batch_norm_train(a[0], stats(1), *p)?.into(),
         Op::SgaTrain => k.sga_train(a[0], a[1])?.into(),
@@ -258,6 +263,7 @@ pub fn eval<K: Kernels + ?Sized>(k: &mut K, graph: &Graph, i: usize, a: &[&K::Te
         Op::LgaBackward => k.lga_backward(a[0], a[1], a[2])?.into(),
         Op::SoftminBackward => vec![k.softmin_backward(a[0], a[1])?],
         Op::DisparityRegressionBackward => vec![k.disparity_regression_backward(shape, a[0])?],
+        Op::WarpBackward => k.warp_backward(a[0], a[1], a[2])?.into(),
         Op::SmoothL1Backward { max_disp, weight } => vec![k.smooth_l1_backward(a[0], a[1], a[2], *max_disp, *weight)?],
         Op::Fused(f) => vec![eval_fused(k, f, a)?],
         Op::Input(_) | Op::Param(_) | Op::Output(_) => unreachable!("the executor feeds inputs and hands out extras"),

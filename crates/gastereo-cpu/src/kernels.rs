@@ -5,7 +5,7 @@ use crate::batch_norm::{self, BatchNormTensors};
 use crate::im2col::{self, Source as Read};
 use crate::{conv, conv_transpose, cost_volume, cost_volume_conv, disparity_confidence, disparity_regression};
 use crate::{elementwise, l1_normalize};
-use crate::{lga, resize, sga, smooth_l1, softmin};
+use crate::{lga, resize, sga, smooth_l1, softmin, warp};
 use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Result, Tensor};
@@ -148,6 +148,9 @@ impl Kernels for CpuKernels {
     fn disparity_confidence(&mut self, p: &Tensor, disp: &Tensor, radius: usize) -> Result<Tensor> {
         disparity_confidence::disparity_confidence(p, disp, radius)
     }
+    fn warp(&mut self, x: &Tensor, disp: &Tensor) -> Result<Tensor> {
+        warp::warp(x, disp)
+    }
     fn reshape(&mut self, x: &Tensor, shape: &[usize]) -> Result<Tensor> {
         Ok(x.clone().reshape(shape))
     }
@@ -221,6 +224,9 @@ impl Kernels for CpuKernels {
     }
     fn softmin_backward(&mut self, p: &Tensor, gy: &Tensor) -> Result<Tensor> {
         softmin::softmin_backward(p, gy)
+    }
+    fn warp_backward(&mut self, x: &Tensor, disp: &Tensor, gy: &Tensor) -> Result<[Tensor; 2]> {
+        warp::warp_backward(x, disp, gy).map(Into::into)
     }
     fn disparity_regression_backward(&mut self, p: &[usize], gy: &Tensor) -> Result<Tensor> {
         disparity_regression::disparity_regression_backward(p, gy)

@@ -26,6 +26,7 @@ pub mod resize;
 pub mod sga;
 pub mod smooth_l1;
 pub mod softmin;
+pub mod warp;
 
 /// A pool of worker threads that the ops run on.
 pub struct Cpu {

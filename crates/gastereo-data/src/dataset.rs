@@ -46,6 +46,8 @@ impl Dataset for Synthetic {
             (self.mix.solid, "built in 3D"),
             (self.mix.near, "with a near plant"),
             (self.mix.perspective, "in perspective"),
+            (self.mix.thin, "of the 3D ones with thin structures"),
+            (self.mix.camera, "through real cameras"),
         ] {
             if share > 0.0 {
                 zoom += &format!(", {:.0} % {what}", 100.0 * share);

@@ -22,6 +22,10 @@ fn sub(a: V3, b: V3) -> V3 {
 fn mul(a: V3, k: f32) -> V3 {
     [a[0] * k, a[1] * k, a[2] * k]
 }
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
 fn dot(a: V3, b: V3) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
@@ -50,6 +54,13 @@ impl Rotation {
     /// A world vector in the object's coordinates.
     fn to_local(self, v: V3) -> V3 {
         [dot(self.0[0], v), dot(self.0[1], v), dot(self.0[2], v)]
+    }
+
+    /// A rotation whose local y axis (a cylinder's, a torus's) points along `axis` (unit).
+    fn along(axis: V3) -> Rotation {
+        let helper = if axis[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 0.0, 1.0] };
+        let x = normalized(cross(helper, axis));
+        Rotation([x, axis, cross(x, axis)])
     }
 
     fn to_world(self, v: V3) -> V3 {
@@ -408,8 +419,9 @@ fn scaled(shape: Shape, r: f32) -> Shape {
 }
 
 /// A random scene of `height × width` whose disparities stay below `max_disp`: the scene's own
-/// largest disparity is drawn between a quarter and all of it, as a random rig gives.
-pub(crate) fn random_scene(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32) -> Scene {
+/// largest disparity is drawn between a quarter and all of it, as a random rig gives; `thin` adds
+/// [`Rig::thin_structures`].
+pub(crate) fn random_scene(rng: &mut SeededRng, height: usize, width: usize, max_disp: f32, thin: bool) -> Scene {
     let (h, w) = (height as f32, width as f32);
     let top = max_disp * rng.between(0.25, 1.0);
     let focal = w * rng.between(0.6, 1.4);
@@ -444,33 +456,176 @@ pub(crate) fn random_scene(rng: &mut SeededRng, height: usize, width: usize, max
             texels: focal / (0.5 * (near + far)) * rng.between(0.5, 2.0),
         });
     }
+    let rig = Rig { focal, baseline, cx, cy, near, far_d, top, size, width: w, height: h };
     let mut solids = Vec::new();
     for _ in 0..rng.usize(8..=28) {
         // Between the back wall and the nearest depth allowed, uniformly in disparity.
         let d = rng.between(1.2 * far_d, 0.97 * top);
-        let z = focal * baseline / d;
+        solids.push(rig.solid(rng, d, (-0.1, 1.1)));
+    }
+    // From above and from the camera's side of the wall.
+    let light = normalized([rng.between(-1.0, 1.0), rng.between(-1.0, -0.2), rng.between(-1.0, -0.1)]);
+    let ambient = rng.between(0.25, 0.6);
+    // Drawn last, so that the scenes without them stay what they were.
+    if thin {
+        solids.extend(rig.thin_structures(rng));
+    }
+    Scene { focal, baseline, cx, cy, planes, solids, light, ambient }
+}
+
+/// What placing a solid needs to know of the scene: its rig, depths and size in pixels.
+struct Rig {
+    focal: f32,
+    baseline: f32,
+    cx: f32,
+    cy: f32,
+    /// The nearest depth allowed, the back wall's disparity and the largest disparity.
+    near: f32,
+    far_d: f32,
+    top: f32,
+    /// The smaller side of the image, and its sides.
+    size: f32,
+    width: f32,
+    height: f32,
+}
+
+impl Rig {
+    fn depth(&self, disparity: f32) -> f32 {
+        self.focal * self.baseline / disparity
+    }
+
+    /// The world point seen at pixel (px, py) at depth z.
+    fn point(&self, px: f32, py: f32, z: f32) -> V3 {
+        [(px - self.cx) * z / self.focal, (py - self.cy) * z / self.focal, z]
+    }
+
+    /// A random solid at disparity `d`, its centre at a column drawn in `columns` (fractions of the
+    /// width), 4–40 % of the scene's size.
+    fn solid(&self, rng: &mut SeededRng, d: f32, columns: (f32, f32)) -> Solid {
+        let z = self.depth(d);
         // Its size on the image: 4–40 % of the scene; its world radius at that depth.
-        let r = rng.between(0.04, 0.4) * size * z / focal;
+        let r = rng.between(0.04, 0.4) * self.size * z / self.focal;
         // Nearer than the nearest allowed depth it may not come: pushed back if it would.
-        let z = z.max(near + r);
-        let (px, py) = (rng.between(-0.1, 1.1) * w, rng.between(-0.1, 1.1) * h);
-        let centre = [(px - cx) * z / focal, (py - cy) * z / focal, z];
+        let z = z.max(self.near + r);
+        let (px, py) = (rng.between(columns.0, columns.1) * self.width, rng.between(-0.1, 1.1) * self.height);
+        let centre = self.point(px, py, z);
         let shape = scaled(random_shape(rng), r);
-        let texels = focal / z * rng.between(0.5, 2.0);
-        solids.push(Solid {
+        let texels = self.focal / z * rng.between(0.5, 2.0);
+        Solid {
             shape,
             centre,
             rotation: Rotation::random(rng),
             bound: r,
-            texture: random_texture(rng, 0.3 * size),
+            texture: random_texture(rng, 0.3 * self.size),
             texels,
             shininess: rng.between(4.0, 64.0),
             specular: rng.between(0.0, 0.5),
-        });
+        }
     }
-    // From above and from the camera's side of the wall.
-    let light = normalized([rng.between(-1.0, 1.0), rng.between(-1.0, -0.2), rng.between(-1.0, -0.1)]);
-    Scene { focal, baseline, cx, cy, planes, solids, light, ambient: rng.between(0.25, 0.6) }
+
+    /// A rod from `a` to `b` of this radius, textured as the structure it belongs to.
+    fn rod(&self, a: V3, b: V3, radius: f32, look: &Solid) -> Solid {
+        let axis = sub(b, a);
+        let half = 0.5 * dot(axis, axis).sqrt();
+        Solid {
+            shape: Shape::Cylinder { radius, half },
+            centre: mul(add(a, b), 0.5),
+            rotation: Rotation::along(normalized(axis)),
+            bound: (half * half + radius * radius).sqrt(),
+            ..look.clone()
+        }
+    }
+
+    /// What matching finds hardest and the other solids rarely make: see-through structures of
+    /// thin rods (a fence or a lattice, a wheel with spokes), wires across the image, plant stems,
+    /// and an object at the left border, where the right view sees nothing of what lies there.
+    fn thin_structures(&self, rng: &mut SeededRng) -> Vec<Solid> {
+        let mut out = Vec::new();
+        for _ in 0..rng.usize(1..=3) {
+            let d = rng.between(1.3 * self.far_d, 0.95 * self.top);
+            let z = self.depth(d);
+            let px = |p: f32| p * z / self.focal;
+            // A solid at the structure's depth lends its rods its look (texture, shine).
+            let style = self.solid(rng, d, (0.0, 1.0));
+            let (ox, oy) = (rng.between(0.0, 1.0) * self.width, rng.between(0.0, 1.0) * self.height);
+            let origin = self.point(ox, oy, z);
+            // The structure's plane, turned away from facing the camera by up to ~30°.
+            let turn = rng.between(-0.5, 0.5);
+            let (u, v) = (normalized([turn.cos(), 0.0, turn.sin()]), [0.0, 1.0, 0.0]);
+            let at = |a: f32, b: f32| add(origin, add(mul(u, px(a)), mul(v, px(b))));
+            match rng.usize(0..=3) {
+                0 => {
+                    // A fence, or with rails across it a lattice: rods 5–30 px apart.
+                    let gap = rng.between(5.0, 30.0);
+                    let (wide, tall) = (rng.between(0.3, 1.0) * self.width, rng.between(0.3, 1.0) * self.height);
+                    let radius = px(rng.between(0.6, 3.0));
+                    let (cols, rows) = ((wide / gap) as usize, (tall / gap) as usize);
+                    for i in 0..=cols.min(24) {
+                        let a = i as f32 * gap - 0.5 * wide;
+                        out.push(self.rod(at(a, -0.5 * tall), at(a, 0.5 * tall), radius, &style));
+                    }
+                    if rng.chance(0.5) {
+                        for j in 0..=rows.min(16) {
+                            let b = j as f32 * gap - 0.5 * tall;
+                            out.push(self.rod(at(-0.5 * wide, b), at(0.5 * wide, b), radius, &style));
+                        }
+                    }
+                }
+                1 => {
+                    // A wheel: a rim (a torus) and 8–32 spokes, its plane turned at random.
+                    let ring = rng.between(0.1, 0.35) * self.size;
+                    let tube = rng.between(1.0, 4.0);
+                    let normal = normalized([rng.between(-0.6, 0.6), rng.between(-0.6, 0.6), -1.0]);
+                    let rotation = Rotation::along(normal);
+                    out.push(Solid {
+                        shape: Shape::Torus { ring: px(ring), tube: px(tube) },
+                        centre: origin,
+                        rotation,
+                        bound: px(ring + tube),
+                        ..style.clone()
+                    });
+                    let spokes = rng.usize(8..=32);
+                    let radius = px(rng.between(0.4, 1.5));
+                    for k in 0..spokes {
+                        let a = std::f32::consts::TAU * k as f32 / spokes as f32;
+                        let dir = rotation.to_world([a.cos(), 0.0, a.sin()]);
+                        out.push(self.rod(origin, add(origin, mul(dir, px(ring))), radius, &style));
+                    }
+                }
+                2 => {
+                    // Wires across the whole image, at any slope.
+                    for _ in 0..rng.usize(1..=4) {
+                        let slope = rng.between(-0.6, 0.6);
+                        let (dx, dy) = (slope.cos(), slope.sin());
+                        let reach = 1.5 * self.width;
+                        let radius = px(rng.between(0.4, 1.5));
+                        let b = rng.between(-0.5, 0.5) * self.height;
+                        out.push(self.rod(
+                            at(-reach * dx, b - reach * dy),
+                            at(reach * dx, b + reach * dy),
+                            radius,
+                            &style,
+                        ));
+                    }
+                }
+                _ => {
+                    // Plant stems: near-vertical, leaning, 0.5–2 px thick.
+                    for _ in 0..rng.usize(3..=10) {
+                        let (a, lean) = (rng.between(-0.4, 0.4) * self.width, rng.between(-0.3, 0.3));
+                        let long = rng.between(0.2, 0.8) * self.height;
+                        let radius = px(rng.between(0.5, 2.0));
+                        out.push(self.rod(at(a, 0.5 * long), at(a + lean * long, -0.5 * long), radius, &style));
+                    }
+                }
+            }
+        }
+        // Something near at the left border, half the time.
+        if rng.chance(0.5) {
+            let d = rng.between(0.5 * self.top, 0.95 * self.top);
+            out.push(self.solid(rng, d, (-0.05, 0.08)));
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -479,6 +634,27 @@ mod tests {
 
     /// Every shape's ray hit lies on its surface: for each kind, rays from outside towards the
     /// centre hit it at a distance between the bounding sphere's and the centre's.
+    /// Thin structures come on top of the scene of the same seed, and their rods are a few
+    /// pixels thick at most.
+    #[test]
+    fn thin_structures_add_rods_a_few_pixels_thick() {
+        for seed in 0..6 {
+            let plain = random_scene(&mut SeededRng::new(seed), 60, 120, 48.0, false);
+            let thin = random_scene(&mut SeededRng::new(seed), 60, 120, 48.0, true);
+            assert!(thin.solids.len() > plain.solids.len());
+            let same = |a: &[Solid], b: &[Solid]| format!("{a:?}") == format!("{b:?}");
+            assert!(same(&thin.solids[..plain.solids.len()], &plain.solids), "seed {seed}: the scene itself changed");
+            let thinnest = thin.solids[plain.solids.len()..]
+                .iter()
+                .filter_map(|s| match s.shape {
+                    Shape::Cylinder { radius, .. } => Some(radius * thin.focal / s.centre[2]),
+                    _ => None,
+                })
+                .fold(f32::INFINITY, f32::min);
+            assert!(thinnest <= 3.0, "seed {seed}: the thinnest rod is {thinnest} px");
+        }
+    }
+
     #[test]
     fn rays_towards_a_shape_hit_it_within_its_bounds() {
         let mut rng = SeededRng::new(3);
@@ -533,7 +709,7 @@ mod tests {
     fn the_right_view_sees_each_point_at_its_disparity_or_an_occluder() {
         let (mut seen, mut hidden, mut past) = (0, 0, 0);
         for seed in 0..12 {
-            let scene = random_scene(&mut SeededRng::new(seed), 40, 96, 48.0);
+            let scene = random_scene(&mut SeededRng::new(seed), 40, 96, 48.0, seed % 2 == 1);
             for y in (0..40).step_by(3) {
                 for x in (0..96).step_by(3) {
                     let (sx, sy) = (x as f32 + 0.5, y as f32 + 0.5);
@@ -584,7 +760,7 @@ mod tests {
     fn the_views_agree_through_the_ground_truth() {
         let (h, w) = (40, 120);
         for seed in 0..6 {
-            let mut scene = random_scene(&mut SeededRng::new(100 + seed), h, w, 40.0);
+            let mut scene = random_scene(&mut SeededRng::new(100 + seed), h, w, 40.0, seed % 2 == 1);
             let plain = |t: &Texture| Texture { pattern: crate::textures::Pattern::Flat, a: t.a, b: t.a };
             scene.solids.iter_mut().for_each(|s| s.texture = plain(&s.texture));
             scene.planes.iter_mut().for_each(|p| p.texture = plain(&p.texture));

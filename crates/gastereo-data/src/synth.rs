@@ -13,8 +13,8 @@
 //! training to real pairs).
 
 use crate::sample::Sample;
-use crate::solid;
 use crate::textures::{images, random_background_texture, random_texture, rotate, Texture};
+use crate::{camera, solid};
 use gastereo_core::SeededRng;
 use gastereo_io::images::RgbImage;
 
@@ -339,6 +339,13 @@ pub struct Mix {
     pub perspective: f32,
     /// The share of scenes built in 3D and ray cast (`solid.rs`) instead of painted in layers.
     pub solid: f32,
+    /// The share of the scenes built in 3D with thin and see-through structures (fences, lattices,
+    /// wheels with spokes, wires, stems) and an object at the left border ([`solid`]'s
+    /// `Rig::thin_structures`).
+    pub thin: f32,
+    /// The share of scenes seen through real cameras ([`camera::through_cameras`]: imperfect
+    /// rectification, blur, vignetting, sensor noise, JPEG).
+    pub camera: f32,
 }
 
 /// A scene painted in disparity layers, or built in 3D.
@@ -365,7 +372,8 @@ pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom:
     let range = max_disp / sx - 1.0;
     // No draw at all without 3D scenes, so that the scenes of a seed stay what they were.
     let scene = if mix.solid > 0.0 && rng.chance(mix.solid) {
-        Scene::Solid(solid::random_scene(&mut rng, h, w, range))
+        let thin = mix.thin > 0.0 && rng.chance(mix.thin);
+        Scene::Solid(solid::random_scene(&mut rng, h, w, range, thin))
     } else {
         Scene::Layers(random_layers(&mut rng, h, w, range, mix))
     };
@@ -378,6 +386,10 @@ pub fn zoomed_scene(seed: u64, height: usize, width: usize, max_disp: f32, zoom:
     if (h, w) != (height, width) {
         let up = |planes: Vec<f32>| RgbImage { width: w, height: h, planes }.resized(width, height).planes;
         (left, right) = (up(left), up(right));
+    }
+    // At the sensor's size, after everything else (and no draw without the share).
+    if mix.camera > 0.0 && rng.chance(mix.camera) {
+        camera::through_cameras(&mut left, &mut right, height, width, &mut rng);
     }
     let mut disp = vec![0.0; height * width];
     for y in 0..height {
@@ -468,7 +480,7 @@ mod tests {
         let (mut seen, mut hidden) = (0, 0);
         for seed in 0..50 {
             // Half the scenes with a near plant, whose leaves overlap each other, half in perspective.
-            let mix = Mix { near: 0.5, perspective: 0.5, solid: 0.0 };
+            let mix = Mix { near: 0.5, perspective: 0.5, ..Mix::default() };
             let layers = random_layers(&mut SeededRng::new(seed), h, w, 64.0, mix);
             for y in 0..h {
                 for x in 0..w {

@@ -5,7 +5,7 @@ use crate::runtime::{Gpu, GpuTensor};
 use crate::{
     conv, conv_transpose, cost_volume, cost_volume_conv, disparity_regression, elementwise, l1_normalize, lga,
 };
-use crate::{disparity_confidence, resize, sga, smooth_l1, softmin};
+use crate::{disparity_confidence, resize, sga, smooth_l1, softmin, warp};
 use gastereo_core::fusion::{Epilogue, Source};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Result};
@@ -103,6 +103,9 @@ impl Kernels for GpuKernels<'_> {
     fn disparity_confidence(&mut self, p: &T, disp: &T, radius: usize) -> Result<T> {
         disparity_confidence::disparity_confidence(self.0, p, disp, radius)
     }
+    fn warp(&mut self, x: &T, disp: &T) -> Result<T> {
+        warp::warp(self.0, x, disp)
+    }
     fn reshape(&mut self, x: &T, shape: &[usize]) -> Result<T> {
         copy_of(self.0, x, shape)
     }
@@ -161,6 +164,9 @@ impl Kernels for GpuKernels<'_> {
     }
     fn softmin_backward(&mut self, p: &T, gy: &T) -> Result<T> {
         softmin::softmin_backward(self.0, p, gy)
+    }
+    fn warp_backward(&mut self, x: &T, disp: &T, gy: &T) -> Result<[T; 2]> {
+        warp::warp_backward(self.0, x, disp, gy).map(Into::into)
     }
     fn disparity_regression_backward(&mut self, p: &[usize], gy: &T) -> Result<T> {
         disparity_regression::disparity_regression_backward(self.0, p, gy)

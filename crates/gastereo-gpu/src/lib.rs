@@ -15,6 +15,7 @@ pub mod lga;
 pub mod matmul;
 pub mod smooth_l1;
 pub mod softmin;
+pub mod warp;
 
 pub use executor::GpuExecutor;
 pub use runtime::{adapters, Gpu, GpuOptions, GpuTensor, KernelTimes};

@@ -19,11 +19,14 @@ pub enum Arch {
     /// GA-Net-1r with a second SGA layer on its cost volume, guided by a second guidance head (see
     /// `ganet1`).
     Ganet1Refined2,
+    /// GA-Net-1r2 with a second refinement that sees the right view: full-resolution features of
+    /// both views, the right ones warped by the disparity (see `ganet1`).
+    Ganet1Refined3,
 }
 
 impl Arch {
-    pub const ALL: [Arch; 5] =
-        [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1, Arch::Ganet1Refined, Arch::Ganet1Refined2];
+    pub const ALL: [Arch; 6] =
+        [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet1, Arch::Ganet1Refined, Arch::Ganet1Refined2, Arch::Ganet1Refined3];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -32,6 +35,7 @@ impl Arch {
             Arch::Ganet1 => "ganet-1",
             Arch::Ganet1Refined => "ganet-1r",
             Arch::Ganet1Refined2 => "ganet-1r2",
+            Arch::Ganet1Refined3 => "ganet-1r3",
         }
     }
 
@@ -40,20 +44,22 @@ impl Arch {
     pub fn multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 48,
-            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 => 16,
+            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3 => 16,
         }
     }
 
     /// The prefixes of the tensors that training has and weights for inference may lack, so that
     /// `train --init` makes them fresh: the official models' extra training heads (disp0, disp1),
-    /// GA-Net-1r's refinement, when it starts from GA-Net-1 weights, and GA-Net-1r2's second SGA,
-    /// when it starts from GA-Net-1r weights.
+    /// GA-Net-1r's refinement, when it starts from GA-Net-1 weights, GA-Net-1r2's second SGA,
+    /// when it starts from GA-Net-1r weights, and GA-Net-1r3's matching refinement, when it starts
+    /// from GA-Net-1r2 weights.
     pub fn training_only(self) -> &'static [&'static str] {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => &["cost_agg.disp0.", "cost_agg.disp1."],
             Arch::Ganet1 => &[],
             Arch::Ganet1Refined => &["refine."],
             Arch::Ganet1Refined2 => &["refine.", "cost_agg.sga2.", "guidance.weight_sg2."],
+            Arch::Ganet1Refined3 => &["refine.", "cost_agg.sga2.", "guidance.weight_sg2.", "match."],
         }
     }
 
@@ -62,7 +68,7 @@ impl Arch {
     pub fn max_disp_multiple(self) -> usize {
         match self {
             Arch::GanetDeep | Arch::Ganet11 => 12,
-            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 => 4,
+            Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3 => 4,
         }
     }
 }

@@ -82,7 +82,7 @@ fn assemble(
         let k = arch.max_disp_multiple();
         return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of {k} for {arch}")));
     }
-    if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2) {
+    if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3) {
         return crate::ganet1::assemble(b, max_disp, n, height, width, arch);
     }
     let left = b.graph.input("left", &[n, 3, height, width]);
@@ -263,7 +263,7 @@ pub fn unused_at_inference(arch: Arch, key: &str) -> bool {
     let training_heads: &[&str] = match arch {
         Arch::GanetDeep => &["cost_agg.disp0.", "cost_agg.disp1.", "cost_agg.deconv0b."],
         Arch::Ganet11 => &["cost_agg.disp0."],
-        Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 => &[],
+        Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3 => &[],
     };
     key.ends_with("num_batches_tracked") || training_heads.iter().any(|p| key.starts_with(p))
 }

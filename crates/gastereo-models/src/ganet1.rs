@@ -48,6 +48,26 @@
 //! starts at 0.01, so that the block added to trained GA-Net-1r weights starts next to the
 //! identity (its input is a ReLU's, so the skip and ReLU pass it on) while still passing a
 //! gradient. It adds about 0.09 M parameters and 4 GFLOP at 1000×300.
+//!
+//! **`ganet-1r3`** adds `match` after `refine`: a correction of the refined disparity from the
+//! matching evidence at full resolution, which neither the 1/4-resolution cost volume nor `refine`
+//! (the left image and the disparity alone) has: sub-pixel precision, depth edges and thin
+//! structure live there.
+//!
+//! | module | layers | output |
+//! |---|---|---|
+//! | `match.conv_feature` | 3×3 conv 3→16, BN, ReLU, of each view (shared weights) | 16 × H × W, twice |
+//! | warp | the right features sampled at `x − d` (`Op::Warp`, d the refined disparity) | 16 × H × W |
+//! | | the left features, the warped right ones and their difference | 48 × H × W |
+//! | `match.conv1`, `conv2` | 3×3 conv 48→24, 24→24, ReLU | 24 × H × W |
+//! | `match.residual` | 3×3 conv 24→1; added to the disparity, then a ReLU | H × W |
+//!
+//! The difference says whether the views agree at the estimate; with the warped features' slope
+//! across the columns (what a 3×3 convolution of them sees) it says by how much to move, as
+//! Lucas–Kanade reads it. `residual` starts at zero, so `match` added to trained GA-Net-1r2
+//! weights starts as the identity; the disparity it warps by is not a constant of the graph, so
+//! the gradient reaches `refine` through the warp too. Training weighs the heads 0.5 (GA-Net-1),
+//! 0.7 (`refine`) and 1 (`match`). It adds about 10 k parameters and 10 GFLOP at 1000×300.
 
 use crate::builder::{Builder, Kind};
 use crate::Arch;
@@ -63,7 +83,7 @@ pub(crate) fn assemble(
     width: usize,
     arch: Arch,
 ) -> Result<Vec<(Value, f64)>> {
-    let second_sga = arch == Arch::Ganet1Refined2;
+    let second_sga = matches!(arch, Arch::Ganet1Refined2 | Arch::Ganet1Refined3);
     let left = b.graph.input("left", &[n, 3, height, width]);
     let right = b.graph.input("right", &[n, 3, height, width]);
     let k3: &[usize] = &[3, 3];
@@ -93,8 +113,14 @@ pub(crate) fn assemble(
         return Ok(vec![(disp, 1.0)]);
     }
     let refined = b.module("refine", |b| refinement(b, left, disp, max_disp))?;
-    let mut heads = if b.training() { vec![(disp, 0.5)] } else { Vec::new() };
-    heads.push((refined, 1.0));
+    if arch != Arch::Ganet1Refined3 {
+        let mut heads = if b.training() { vec![(disp, 0.5)] } else { Vec::new() };
+        heads.push((refined, 1.0));
+        return Ok(heads);
+    }
+    let matched = b.module("match", |b| matching(b, left, right, refined))?;
+    let mut heads = if b.training() { vec![(disp, 0.5), (refined, 0.7)] } else { Vec::new() };
+    heads.push((matched, 1.0));
     Ok(heads)
 }
 
@@ -122,6 +148,28 @@ fn refinement(b: &mut Builder, left: Value, disp: Value, max_disp: usize) -> Res
     // Non-negative, as the soft argmin's disparity is.
     let refined = b.graph.relu(refined);
     b.graph.reshape(refined, &[n, h, w])
+}
+
+/// `ganet-1r3`'s `match`: `disp` (N, H, W) plus a correction from the features of both views, the
+/// right ones warped by `disp`.
+fn matching(b: &mut Builder, left: Value, right: Value, disp: Value) -> Result<Value> {
+    let [n, h, w] = *b.graph.shape(disp) else { unreachable!("a disparity is (N, H, W)") };
+    let k3: &[usize] = &[3, 3];
+    let fl = b.basic_conv("conv_feature", left, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let fr = b.basic_conv("conv_feature", right, 16, Kind::Conv2d, k3, 1, 1, true)?;
+    let warped = b.graph.warp(fr, disp)?;
+    let minus = b.graph.scale(warped, -1.0);
+    let difference = b.graph.add(fl, minus)?;
+    let mut x = b.graph.concat(&[fl, warped, difference])?;
+    for name in ["conv1", "conv2"] {
+        let y = b.module(name, |b| b.conv(x, 24, Kind::Conv2d, k3, 1, 1))?;
+        x = b.graph.relu(y);
+    }
+    let correction = b.module("residual", |b| b.conv(x, 1, Kind::Conv2d, k3, 1, 1))?;
+    let d = b.graph.reshape(disp, &[n, 1, h, w])?;
+    let matched = b.graph.add(d, correction)?;
+    let matched = b.graph.relu(matched);
+    b.graph.reshape(matched, &[n, h, w])
 }
 
 fn feature(b: &mut Builder, x: Value) -> Result<Value> {

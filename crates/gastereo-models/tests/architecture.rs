@@ -63,6 +63,12 @@ fn ganet1_is_light_enough_for_real_time() {
     println!("GA-Net-1r2: {second_params} parameters, {second_gflop:.1} GFLOP at 1000x300");
     // The second SGA and its guidance: a tenth more work, still real-time.
     assert!(second_gflop > refined && second_gflop <= 1.15 * refined, "{second_gflop} GFLOP");
+    let third = ganet::build(Arch::Ganet1Refined3, 192, 1, 304, 1008).unwrap();
+    let (third_params, third_gflop) = (learned(&third), third.flops() * 1e-9);
+    println!("GA-Net-1r3: {third_params} parameters, {third_gflop:.1} GFLOP at 1000x300");
+    // The matching refinement: a few thousand weights, a fifth more work at most.
+    assert!((5_000..20_000).contains(&(third_params - second_params)), "{third_params} parameters");
+    assert!(third_gflop > second_gflop && third_gflop <= 1.2 * second_gflop, "{third_gflop} GFLOP");
     assert!((250_000..600_000).contains(&params), "{params} parameters (the paper: about 0.5 M)");
     assert!(gflop <= 50.0, "{gflop} GFLOP");
     let deep = ganet::build(Arch::GanetDeep, 192, 1, 384, 1248).unwrap().flops() * 1e-9;

@@ -2,7 +2,7 @@
 
 use crate::batch_norm::{self, BatchNormState};
 use crate::{conv, conv_transpose, cost_volume, disparity_regression, elementwise, l1_normalize, lga};
-use crate::{disparity_confidence, resize, sga, smooth_l1, softmin};
+use crate::{disparity_confidence, resize, sga, smooth_l1, softmin, warp};
 use gastereo_core::kernels::{Kernels, Stats};
 use gastereo_core::{BatchNormParams, ConvParams, Real, Result, Tensor};
 use std::marker::PhantomData;
@@ -77,6 +77,9 @@ impl<T: Real> Kernels for RefKernels<T> {
     }
     fn disparity_confidence(&mut self, p: &Tensor<T>, disp: &Tensor<T>, radius: usize) -> Result<Tensor<T>> {
         disparity_confidence::disparity_confidence(p, disp, radius)
+    }
+    fn warp(&mut self, x: &Tensor<T>, disp: &Tensor<T>) -> Result<Tensor<T>> {
+        warp::warp(x, disp)
     }
     fn reshape(&mut self, x: &Tensor<T>, shape: &[usize]) -> Result<Tensor<T>> {
         Ok(x.clone().reshape(shape))
@@ -176,6 +179,9 @@ impl<T: Real> Kernels for RefKernels<T> {
     }
     fn softmin_backward(&mut self, p: &Tensor<T>, gy: &Tensor<T>) -> Result<Tensor<T>> {
         softmin::softmin_backward(p, gy)
+    }
+    fn warp_backward(&mut self, x: &Tensor<T>, disp: &Tensor<T>, gy: &Tensor<T>) -> Result<[Tensor<T>; 2]> {
+        warp::warp_backward(x, disp, gy).map(Into::into)
     }
     fn disparity_regression_backward(&mut self, p: &[usize], gy: &Tensor<T>) -> Result<Tensor<T>> {
         disparity_regression::disparity_regression_backward(p, gy)

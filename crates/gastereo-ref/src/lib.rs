@@ -21,3 +21,4 @@ pub mod resize;
 pub mod sga;
 pub mod smooth_l1;
 pub mod softmin;
+pub mod warp;

@@ -30,8 +30,9 @@ pub struct Settings {
     pub augment: bool,
     /// Synthetic scenes rendered smaller by up to this factor and up-sampled back (`--zoom`).
     pub zoom: f32,
-    /// The shares of synthetic scenes with a near plant, in perspective and built in 3D (`--near`,
-    /// `--perspective`, `--solid`).
+    /// The shares of synthetic scenes with a near plant, in perspective, built in 3D, with thin
+    /// structures and through real cameras (`--near`, `--perspective`, `--solid`, `--thin`,
+    /// `--camera`).
     pub mix: Mix,
 }
 
@@ -58,6 +59,8 @@ impl Settings {
             ("near", self.mix.near.to_string()),
             ("perspective", self.mix.perspective.to_string()),
             ("solid", self.mix.solid.to_string()),
+            ("thin", self.mix.thin.to_string()),
+            ("camera", self.mix.camera.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("train.{k}"), v))
@@ -94,6 +97,8 @@ impl Settings {
                 near: ckpt.meta.get("train.near").map_or(Ok(0.0), |_| num("near"))? as f32,
                 perspective: ckpt.meta.get("train.perspective").map_or(Ok(0.0), |_| num("perspective"))? as f32,
                 solid: ckpt.meta.get("train.solid").map_or(Ok(0.0), |_| num("solid"))? as f32,
+                thin: ckpt.meta.get("train.thin").map_or(Ok(0.0), |_| num("thin"))? as f32,
+                camera: ckpt.meta.get("train.camera").map_or(Ok(0.0), |_| num("camera"))? as f32,
             },
         })
     }

@@ -17,6 +17,7 @@ mod resize;
 mod sga;
 mod smooth_l1;
 mod softmin;
+pub mod warp;
 
 use crate::fusion::Fused;
 use crate::graph::{Graph, Value};
@@ -58,6 +59,8 @@ pub enum Op {
     /// radius of each disparity's nearest plane (clamped to the planes there are): how much of its
     /// distribution a pixel's disparity carries. Inference only.
     DisparityConfidence(usize),
+    /// x (N, C, H, W), disparities (N, H, W) → x sampled at `w − d` in each row ([`warp`]).
+    Warp,
     /// The same values under another shape.
     Reshape(Vec<usize>),
 
@@ -104,6 +107,8 @@ pub enum Op {
     SoftminBackward,
     /// gy → probabilities.
     DisparityRegressionBackward,
+    /// x, disparities, gy → x; value 1: disparities.
+    WarpBackward,
     /// prediction, target, [`Op::SmoothL1`]'s output → prediction, for the loss scaled by `weight`.
     SmoothL1Backward {
         max_disp: f64,
@@ -135,6 +140,7 @@ impl Op {
             Op::Softmin => "softmin",
             Op::DisparityRegression(_) => "disparity_regression",
             Op::DisparityConfidence(_) => "disparity_confidence",
+            Op::Warp | Op::WarpBackward => "warp",
             Op::Reshape(_) => "reshape",
             Op::Output(_) => "output",
             Op::BatchNormTrain(_) | Op::BatchNormTrainBackward(_) => "batch_norm",
@@ -176,6 +182,7 @@ pub fn backward(g: &mut Graph, v: Value, gy: Value, needs: &[bool]) -> Result<Ve
         Op::Lga => lga::backward(g, v, gy),
         Op::Softmin => softmin::backward(g, v, gy),
         Op::DisparityRegression(None) => disparity_regression::backward(g, v, gy),
+        Op::Warp => warp::backward(g, v, gy),
         // No inputs to differentiate; the loss's own gradient is seeded by the caller.
         Op::Input(_) | Op::Param(_) | Op::Output(_) | Op::SmoothL1 { .. } => vec![],
         Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => {
@@ -196,6 +203,7 @@ pub fn backward(g: &mut Graph, v: Value, gy: Value, needs: &[bool]) -> Result<Ve
         | Op::LgaBackward
         | Op::SoftminBackward
         | Op::DisparityRegressionBackward
+        | Op::WarpBackward
         | Op::SmoothL1Backward { .. } => return refused("backward (no second derivatives)"),
     })
 }
@@ -223,6 +231,8 @@ pub fn flops(g: &Graph, v: Value) -> f64 {
         Op::DisparityRegression(_) => disparity_regression::flops(g, v),
         Op::DisparityRegressionBackward => disparity_regression::backward_flops(g, v),
         Op::DisparityConfidence(_) => disparity_confidence::flops(g, v),
+        Op::Warp => warp::flops(g, v),
+        Op::WarpBackward => warp::backward_flops(g, v),
         // Copies, values of other nodes, the loss (a few per pixel) and the fused ops, whose
         // FLOPs the rewrite keeps from the nodes it replaced (`fusion::Plan`).
         Op::Input(_)
