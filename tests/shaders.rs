@@ -68,5 +68,5 @@ fn every_shader_has_its_reference_gpu_module_and_tests() {
             assert!(file.exists(), "shaders/{name}.wgsl has no {}", file.display());
         }
     }
-    assert_eq!(names.len(), 15, "op families (with matmul, the ceiling of `gastereo bench`): {names:?}");
+    assert_eq!(names.len(), 16, "op families (with matmul, the ceiling of `gastereo bench`): {names:?}");
 }
