@@ -307,9 +307,14 @@ fn main() {
     }
     if all || args[0] == "models" {
         let me = std::env::current_exe().expect("this benchmark's path");
-        for (arch, h, w) in
-            [("ganet-1", 300, 1000), ("ganet-1r", 300, 1000), ("ganet11", 240, 624), ("ganet-deep", 384, 1248)]
-        {
+        for (arch, h, w) in [
+            ("ganet-1", 300, 1000),
+            ("ganet-1r", 300, 1000),
+            ("ganet-2", 240, 624),
+            ("ganet-7", 240, 624),
+            ("ganet11", 240, 624),
+            ("ganet-deep", 384, 1248),
+        ] {
             let status = std::process::Command::new(&me)
                 .args(["model", arch, &h.to_string(), &w.to_string()])
                 .status()

@@ -455,6 +455,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 (Arch::Ganet1Refined, full, 192),
                 (Arch::Ganet1Refined2, full, 192),
                 (Arch::Ganet1Refined3, full, 192),
+                (Arch::Ganet2, size, max_disp),
+                (Arch::Ganet7, size, max_disp),
                 (Arch::Ganet11, size, max_disp),
                 (Arch::GanetDeep, size, max_disp),
             ]

@@ -16,8 +16,8 @@ pub struct ModelArgs {
     /// --version` names it).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// Architecture (ganet-deep, ganet11, ganet-1 or ganet-1r); by default the one recorded in the
-    /// weights.
+    /// Architecture (ganet-deep, ganet11, ganet-1, ganet-1r, ganet-1r2, ganet-1r3, ganet-2, ganet-3
+    /// or ganet-7); by default the one recorded in the weights.
     #[arg(long)]
     pub arch: Option<Arch>,
     /// Maximum disparity, in pixels of the input. By default the built-in model finds each pair's

@@ -20,8 +20,8 @@ use std::sync::Arc;
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
-    /// ganet-deep, ganet11, ganet-1, or ganet-1r (GA-Net-1 and a full-resolution refinement; from
-    /// GA-Net-1 weights with --init)
+    /// ganet-deep, ganet11, the real-time ganet-1 and its refinements ganet-1r, -1r2, -1r3 (each from
+    /// the one before's weights with --init), or the paper's GA-Net-N family ganet-2, -3, -7
     #[arg(long, default_value = "ganet-1")]
     arch: Arch,
     /// `synthetic` (scenes generated on the fly), a list file of `LEFT RIGHT DISP` lines, or a

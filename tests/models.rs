@@ -1,7 +1,7 @@
-//! Whole models: GA-Net-deep and GA-Net11 with deterministic weights on a seeded stereo pair, on
-//! the CPU reference, the native CPU backend and the GPU, against an independent PyTorch
-//! implementation of the official architecture (tests/fixtures/ganet_reference.py, float64) and
-//! against each other.
+//! Whole models: GA-Net-deep, GA-Net11 and the GA-Net-N family with deterministic weights on a
+//! seeded stereo pair, on the CPU reference, the native CPU backend and the GPU, against an
+//! independent PyTorch implementation of the official architecture and of gastereo's GA-Net-N
+//! (tests/fixtures/ganet_reference.py, ganet_n_reference.py; float64) and against each other.
 
 use gastereo_core::Tensor;
 use gastereo_gpu::runtime::validation;
@@ -34,8 +34,8 @@ fn golden() -> Golden {
         let data = v.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect();
         Tensor::from_vec(v.shape(), data)
     };
-    let official = [Arch::GanetDeep, Arch::Ganet11];
-    let disp = official.iter().map(|a| (a.name().to_string(), f64s(&format!("{}/disp", a.name())))).collect();
+    let in_pytorch = [Arch::GanetDeep, Arch::Ganet11, Arch::Ganet2, Arch::Ganet3, Arch::Ganet7];
+    let disp = in_pytorch.iter().map(|a| (a.name().to_string(), f64s(&format!("{}/disp", a.name())))).collect();
     Golden { left: f32s("left"), right: f32s("right"), disp }
 }
 
@@ -129,6 +129,13 @@ fn models_ganet_deep_matches_pytorch() {
 #[test]
 fn models_ganet11_matches_pytorch() {
     check(Arch::Ganet11);
+}
+
+#[test]
+fn models_ganet_n_family_matches_pytorch() {
+    for arch in [Arch::Ganet2, Arch::Ganet3, Arch::Ganet7] {
+        check(arch);
+    }
 }
 
 /// A small GA-Net-1 (or GA-Net-1r) with deterministic weights and a random pair drawn from `seed`,

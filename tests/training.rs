@@ -64,7 +64,7 @@ fn loss_f64(loss_graph: &Graph, weights: &[f64], feeds: &HashMap<String, Tensor<
 /// 1e-6 + 1e-4 relative, with h = 1e-7: the full-resolution feature layers move so many ReLUs and
 /// SGA argmaxes that larger steps cross kinks (their error grows with h: 1e-3 at 1e-5), and
 /// smaller ones lose digits to rounding (1e-6 at 1e-8).
-fn gradient_check(arch: Arch, h: usize, w: usize, every: usize) {
+fn gradient_check(arch: Arch, h: usize, w: usize, every: usize, all_under: Option<&str>) {
     let t = tiny(arch, 1, h, w);
     let tg = t.train_graph();
     let mut feeds: HashMap<String, Tensor<f64>> = t.weights.iter().map(|(k, v)| (k.clone(), to_f64(v))).collect();
@@ -82,8 +82,11 @@ fn gradient_check(arch: Arch, h: usize, w: usize, every: usize) {
     let head_weights: Vec<f64> = training.heads.iter().map(|h| h.1).collect();
     let mut rng = SeededRng::new(5);
     let (mut worst, mut probes) = (0.0f64, 0);
-    // Every `every`-th tensor, and the last (the inference head), at one seeded entry each.
-    let probed = tg.grads.iter().enumerate().filter(|(j, _)| j % every == 0 || j + 1 == tg.grads.len());
+    // Every `every`-th tensor, every one under `all_under`, and the last (the inference head), at one
+    // seeded entry each.
+    let under = |name: &str| all_under.is_some_and(|p| name.starts_with(p));
+    let probed =
+        tg.grads.iter().enumerate().filter(|(j, (name, _))| j % every == 0 || j + 1 == tg.grads.len() || under(name));
     for (_, (name, k)) in probed {
         let grad = &out[*k];
         {
@@ -116,25 +119,34 @@ fn gradient_check(arch: Arch, h: usize, w: usize, every: usize) {
 
 #[test]
 fn ganet1_gradient_matches_finite_differences() {
-    gradient_check(Arch::Ganet1, 32, 64, 1);
+    gradient_check(Arch::Ganet1, 32, 64, 1, None);
 }
 
 /// Every tensor of the refinement, and those of GA-Net-1 under it, through both heads.
 #[test]
 fn ganet1r_gradient_matches_finite_differences() {
-    gradient_check(Arch::Ganet1Refined, 32, 64, 1);
+    gradient_check(Arch::Ganet1Refined, 32, 64, 1, None);
 }
 
 /// GA-Net-1r3: every tensor through its three heads, the matching refinement's through the warp
 /// (the right features' gradient and the refined disparity's, back into `refine`).
 #[test]
 fn ganet1r3_gradient_matches_finite_differences() {
-    gradient_check(Arch::Ganet1Refined3, 32, 64, 1);
+    gradient_check(Arch::Ganet1Refined3, 32, 64, 1, None);
 }
 
 #[test]
 fn ganet11_gradient_matches_finite_differences() {
-    gradient_check(Arch::Ganet11, 48, 48, 12);
+    gradient_check(Arch::Ganet11, 48, 48, 12, None);
+}
+
+/// GA-Net-7 through both heads, every tensor of its cost aggregation (bare SGA blocks, the
+/// hourglass without GANet11's SGA at 1/6 and 1/12); GA-Net-2's refined SGA block into the LGA
+/// head. The feature net under them is GANet11's, checked above.
+#[test]
+fn ganet_n_gradient_matches_finite_differences() {
+    gradient_check(Arch::Ganet7, 48, 48, 12, Some("cost_agg."));
+    gradient_check(Arch::Ganet2, 48, 48, 12, Some("cost_agg."));
 }
 
 /// ‖a − b‖ / ‖b‖ (Euclidean norms).
@@ -207,7 +219,13 @@ fn pass_on(exec: &mut dyn Executor, t: &Tiny, tg: &TrainGraph) -> Pass {
 /// GA-Net-deep's gradients lay 10–20 × farther from the f64 reference than the CPU backend's).
 #[test]
 fn training_pass_is_the_same_on_every_backend() {
-    for (arch, n, h, w) in [(Arch::Ganet1, 2, 32, 48), (Arch::Ganet11, 1, 48, 48), (Arch::GanetDeep, 1, 48, 48)] {
+    let archs = [
+        (Arch::Ganet1, 2, 32, 48),
+        (Arch::Ganet11, 1, 48, 48),
+        (Arch::GanetDeep, 1, 48, 48),
+        (Arch::Ganet7, 1, 48, 48),
+    ];
+    for (arch, n, h, w) in archs {
         let t = tiny(arch, n, h, w);
         let tg = t.train_graph();
         let exact = tensors(&pass_on(&mut Ref64::default(), &t, &tg));

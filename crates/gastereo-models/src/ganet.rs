@@ -1,5 +1,6 @@
 //! `GANet_deep` and `GANet11` exactly as the official `models/GANet_deep.py` and `models/GANet11.py`
-//! in eval mode: the graph's parameter names are the state_dict keys (without `module.`).
+//! in eval mode: the graph's parameter names are the state_dict keys (without `module.`). The
+//! GA-Net-N family (`ganet_n`) shares their feature net, cost volume and guidance branch.
 
 use crate::builder::{Builder, Kind, Probabilities};
 use crate::Arch;
@@ -82,7 +83,7 @@ fn assemble(
         let k = arch.max_disp_multiple();
         return Err(Error::shape("ganet", format!("max disparity {max_disp} is not a multiple of {k} for {arch}")));
     }
-    if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3) {
+    if arch.is_real_time() {
         return crate::ganet1::assemble(b, max_disp, n, height, width, arch);
     }
     let left = b.graph.input("left", &[n, 3, height, width]);
@@ -105,7 +106,10 @@ fn assemble(
     let x1 = b.graph.relu(x1);
     let gin = b.graph.concat(&[g, x1])?;
     let guid = b.module("guidance", |b| guidance(b, arch, gin))?;
-    b.module("cost_agg", |b| cost_aggregation(b, arch, cv, &guid, max_disp))
+    b.module("cost_agg", |b| match arch {
+        Arch::GanetDeep | Arch::Ganet11 => cost_aggregation(b, arch, cv, &guid, max_disp),
+        _ => crate::ganet_n::cost_aggregation(b, arch, cv, &guid, max_disp),
+    })
 }
 
 /// `Feature`: the stacked 2D hourglass, shared by both images, to 1/3 resolution and 32 channels.
@@ -142,15 +146,28 @@ fn feature(b: &mut Builder, x: Value) -> Result<Value> {
 }
 
 /// The guidance branch's outputs: raw SGA weights per layer and the two LGA filters.
-struct Guidance {
-    sg: HashMap<&'static str, Value>,
-    lg1: Value,
-    lg2: Value,
+pub(crate) struct Guidance {
+    pub sg: HashMap<&'static str, Value>,
+    pub lg1: Value,
+    pub lg2: Value,
 }
 
+/// A guidance convolution and the SGA weight head read from it.
+type Head = (&'static str, &'static str);
+
+/// The official guidance branch, with the SGA heads `arch` uses: at 1/3 resolution sg1 and (from
+/// `conv2`, `conv3`) sg2, sg3; at 1/6 (the official models only) sg11 to sg14.
 fn guidance(b: &mut Builder, arch: Arch, x: Value) -> Result<Guidance> {
     let k3: &[usize] = &[3, 3];
-    let deep = arch == Arch::GanetDeep;
+    let (third, sixth): (&[Head], &[Head]) = match arch {
+        Arch::GanetDeep => (
+            &[("conv2", "sg2"), ("conv3", "sg3")],
+            &[("conv11", "sg11"), ("conv12", "sg12"), ("conv13", "sg13"), ("conv14", "sg14")],
+        ),
+        Arch::Ganet11 => (&[("conv2", "sg2")], &[("conv11", "sg11"), ("conv12", "sg12")]),
+        Arch::Ganet2 => (&[], &[]),
+        _ => (&[("conv2", "sg2")], &[]),
+    };
     let rem = b.basic_conv("conv0", x, 16, Kind::Conv2d, k3, 1, 1, true)?;
     let mut x = b.module("conv1", |b| {
         let x = b.basic_conv("0", rem, 32, Kind::Conv2d, &[5, 5], 3, 2, true)?;
@@ -161,20 +178,19 @@ fn guidance(b: &mut Builder, arch: Arch, x: Value) -> Result<Guidance> {
         b.module(&format!("weight_{name}"), |b| b.conv(x, out, Kind::Conv2d, k3, 1, 1))
     };
     sg.insert("sg1", head(b, "sg1", x, 640)?);
-    let third: &[(&str, &str)] = if deep { &[("conv2", "sg2"), ("conv3", "sg3")] } else { &[("conv2", "sg2")] };
     for &(conv, name) in third {
         x = b.basic_conv(conv, x, 32, Kind::Conv2d, k3, 1, 1, true)?;
         sg.insert(name, head(b, name, x, 640)?);
     }
-    x = b.module("conv11", |b| {
-        let x = b.basic_conv("0", x, 48, Kind::Conv2d, k3, 2, 1, true)?;
-        b.basic_conv("1", x, 48, Kind::Conv2d, k3, 1, 1, true)
-    })?;
-    sg.insert("sg11", head(b, "sg11", x, 960)?);
-    let sixth: &[(&str, &str)] =
-        if deep { &[("conv12", "sg12"), ("conv13", "sg13"), ("conv14", "sg14")] } else { &[("conv12", "sg12")] };
-    for &(conv, name) in sixth {
-        x = b.basic_conv(conv, x, 48, Kind::Conv2d, k3, 1, 1, true)?;
+    for (k, &(conv, name)) in sixth.iter().enumerate() {
+        // The first goes down to 1/6 (`conv11`: stride 2, then a 3×3 conv), the others stay.
+        x = match k {
+            0 => b.module(conv, |b| {
+                let x = b.basic_conv("0", x, 48, Kind::Conv2d, k3, 2, 1, true)?;
+                b.basic_conv("1", x, 48, Kind::Conv2d, k3, 1, 1, true)
+            })?,
+            _ => b.basic_conv(conv, x, 48, Kind::Conv2d, k3, 1, 1, true)?,
+        };
         sg.insert(name, head(b, name, x, 960)?);
     }
     let lga_head = |b: &mut Builder, name: &str| {
@@ -190,7 +206,14 @@ fn guidance(b: &mut Builder, arch: Arch, x: Value) -> Result<Guidance> {
 
 /// `DispAgg`: one channel, trilinear to full resolution and `max_disp + 1` bins, LGA2, softmin, LGA2,
 /// L1 renormalization, regression.
-fn disp_agg(b: &mut Builder, name: &str, x: Value, lg1: Value, lg2: Value, max_disp: usize) -> Result<Value> {
+pub(crate) fn disp_agg(
+    b: &mut Builder,
+    name: &str,
+    x: Value,
+    lg1: Value,
+    lg2: Value,
+    max_disp: usize,
+) -> Result<Value> {
     let [n, _, _, h, w] = *b.graph.shape(x) else { unreachable!("cost volumes are 5D") };
     let (bins, full_h, full_w) = (max_disp + 1, 3 * h, 3 * w);
     b.module(name, |b| {
@@ -262,8 +285,8 @@ fn cost_aggregation(
 pub fn unused_at_inference(arch: Arch, key: &str) -> bool {
     let training_heads: &[&str] = match arch {
         Arch::GanetDeep => &["cost_agg.disp0.", "cost_agg.disp1.", "cost_agg.deconv0b."],
-        Arch::Ganet11 => &["cost_agg.disp0."],
-        Arch::Ganet1 | Arch::Ganet1Refined | Arch::Ganet1Refined2 | Arch::Ganet1Refined3 => &[],
+        Arch::Ganet11 | Arch::Ganet7 => &["cost_agg.disp0."],
+        _ => &[],
     };
     key.ends_with("num_batches_tracked") || training_heads.iter().any(|p| key.starts_with(p))
 }

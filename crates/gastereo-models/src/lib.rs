@@ -5,6 +5,7 @@ pub mod arch;
 mod builder;
 pub mod ganet;
 pub mod ganet1;
+pub mod ganet_n;
 pub mod preprocess;
 pub mod synthetic;
 pub mod weights;

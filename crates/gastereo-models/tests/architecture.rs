@@ -75,3 +75,46 @@ fn ganet1_is_light_enough_for_real_time() {
     println!("GA-Net-deep: {deep:.0} GFLOP at 1248x384");
     assert!(deep > 10.0 * gflop);
 }
+
+/// How many 3D convolutions (not the heads' 32→1), SGA and LGA layers `g` runs.
+fn layers(g: &gastereo_core::graph::Graph) -> (usize, usize, usize) {
+    use gastereo_core::ops::Op;
+    let count = |f: &dyn Fn(&gastereo_core::graph::Node) -> bool| g.nodes().iter().filter(|n| f(n)).count();
+    let conv3d = count(&|n| matches!(n.op, Op::Conv(_) | Op::ConvTranspose(_)) && n.shape.len() == 5 && n.shape[1] > 1);
+    (conv3d, count(&|n| matches!(n.op, Op::Sga)), count(&|n| matches!(n.op, Op::Lga)))
+}
+
+#[test]
+fn ganet_n_family_has_its_layers_and_grows_as_the_papers() {
+    // 1000×300 pads to 1008×336 (multiples of 48).
+    let (mut params, mut gflop) = (0, 0.0);
+    // (arch, 3D convolutions, SGA layers, the paper's parameters in millions)
+    let family = [(Arch::Ganet2, 2, 1, 0.7), (Arch::Ganet3, 3, 2, 0.8), (Arch::Ganet7, 7, 2, 1.3)];
+    for (arch, convs, sgas, paper) in family {
+        let g = ganet::build(arch, 192, 1, 336, 1008).unwrap();
+        let (p, f) = (learned(&g), g.flops() * 1e-9);
+        let aggregation: usize = g
+            .params()
+            .iter()
+            .filter(|(n, _)| n.starts_with("cost_agg.") && !n.ends_with("running_mean") && !n.ends_with("running_var"))
+            .map(|(_, s)| s.iter().product::<usize>())
+            .sum();
+        println!("{arch}: {p} parameters, {aggregation} in cost_agg (the paper: {paper} M), {f:.0} GFLOP at 1000x300");
+        // LGA twice before the softmin and twice after (the official `DispAgg`).
+        assert_eq!(layers(&g), (convs, sgas, 4), "{arch}");
+        assert!(p > params && f > gflop, "{arch} is no larger than the one before it");
+        (params, gflop) = (p, f);
+    }
+    let eleven = ganet::build(Arch::Ganet11, 192, 1, 336, 1008).unwrap();
+    println!(
+        "ganet11: {} parameters (the paper's GA-Net-11: 1.8 M), {:.0} GFLOP",
+        learned(&eleven),
+        eleven.flops() * 1e-9
+    );
+    // The official models' own counts: GANet11's 11 3D convolutions, 4 SGA.
+    assert_eq!(layers(&eleven), (11, 4, 4));
+    assert!(learned(&eleven) > params && eleven.flops() * 1e-9 > gflop);
+    // What the paper's GA-Net-7 adds to GA-Net-2 (0.6 M) is what the hourglass adds here, within 2×.
+    let added = params - learned(&ganet::build(Arch::Ganet2, 192, 1, 336, 1008).unwrap());
+    assert!((300_000..1_200_000).contains(&added), "GA-Net-7 adds {added} parameters to GA-Net-2");
+}

@@ -151,7 +151,7 @@ impl Model {
         done.to_python(py)
     }
 
-    /// "ganet-1r", "ganet-deep", "ganet11", "ganet-1".
+    /// The architecture's name: "ganet-1r2", "ganet-deep", "ganet11", "ganet-7", … (README's list).
     #[getter]
     fn arch(&self) -> &str {
         &self.arch
