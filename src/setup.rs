@@ -2,6 +2,7 @@
 //! inference library's [`Options`].
 
 use gastereo_core::Result;
+use gastereo_cpu::Precision;
 use gastereo_infer::engine::Device;
 use gastereo_infer::regression::Window;
 use gastereo_infer::{Model, Options};
@@ -58,6 +59,19 @@ pub struct ModelArgs {
     /// Threads of the native CPU backend (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// The native CPU backend's convolutions: f32, or bf16 (operands rounded to bfloat16, sums in
+    /// f32; fast on CPUs with AVX-512 BF16, emulated elsewhere).
+    #[arg(long, default_value = "f32", value_parser = parse_precision)]
+    pub precision: Precision,
+}
+
+/// `f32` or `bf16`.
+pub fn parse_precision(s: &str) -> std::result::Result<Precision, String> {
+    match s {
+        "f32" => Ok(Precision::F32),
+        "bf16" => Ok(Precision::Bf16),
+        _ => Err(format!("{s:?}: f32 or bf16")),
+    }
 }
 
 impl ModelArgs {
@@ -75,6 +89,7 @@ impl ModelArgs {
             border: self.border,
             device: self.device,
             threads: self.threads,
+            precision: self.precision,
             confidence,
         })
     }

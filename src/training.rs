@@ -60,6 +60,10 @@ pub struct TrainArgs {
     /// shared by its ranks).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// The native CPU backend's convolutions, forward and backward: f32, or bf16 (operands rounded
+    /// to bfloat16, sums, weights, optimizer and everything else in f32).
+    #[arg(long, default_value = "f32", value_parser = crate::setup::parse_precision)]
+    precision: gastereo_cpu::Precision,
     #[arg(long, default_value_t = 192)]
     max_disp: usize,
     #[arg(long, default_value_t = 100)]
@@ -312,7 +316,7 @@ fn prepare(args: &TrainArgs, ranks: Ranks) -> Result<Prepared> {
     shared(s.batch)?;
     let data = dataset(&s.data, &s)?;
     let gpu = GpuOptions { index: (ranks.count > 1).then_some(ranks.local), ..GpuOptions::default() };
-    let (exec, why) = executor(args.device, ranks.threads(args.threads), &gpu)?;
+    let (exec, why) = executor(args.device, (ranks.threads(args.threads), args.precision), &gpu)?;
     let place = match ranks.count {
         1 => String::new(),
         n => format!(" on {n} ranks ({} per rank; rank 0's backend)", s.batch / n),

@@ -180,15 +180,25 @@ pub struct CpuExecutor {
 impl CpuExecutor {
     /// On `threads` threads (0: one per core).
     pub fn new(threads: usize) -> Self {
-        CpuExecutor { cpu: Cpu::new(threads), weights: HashMap::new(), peak: 0 }
+        CpuExecutor::with_precision(threads, crate::Precision::F32)
+    }
+
+    /// [`CpuExecutor::new`] whose convolutions run in `precision`.
+    pub fn with_precision(threads: usize, precision: crate::Precision) -> Self {
+        CpuExecutor { cpu: Cpu::with_precision(threads, precision), weights: HashMap::new(), peak: 0 }
     }
 }
 
 impl Executor for CpuExecutor {
     fn name(&self) -> String {
-        match self.cpu.threads() {
-            1 => "native CPU (1 thread)".to_string(),
-            n => format!("native CPU ({n} threads)"),
+        let threads = match self.cpu.threads() {
+            1 => "1 thread".to_string(),
+            n => format!("{n} threads"),
+        };
+        match self.cpu.precision() {
+            crate::Precision::F32 => format!("native CPU ({threads})"),
+            crate::Precision::Bf16 if crate::bf16::native() => format!("native CPU ({threads}, bf16)"),
+            crate::Precision::Bf16 => format!("native CPU ({threads}, bf16 emulated: no AVX-512 BF16)"),
         }
     }
 

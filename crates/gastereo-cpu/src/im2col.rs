@@ -203,7 +203,7 @@ impl Relation {
 /// # Safety
 /// The pointers cover the `m × k`, `k × n` and `m × n` ranges their strides describe.
 #[allow(clippy::too_many_arguments)]
-unsafe fn gemm_rm(
+pub(crate) unsafe fn gemm_rm(
     m: usize,
     n: usize,
     k: usize,
@@ -426,6 +426,7 @@ unsafe fn down_row(
     dst: *mut f32,
     plane: usize,
     (panel, tile): (&mut Vec<f32>, &mut Vec<f32>),
+    arith: &Arith,
 ) {
     let (_, channels, _) = src.dims();
     let [kd_n, kh_n, kw_n] = rel.kernel;
@@ -482,27 +483,57 @@ unsafe fn down_row(
             continue;
         }
         for kw in 0..kw_n {
-            gemm_rm(
-                out_channels,
-                cols,
-                cs * kd_n * kh_n,
-                out,
-                out_rs,
-                1,
-                w.as_ptr().add(c0 * rel.taps() + kw),
-                k,
-                kw_n,
-                panel.as_ptr().add((kw % s) * len + kw / s),
-                phases * len,
-                1,
-                c0 > 0 || kw > 0,
-            );
+            let weights = (w.as_ptr().add(c0 * rel.taps() + kw), k, kw_n);
+            let rhs = (panel.as_ptr().add((kw % s) * len + kw / s), phases * len, 1);
+            let accumulate = c0 > 0 || kw > 0;
+            let mnk = (out_channels, cols, cs * kd_n * kh_n);
+            match arith {
+                Arith::F32 => {
+                    let ((lhs, lhs_rs, lhs_cs), (rhs, rhs_rs, rhs_cs)) = (weights, rhs);
+                    gemm_rm(mnk.0, mnk.1, mnk.2, out, out_rs, 1, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs, accumulate);
+                }
+                #[cfg(target_arch = "x86_64")]
+                Arith::Bf16Packed(packed) => {
+                    // The weights rounded and packed once per convolution, not once per row.
+                    let lhs = packed[(c0 / chunk) * kw_n + kw]
+                        .get_or_init(|| crate::bf16::PackedLhs::new((mnk.0, mnk.2), weights));
+                    crate::bf16::gemm_packed(lhs, cols, (out, out_rs, 1), rhs, accumulate);
+                }
+                Arith::Bf16Portable => crate::bf16::gemm(mnk, (out, out_rs, 1), weights, rhs, accumulate),
+            }
         }
     }
     if cols != sw {
         for o in 0..out_channels {
             std::ptr::copy_nonoverlapping(tile.as_ptr().add(o * cols), dst.add(o * plane), sw);
         }
+    }
+}
+
+/// How [`down`] multiplies its panels by the weights, as the precision of the thread that calls
+/// it says: bf16 in the forward convolutions only so far (the backward GEMMs, whose operands are
+/// both activations, stay f32).
+enum Arith {
+    F32,
+    /// AVX-512 BF16, each (chunk of input channels, kw)'s weights packed by the first row that needs
+    /// them (at most one chunk per channel).
+    #[cfg(target_arch = "x86_64")]
+    Bf16Packed(Vec<std::sync::OnceLock<crate::bf16::PackedLhs>>),
+    /// The operands rounded at every GEMM, multiplied in f32.
+    Bf16Portable,
+}
+
+impl Arith {
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
+    fn of_this_thread(slots: usize) -> Arith {
+        if crate::bf16::current() == crate::Precision::F32 {
+            return Arith::F32;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if crate::bf16::native() {
+            return Arith::Bf16Packed((0..slots).map(|_| std::sync::OnceLock::new()).collect());
+        }
+        Arith::Bf16Portable
     }
 }
 
@@ -524,6 +555,7 @@ pub fn down(
     let mut out = Tensor::zeros(out_shape);
     let plane = rel.small_plane();
     let dst = Shared::new(out.data_mut());
+    let arith = Arith::of_this_thread(channels * rel.kernel[2]);
     rel.tiles().into_par_iter().for_each_init(
         || (Vec::new(), Vec::new()),
         |(panel, scratch), tile| {
@@ -532,10 +564,9 @@ pub fn down(
             let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
             for r in 0..rows {
                 let at = offset + r * rel.small[2];
+                let (row, buffers) = ((n, sd, h0 + r), (&mut *panel, &mut *scratch));
                 // SAFETY: the row's columns of every output channel belong to this task alone.
-                unsafe {
-                    down_row(src, w, out_channels, rel, (n, sd, h0 + r), dst.ptr().add(at), plane, (panel, scratch))
-                };
+                unsafe { down_row(src, w, out_channels, rel, row, dst.ptr().add(at), plane, buffers, &arith) };
             }
             if let Some(e) = epilogue {
                 for o in 0..out_channels {

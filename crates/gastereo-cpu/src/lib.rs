@@ -7,6 +7,7 @@
 //! of parts added in order.
 
 pub mod batch_norm;
+pub mod bf16;
 pub mod conv;
 pub mod conv_transpose;
 pub mod cost_volume;
@@ -21,6 +22,7 @@ pub mod l1_normalize;
 pub mod lga;
 mod parallel;
 
+pub use bf16::Precision;
 pub use executor::CpuExecutor;
 pub mod resize;
 pub mod sga;
@@ -28,20 +30,31 @@ pub mod smooth_l1;
 pub mod softmin;
 pub mod warp;
 
-/// A pool of worker threads that the ops run on.
+/// A pool of worker threads that the ops run on, and the precision of their convolutions.
 pub struct Cpu {
     pool: rayon::ThreadPool,
+    precision: Precision,
 }
 
 impl Cpu {
     /// `threads` workers; 0 means one per core.
     pub fn new(threads: usize) -> Cpu {
+        Cpu::with_precision(threads, Precision::F32)
+    }
+
+    /// [`Cpu::new`] whose convolutions run in `precision`.
+    pub fn with_precision(threads: usize, precision: Precision) -> Cpu {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("gastereo-cpu-{i}"))
+            .start_handler(move |_| bf16::set(precision))
             .build()
             .expect("a thread pool");
-        Cpu { pool }
+        Cpu { pool, precision }
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     pub fn threads(&self) -> usize {

@@ -9,7 +9,7 @@ use crate::weighted_median::{weighted_median, weighted_median_confident, Median}
 use gastereo_core::executor::Progress;
 use gastereo_core::graph::Graph;
 use gastereo_core::{Error, Executor, Result, Tensor};
-use gastereo_cpu::CpuExecutor;
+use gastereo_cpu::{CpuExecutor, Precision};
 use gastereo_gpu::{Gpu, GpuExecutor, GpuOptions};
 use gastereo_io::images::RgbImage;
 use gastereo_models::ganet::Outputs;
@@ -51,24 +51,28 @@ impl std::str::FromStr for Device {
     }
 }
 
-/// The executor for `device`; `threads` for the native CPU backend (0: one per core). Also says
-/// why, where `auto` passed over an adapter.
-pub fn executor(device: Device, threads: usize, gpu: &GpuOptions) -> Result<(Box<dyn Executor>, Option<String>)> {
+/// The executor for `device`; `threads` (0: one per core) and the precision of the convolutions
+/// for the native CPU backend. Also says why, where `auto` passed over an adapter.
+pub fn executor(
+    device: Device,
+    (threads, precision): (usize, Precision),
+    gpu: &GpuOptions,
+) -> Result<(Box<dyn Executor>, Option<String>)> {
+    let cpu = || Box::new(CpuExecutor::with_precision(threads, precision));
     Ok(match device {
         Device::Gpu => (Box::new(GpuExecutor::new(Gpu::new(gpu)?)), None),
-        Device::Cpu => (Box::new(CpuExecutor::new(threads)), None),
+        Device::Cpu => (cpu(), None),
         Device::Ref => (Box::<RefExecutor>::default(), None),
         Device::Auto => match Gpu::new(gpu) {
             Ok(gpu) if !gpu.emulated() => (Box::new(GpuExecutor::new(gpu)), None),
             Ok(gpu) => {
-                let cpu = CpuExecutor::new(threads);
                 let why = format!(
                     "{} emulates a GPU on the CPU, so auto chose this backend; --device gpu runs on it",
                     gpu.name()
                 );
-                (Box::new(cpu), Some(why))
+                (cpu(), Some(why))
             }
-            Err(_) => (Box::new(CpuExecutor::new(threads)), None),
+            Err(_) => (cpu(), None),
         },
     })
 }

@@ -7,6 +7,7 @@ use crate::regression::{self, Window};
 use crate::scale::{self, Range};
 use crate::{border, weighted_median};
 use gastereo_core::{Error, Executor, Result};
+use gastereo_cpu::Precision;
 use gastereo_io::images::RgbImage;
 use gastereo_models::weights::{load_pth, load_safetensors, Checkpoint};
 use gastereo_models::Arch;
@@ -38,6 +39,8 @@ pub struct Options {
     pub device: Device,
     /// Threads of the native CPU backend (0: one per core).
     pub threads: usize,
+    /// The native CPU backend's convolutions in f32 or bf16 (see `gastereo_cpu::bf16`).
+    pub precision: Precision,
     /// Compute each map's confidence too (see [`crate::confidence`]).
     pub confidence: bool,
 }
@@ -123,7 +126,7 @@ impl Model {
     /// The model `options` say, loaded onto its device.
     pub fn open(args: &Options) -> Result<Model> {
         let (ckpt, name) = weights(args.model.as_deref())?;
-        let (executor, note) = executor(args.device, args.threads, &Default::default())?;
+        let (executor, note) = executor(args.device, (args.threads, args.precision), &Default::default())?;
         Model::on(ckpt, name, args, executor, note)
     }
 
