@@ -78,6 +78,53 @@ fn gemm_ceiling(pool: &Cpu, reps: usize) -> f64 {
     threaded.max(threads as f64 * flops / each / 1e9)
 }
 
+/// The peaks of the pool's threads at once, in GFLOP/s: 512-bit f32 FMAs and (where the CPU has
+/// AVX-512 BF16) bf16 pair dot products, 12 independent accumulator chains per thread, so that
+/// nothing but the units' throughput bounds them. `None` without AVX-512.
+fn peaks(pool: &Cpu) -> Option<(f64, Option<f64>)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        if !is_x86_feature_detected!("avx512f") {
+            return None;
+        }
+        const CHAINS: usize = 12;
+        const STEPS: usize = 20_000_000;
+        #[target_feature(enable = "avx512f")]
+        unsafe fn fma() -> f32 {
+            let mut acc = [_mm512_setzero_ps(); CHAINS];
+            let (a, b) = (_mm512_set1_ps(1.000_001), _mm512_set1_ps(0.999_999));
+            for _ in 0..STEPS {
+                for r in acc.iter_mut() {
+                    *r = _mm512_fmadd_ps(a, b, *r);
+                }
+            }
+            acc.iter().map(|&r| _mm512_reduce_add_ps(r)).sum()
+        }
+        #[target_feature(enable = "avx512f,avx512bf16")]
+        unsafe fn dot() -> f32 {
+            let mut acc = [_mm512_setzero_ps(); CHAINS];
+            let a = _mm512_cvtne2ps_pbh(_mm512_set1_ps(1.0), _mm512_set1_ps(0.5));
+            for _ in 0..STEPS {
+                for r in acc.iter_mut() {
+                    *r = _mm512_dpbf16_ps(*r, a, a);
+                }
+            }
+            acc.iter().map(|&r| _mm512_reduce_add_ps(r)).sum()
+        }
+        let threads = pool.threads();
+        let all = |f: unsafe fn() -> f32, flops_per_step: f64| {
+            let s = Instant::now();
+            pool.install(|| (0..threads).into_par_iter().map(|_| unsafe { f() }).sum::<f32>());
+            (threads * STEPS * CHAINS) as f64 * flops_per_step / s.elapsed().as_secs_f64() / 1e9
+        };
+        let bf16 = gastereo_cpu::bf16::native().then(|| all(dot, 64.0));
+        Some((all(fma, 32.0), bf16))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
+}
+
 fn numel(shape: &[usize]) -> f64 {
     shape.iter().product::<usize>() as f64
 }
@@ -183,6 +230,23 @@ fn ops(pool: &Cpu, only: Option<String>) -> Vec<Row> {
     let f = 2.0 * numel(&[1, 16, 384, 1248]) * 27.0;
     t.row("conv2d 3→16 k3 [1,3,384,1248]", f, 5, || cpu::conv::conv(&img, &w3, ConvParams::conv2d(1, 1)).unwrap());
 
+    if gastereo_cpu::bf16::native() {
+        // The same convolutions in bf16 (their share is of the f32 ceiling; the bf16 peak is above).
+        let pool16 = Cpu::with_precision(pool.threads(), cpu::Precision::Bf16);
+        let mut t16 = Table { pool: &pool16, only: t.only.clone(), rows: Vec::new() };
+        let f = 2.0 * numel(&vol) * 32.0 * 27.0;
+        t16.row("bf16 conv3d 32→32 k3 [1,32,65,128,416]", f, 3, || cpu::conv::conv(&x, &w32, p1).unwrap());
+        let f = 2.0 * numel(&half) * 32.0 * 48.0;
+        t16.row("bf16 conv_transpose3d 48→32 k(3,4,4) s2", f, 3, || {
+            cpu::conv_transpose::conv_transpose(&xh, &wt, p2).unwrap()
+        });
+        let f = 2.0 * numel(&[1, 32, h, w]) * 32.0 * 9.0;
+        t16.row("bf16 conv2d 32→32 k3 [1,32,128,416]", f, 5, || {
+            cpu::conv::conv(&f2, &w2, ConvParams::conv2d(1, 1)).unwrap()
+        });
+        t.rows.append(&mut t16.rows);
+    }
+
     let raw = r(&[1, 4 * 32, 5, h, w]);
     let guidance = cpu::l1_normalize::l1_normalize(&raw, 2).unwrap().reshape(&[1, 640, h, w]);
     t.row("sga [1,32,65,128,416]", 40.0 * numel(&vol), 3, || cpu::sga::sga_inference(&x, &guidance, None).unwrap());
@@ -244,14 +308,20 @@ fn model(arch: Arch, height: usize, width: usize, threads: usize) {
     for name in ["left", "right"] {
         feeds.insert(name.to_string(), rng.normal(&[1, 3, h, w], 1.0));
     }
-    let pool = Cpu::new(threads);
+    // GASTEREO_PRECISION=bf16: the convolutions in bf16 (`--precision bf16`).
+    let precision = match std::env::var("GASTEREO_PRECISION").as_deref() {
+        Ok("bf16") => cpu::Precision::Bf16,
+        _ => cpu::Precision::F32,
+    };
+    let pool = Cpu::with_precision(threads, precision);
     let reps = if matches!(arch, Arch::Ganet1 | Arch::Ganet1Refined) { 5 } else { 1 };
     let mut times = HashMap::new();
     let s = time(reps, || cpu::executor::run_timed(&pool, &graph, &feeds, &mut |_| {}, &mut times).unwrap());
     let peak = peak_resident().map_or("?".into(), |b| format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64));
     let rate = graph.flops() / s / 1e9;
     println!(
-        "{arch:<11} {width}×{height} (padded {w}×{h}): {:>8.3} s, {:>6.2} frames/s, {rate:>6.1} GFLOP/s, peak resident {peak}",
+        "{arch:<11} {width}×{height} (padded {w}×{h}, {}): {:>8.3} s, {:>6.2} frames/s, {rate:>6.1} GFLOP/s, peak resident {peak}",
+        precision.name(),
         s,
         1.0 / s
     );
@@ -281,6 +351,13 @@ fn main() {
         })
         .unwrap_or_default();
     println!("{cpu_name}, {} threads; ceiling: gemm 1024³ at {before:.1} GFLOP/s", pool.threads());
+    match peaks(&pool) {
+        Some((fma, bf16)) => println!(
+            "peaks, 12 independent chains per thread: f32 FMA {fma:.1} GFLOP/s, bf16 dot products {}",
+            bf16.map_or("none (no AVX-512 BF16)".to_string(), |b| format!("{b:.1} GFLOP/s"))
+        ),
+        None => println!("peaks: not measured (no AVX-512)"),
+    }
     let all = args.is_empty();
     if all || args[0] == "ops" {
         let rows = ops(&pool, args.get(1).cloned());

@@ -186,10 +186,54 @@ pub(crate) unsafe fn gemm_packed(
         for block in 0..m.div_ceil(MR) {
             let rows = MR.min(m - block * MR);
             let out = (dst.add(block * MR * dst_rs + j0 * dst_cs), dst_rs, dst_cs);
-            micro_kernel(&lhs.a[block * kp * MR..][..kp * MR], &b, kp, out, (rows, cols), accumulate);
+            micro_kernel(&lhs.a[block * kp * MR..][..kp * MR], (b.as_ptr(), NR), kp, out, (rows, cols), accumulate);
         }
     }
     PACKED.set(b);
+}
+
+/// `rows` rows of `len` values (row `r` at `row(r)`) rounded and packed as pairs of consecutive
+/// rows, [pair][column], into `out` (with NR values of padding after the last pair, which the
+/// micro-kernel may read): a panel that GEMMs read at several column offsets, packed once.
+///
+/// # Safety
+/// Each `row(r)` covers `len` values.
+#[cfg(target_arch = "x86_64")]
+pub(crate) unsafe fn pack_panel(out: &mut Vec<u32>, rows: usize, len: usize, row: impl Fn(usize) -> *const f32) {
+    let kp = rows.div_ceil(2);
+    out.clear();
+    out.resize(kp * len + NR, 0);
+    for p in 0..kp {
+        let r0 = std::slice::from_raw_parts(row(2 * p), len);
+        let r1 = (2 * p + 1 < rows).then(|| std::slice::from_raw_parts(row(2 * p + 1), len));
+        pack_rows(&mut out[p * len..][..len], r0, r1);
+    }
+}
+
+/// `dst = [dst +] lhs · rhs` where `rhs` is columns `col0..col0 + n` of a panel packed by
+/// [`pack_panel`] with rows of `len`.
+///
+/// # Safety
+/// As [`gemm_packed`]'s; `col0 + n ≤ len`, and the panel has `lhs`'s k rows.
+#[cfg(target_arch = "x86_64")]
+pub(crate) unsafe fn gemm_on_panel(
+    lhs: &PackedLhs,
+    n: usize,
+    (dst, dst_rs, dst_cs): (*mut f32, usize, usize),
+    (panel, len, col0): (&[u32], usize, usize),
+    accumulate: bool,
+) {
+    let kp = lhs.k.div_ceil(2);
+    debug_assert!(panel.len() >= kp * len + NR && col0 + n <= len);
+    for j0 in (0..n).step_by(NR) {
+        let cols = NR.min(n - j0);
+        let b = (panel.as_ptr().add(col0 + j0), len);
+        for block in 0..lhs.m.div_ceil(MR) {
+            let rows = MR.min(lhs.m - block * MR);
+            let out = (dst.add(block * MR * dst_rs + j0 * dst_cs), dst_rs, dst_cs);
+            micro_kernel(&lhs.a[block * kp * MR..][..kp * MR], b, kp, out, (rows, cols), accumulate);
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -226,24 +270,25 @@ unsafe fn pack_rows(out: &mut [u32], r0: &[f32], r1: Option<&[f32]>) {
 }
 
 /// `dst = [dst +] a · b` for MR rows of packed pairs `a` ([pair][row]) and NR columns `b`
-/// ([pair][column]), of which the first `rows × cols` are written.
+/// ([pair][column], pairs `b_stride` apart; NR readable from each), of which the first
+/// `rows × cols` are written.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bf16")]
 unsafe fn micro_kernel(
     a: &[u32],
-    b: &[u32],
+    (b, b_stride): (*const u32, usize),
     kp: usize,
     (dst, rs, cs): (*mut f32, usize, usize),
     (rows, cols): (usize, usize),
     accumulate: bool,
 ) {
     use std::arch::x86_64::*;
-    debug_assert!(a.len() >= kp * MR && b.len() >= kp * NR);
+    debug_assert!(a.len() >= kp * MR);
     let mut acc = [[_mm512_setzero_ps(); 3]; MR];
-    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let (pa, pb) = (a.as_ptr(), b);
     for p in 0..kp {
         let bv: [__m512bh; 3] =
-            std::array::from_fn(|v| std::mem::transmute(_mm512_loadu_si512(pb.add(p * NR + 16 * v) as *const _)));
+            std::array::from_fn(|v| std::mem::transmute(_mm512_loadu_si512(pb.add(p * b_stride + 16 * v) as *const _)));
         for (i, row) in acc.iter_mut().enumerate() {
             let av: __m512bh = std::mem::transmute(_mm512_set1_epi32(*pa.add(p * MR + i) as i32));
             for (v, r) in row.iter_mut().enumerate() {
@@ -286,26 +331,33 @@ mod tests {
     use super::*;
     use gastereo_core::SeededRng;
 
-    /// A convolution on a pool in bf16 is the f32 convolution of the rounded operands, up to the
-    /// order of the sums: the pool's threads carry the precision, the weights packed per chunk of
-    /// input channels and kernel column.
+    /// A convolution (and a transposed one) on a pool in bf16 is the f32 one of the rounded
+    /// operands, up to the order of the sums: the pool's threads carry the precision, the weights
+    /// packed per chunk of input channels and kernel column (per parity class when transposed).
     #[test]
     fn a_convolution_in_bf16_is_the_f32_one_of_the_rounded_operands() {
         use gastereo_core::{ConvParams, Tensor};
         let mut rng = SeededRng::new(4);
-        let cases: [(&[usize], &[usize], ConvParams); 3] = [
-            (&[1, 5, 7, 23], &[6, 5, 3, 3], ConvParams::conv2d(1, 1)),
-            (&[1, 3, 5, 9, 11], &[4, 3, 3, 3, 3], ConvParams::conv3d(2, 1)),
-            (&[2, 40, 6, 70], &[16, 40, 3, 3], ConvParams::conv2d(1, 1)),
+        let cases: [(&[usize], &[usize], ConvParams, bool); 6] = [
+            (&[1, 5, 7, 23], &[6, 5, 3, 3], ConvParams::conv2d(1, 1), false),
+            (&[1, 3, 8, 29], &[8, 3, 5, 5], ConvParams::conv2d(3, 2), false),
+            (&[1, 3, 5, 9, 11], &[4, 3, 3, 3, 3], ConvParams::conv3d(2, 1), false),
+            (&[2, 40, 6, 70], &[16, 40, 3, 3], ConvParams::conv2d(1, 1), false),
+            (&[1, 7, 5, 13], &[7, 5, 4, 4], ConvParams::conv2d(2, 1), true),
+            (&[1, 4, 3, 5, 6], &[4, 3, 3, 4, 4], ConvParams::conv3d(2, 1), true),
         ];
         let rounded = |t: &Tensor| Tensor::from_vec(t.shape(), t.data().iter().map(|&v| round(v)).collect());
-        for (shape, w_shape, p) in cases {
+        for (shape, w_shape, p, transposed) in cases {
             let (x, w) = (rng.uniform(shape, -1.0, 1.0), rng.uniform(w_shape, -1.0, 1.0));
-            let want = crate::conv::conv(&rounded(&x), &rounded(&w), p).unwrap();
-            let f32 = crate::conv::conv(&x, &w, p).unwrap();
-            let got = crate::Cpu::with_precision(2, Precision::Bf16).install(|| crate::conv::conv(&x, &w, p).unwrap());
+            let run = |x: &Tensor, w: &Tensor| match transposed {
+                true => crate::conv_transpose::conv_transpose(x, w, p).unwrap(),
+                false => crate::conv::conv(x, w, p).unwrap(),
+            };
+            let want = run(&rounded(&x), &rounded(&w));
+            let f32 = run(&x, &w);
+            let got = crate::Cpu::with_precision(2, Precision::Bf16).install(|| run(&x, &w));
             let worst = |a: &Tensor| a.data().iter().zip(got.data()).map(|(u, v)| (u - v).abs()).fold(0.0, f32::max);
-            let k = (w.numel() / w_shape[0]) as f32;
+            let k = (w.numel() / w_shape[usize::from(transposed)]) as f32;
             assert!(worst(&want) <= 1e-5 * k.sqrt(), "{shape:?}: {} from the rounded operands' f32", worst(&want));
             let from_f32 = worst(&f32);
             assert!(from_f32 > 0.0 && from_f32 <= 4.0 * 2f32.powi(-8) * k.sqrt(), "{shape:?}: {from_f32} from f32");

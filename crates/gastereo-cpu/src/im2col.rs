@@ -417,6 +417,7 @@ const PANEL_BYTES: usize = 160 << 10;
 /// # Safety
 /// `dst` points at the row's first element of output channel 0; channels are `plane` apart.
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
 unsafe fn down_row(
     src: &Source,
     w: &[f32],
@@ -425,7 +426,7 @@ unsafe fn down_row(
     (n, sd, sh): (usize, usize, usize),
     dst: *mut f32,
     plane: usize,
-    (panel, tile): (&mut Vec<f32>, &mut Vec<f32>),
+    (panel, tile, packed_panel): (&mut Vec<f32>, &mut Vec<f32>, &mut Vec<Vec<u32>>),
     arith: &Arith,
 ) {
     let (_, channels, _) = src.dims();
@@ -482,25 +483,31 @@ unsafe fn down_row(
             }
             continue;
         }
+        #[cfg(target_arch = "x86_64")]
+        if let Arith::Bf16Packed(packed) = arith {
+            // The panel rounded and packed once per phase of the stride; each kernel column reads
+            // it at its own column offset.
+            let rows = cs * kd_n * kh_n;
+            packed_panel.resize_with(phases, Vec::new);
+            for (phase, packed) in packed_panel.iter_mut().enumerate() {
+                let at = |r: usize| panel.as_ptr().add((r * phases + phase) * len);
+                crate::bf16::pack_panel(packed, rows, len, at);
+            }
+            for kw in 0..kw_n {
+                let weights = (w.as_ptr().add(c0 * rel.taps() + kw), k, kw_n);
+                let lhs = packed[(c0 / chunk) * kw_n + kw]
+                    .get_or_init(|| crate::bf16::PackedLhs::new((out_channels, rows), weights));
+                let rhs = (&packed_panel[kw % s][..], len, kw / s);
+                crate::bf16::gemm_on_panel(lhs, cols, (out, out_rs, 1), rhs, c0 > 0 || kw > 0);
+            }
+            continue;
+        }
         for kw in 0..kw_n {
             let weights = (w.as_ptr().add(c0 * rel.taps() + kw), k, kw_n);
             let rhs = (panel.as_ptr().add((kw % s) * len + kw / s), phases * len, 1);
             let accumulate = c0 > 0 || kw > 0;
             let mnk = (out_channels, cols, cs * kd_n * kh_n);
-            match arith {
-                Arith::F32 => {
-                    let ((lhs, lhs_rs, lhs_cs), (rhs, rhs_rs, rhs_cs)) = (weights, rhs);
-                    gemm_rm(mnk.0, mnk.1, mnk.2, out, out_rs, 1, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs, accumulate);
-                }
-                #[cfg(target_arch = "x86_64")]
-                Arith::Bf16Packed(packed) => {
-                    // The weights rounded and packed once per convolution, not once per row.
-                    let lhs = packed[(c0 / chunk) * kw_n + kw]
-                        .get_or_init(|| crate::bf16::PackedLhs::new((mnk.0, mnk.2), weights));
-                    crate::bf16::gemm_packed(lhs, cols, (out, out_rs, 1), rhs, accumulate);
-                }
-                Arith::Bf16Portable => crate::bf16::gemm(mnk, (out, out_rs, 1), weights, rhs, accumulate),
-            }
+            arith.gemm((c0 / chunk) * kw_n + kw, mnk, (out, out_rs, 1), weights, rhs, accumulate);
         }
     }
     if cols != sw {
@@ -510,13 +517,12 @@ unsafe fn down_row(
     }
 }
 
-/// How [`down`] multiplies its panels by the weights, as the precision of the thread that calls
-/// it says: bf16 in the forward convolutions only so far (the backward GEMMs, whose operands are
-/// both activations, stay f32).
+/// How [`down`] and [`up`] multiply their panels by the weights, as the precision of the thread
+/// that calls them says (the weight gradient, whose operands are both activations, stays f32).
 enum Arith {
     F32,
-    /// AVX-512 BF16, each (chunk of input channels, kw)'s weights packed by the first row that needs
-    /// them (at most one chunk per channel).
+    /// AVX-512 BF16, each slot's weights (a chunk of input channels and kernel column, a parity
+    /// class) rounded and packed by the first row that needs them, not once per row.
     #[cfg(target_arch = "x86_64")]
     Bf16Packed(Vec<std::sync::OnceLock<crate::bf16::PackedLhs>>),
     /// The operands rounded at every GEMM, multiplied in f32.
@@ -534,6 +540,35 @@ impl Arith {
             return Arith::Bf16Packed((0..slots).map(|_| std::sync::OnceLock::new()).collect());
         }
         Arith::Bf16Portable
+    }
+
+    /// `dst = [dst +] lhs · rhs` ([`gemm_rm`]'s operands as (pointer, row stride, column stride)),
+    /// `lhs` being the weights of `slot`.
+    ///
+    /// # Safety
+    /// As [`gemm_rm`]'s.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
+    unsafe fn gemm(
+        &self,
+        slot: usize,
+        (m, n, k): (usize, usize, usize),
+        (dst, dst_rs, dst_cs): (*mut f32, usize, usize),
+        lhs: (*const f32, usize, usize),
+        rhs: (*const f32, usize, usize),
+        accumulate: bool,
+    ) {
+        match self {
+            Arith::F32 => {
+                let ((lhs, lhs_rs, lhs_cs), (rhs, rhs_rs, rhs_cs)) = (lhs, rhs);
+                gemm_rm(m, n, k, dst, dst_rs, dst_cs, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs, accumulate);
+            }
+            #[cfg(target_arch = "x86_64")]
+            Arith::Bf16Packed(packed) => {
+                let packed = packed[slot].get_or_init(|| crate::bf16::PackedLhs::new((m, k), lhs));
+                crate::bf16::gemm_packed(packed, n, (dst, dst_rs, dst_cs), rhs, accumulate);
+            }
+            Arith::Bf16Portable => crate::bf16::gemm((m, n, k), (dst, dst_rs, dst_cs), lhs, rhs, accumulate),
+        }
     }
 }
 
@@ -557,14 +592,14 @@ pub fn down(
     let dst = Shared::new(out.data_mut());
     let arith = Arith::of_this_thread(channels * rel.kernel[2]);
     rel.tiles().into_par_iter().for_each_init(
-        || (Vec::new(), Vec::new()),
-        |(panel, scratch), tile| {
+        || (Vec::new(), Vec::new(), Vec::new()),
+        |(panel, scratch, packed_panel), tile| {
             let (n, sd, h0, rows) = tile;
             let cols = rows * rel.small[2];
             let offset = n * out_channels * plane + (sd * rel.small[1] + h0) * rel.small[2];
             for r in 0..rows {
                 let at = offset + r * rel.small[2];
-                let (row, buffers) = ((n, sd, h0 + r), (&mut *panel, &mut *scratch));
+                let (row, buffers) = ((n, sd, h0 + r), (&mut *panel, &mut *scratch, &mut *packed_panel));
                 // SAFETY: the row's columns of every output channel belong to this task alone.
                 unsafe { down_row(src, w, out_channels, rel, row, dst.ptr().add(at), plane, buffers, &arith) };
             }
@@ -637,6 +672,7 @@ pub fn up(
     let mut out = Tensor::zeros(out_shape);
     let plane = rel.big_plane();
     let dst = Shared::new(out.data_mut());
+    let arith = Arith::of_this_thread(classes.len());
     let rows: Vec<(usize, usize, usize)> = (0..rel.batch)
         .flat_map(|n| (0..rel.big[0]).flat_map(move |d| (0..rel.big[1]).map(move |h| (n, d, h))))
         .collect();
@@ -648,7 +684,8 @@ pub fn up(
     rows.into_par_iter().for_each_init(Vec::new, |panel, (n, bd, bh)| {
         let (rd, rh) = (((bd as isize + pd) % sd_ as isize) as usize, ((bh as isize + ph) % sh_ as isize) as usize);
         for rw in 0..sw_ {
-            let class = &classes[(rd * sh_ + rh) * sw_ + rw];
+            let slot = (rd * sh_ + rh) * sw_ + rw;
+            let class = &classes[slot];
             // The big-side columns of this class: bw ≡ rw − p (mod s), from the first one ≥ 0.
             let bw0 = (rw as isize - pw).rem_euclid(sw_ as isize) as usize;
             if bw0 >= rel.big[2] {
@@ -686,19 +723,13 @@ pub fn up(
             // SAFETY: row (n, bd, bh) of every output channel belongs to this task alone, and
             // the classes write disjoint columns of it.
             unsafe {
-                gemm_rm(
-                    out_channels,
-                    cols,
-                    k,
-                    dst.ptr().add(offset),
-                    plane,
-                    sw_,
-                    class.w.as_ptr(),
-                    k,
-                    1,
-                    panel.as_ptr(),
-                    cols,
-                    1,
+                let out = (dst.ptr().add(offset), plane, sw_);
+                arith.gemm(
+                    slot,
+                    (out_channels, cols, k),
+                    out,
+                    (class.w.as_ptr(), k, 1),
+                    (panel.as_ptr(), cols, 1),
                     false,
                 )
             };
