@@ -61,17 +61,8 @@ pub struct ModelArgs {
     pub threads: usize,
     /// The native CPU backend's convolutions: f32, or bf16 (operands rounded to bfloat16, sums in
     /// f32; fast on CPUs with AVX-512 BF16, emulated elsewhere).
-    #[arg(long, default_value = "f32", value_parser = parse_precision)]
+    #[arg(long, default_value = "f32")]
     pub precision: Precision,
-}
-
-/// `f32` or `bf16`.
-pub fn parse_precision(s: &str) -> std::result::Result<Precision, String> {
-    match s {
-        "f32" => Ok(Precision::F32),
-        "bf16" => Ok(Precision::Bf16),
-        _ => Err(format!("{s:?}: f32 or bf16")),
-    }
 }
 
 impl ModelArgs {

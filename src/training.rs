@@ -62,7 +62,7 @@ pub struct TrainArgs {
     threads: usize,
     /// The native CPU backend's convolutions, forward and backward: f32, or bf16 (operands rounded
     /// to bfloat16, sums, weights, optimizer and everything else in f32).
-    #[arg(long, default_value = "f32", value_parser = crate::setup::parse_precision)]
+    #[arg(long, default_value = "f32")]
     precision: gastereo_cpu::Precision,
     #[arg(long, default_value_t = 192)]
     max_disp: usize,

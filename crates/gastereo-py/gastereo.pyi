@@ -32,6 +32,7 @@ def infer(
     scale: Optional[float] = None,
     device: str = "auto",
     threads: Optional[int] = None,
+    precision: str = "f32",
     confidence: Literal[False] = False,
 ) -> npt.NDArray[np.float32]: ...
 @overload
@@ -44,6 +45,7 @@ def infer(
     scale: Optional[float] = None,
     device: str = "auto",
     threads: Optional[int] = None,
+    precision: str = "f32",
     confidence: Literal[True],
 ) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]: ...
 def infer(
@@ -55,6 +57,7 @@ def infer(
     scale: Optional[float] = None,
     device: str = "auto",
     threads: Optional[int] = None,
+    precision: str = "f32",
     confidence: bool = False,
 ) -> Union[npt.NDArray[np.float32], Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]:
     """The disparity of the left view, H×W float32.
@@ -66,6 +69,8 @@ def infer(
     scale: the factor the pair is resized by before the model; None, as the range says.
     device: "auto" (a real GPU, else the native CPU backend), "gpu", "cpu" or "ref".
     threads: threads of the native CPU backend; None, one per core.
+    precision: the native CPU backend's convolutions: "f32", or "bf16" (bfloat16 operands, f32
+        sums; fast on CPUs with AVX-512 BF16, emulated elsewhere).
     confidence: also return each pixel's confidence, H×W float32 in [0, 1] (the share of the
         model's probability within ±2 planes of its disparity; 0 on the left border, which the
         right view does not show): the result is then the tuple (disparity, confidence).
@@ -89,6 +94,7 @@ class Model:
         scale: Optional[float] = None,
         device: str = "auto",
         threads: Optional[int] = None,
+        precision: str = "f32",
     ) -> None: ...
     @overload
     def infer(self, left: Image, right: Image, *, confidence: Literal[False] = False) -> npt.NDArray[np.float32]: ...

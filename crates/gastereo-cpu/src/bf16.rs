@@ -28,6 +28,17 @@ impl Precision {
     }
 }
 
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Precision, String> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "bf16" => Ok(Precision::Bf16),
+            _ => Err(format!("{s:?}: f32 or bf16")),
+        }
+    }
+}
+
 thread_local! {
     static PRECISION: Cell<Precision> = const { Cell::new(Precision::F32) };
 }
@@ -82,7 +93,6 @@ const NR: usize = 48;
 ///
 /// # Safety
 /// The pointers cover the ranges their strides describe.
-#[allow(clippy::too_many_arguments)]
 pub(crate) unsafe fn gemm(
     (m, n, k): (usize, usize, usize),
     (dst, dst_rs, dst_cs): (*mut f32, usize, usize),

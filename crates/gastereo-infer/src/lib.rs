@@ -38,4 +38,5 @@ pub mod scale;
 pub mod weighted_median;
 
 pub use engine::{Device, Engine, Inferred};
+pub use gastereo_cpu::Precision;
 pub use model::{Model, Options};

@@ -36,7 +36,8 @@ pub fn depth<'py>(
     kitti_cameras: (usize, usize),
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let disp = from_numpy(disparity)?;
-    let z = py.detach(|| guarded(|| Ok(camera(calib, kitti_cameras, focal, baseline, doffs, "depth()")?.depth_map(&disp))))?;
+    let z = py
+        .detach(|| guarded(|| Ok(camera(calib, kitti_cameras, focal, baseline, doffs, "depth()")?.depth_map(&disp))))?;
     Ok(to_numpy(py, z))
 }
 

@@ -17,9 +17,9 @@ use pyo3::types::PyDict;
 /// the share of the model's probability within ±2 planes of each pixel's disparity.
 ///
 /// The loaded model is kept for later calls with the same `model`, `max_disp`, `scale`,
-/// `device` and `threads`; `gastereo.Model` holds one explicitly.
+/// `device`, `threads` and `precision`; `gastereo.Model` holds one explicitly.
 #[pyfunction]
-#[pyo3(signature = (left, right, *, model=None, max_disp=None, scale=None, device="auto", threads=None, confidence=false))]
+#[pyo3(signature = (left, right, *, model=None, max_disp=None, scale=None, device="auto", threads=None, precision="f32", confidence=false))]
 #[allow(clippy::too_many_arguments)]
 fn infer<'py>(
     py: Python<'py>,
@@ -30,9 +30,10 @@ fn infer<'py>(
     scale: Option<f32>,
     device: &str,
     threads: Option<usize>,
+    precision: &str,
     confidence: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let options = model::options(model, max_disp, scale, device, threads)?;
+    let options = model::options(model, max_disp, scale, device, threads, precision)?;
     let pair = inputs::Pair::of(left, right)?;
     let shared = model::shared(py, options)?;
     model::run(py, &shared, pair, confidence)?.to_python(py)

@@ -5,7 +5,7 @@ use crate::errors::guarded;
 use crate::files::to_numpy;
 use crate::inputs::Pair;
 use gastereo_core::Tensor;
-use gastereo_infer::{Device, Model as Loaded, Options};
+use gastereo_infer::{Device, Model as Loaded, Options, Precision};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::collections::BTreeMap;
@@ -32,12 +32,14 @@ pub fn options(
     scale: Option<f32>,
     device: &str,
     threads: Option<usize>,
+    precision: &str,
 ) -> PyResult<Options> {
     let device: Device = device.parse().map_err(|e| PyValueError::new_err(format!("device {e}")))?;
+    let precision: Precision = precision.parse().map_err(|e| PyValueError::new_err(format!("precision {e}")))?;
     if let Some(s) = scale.filter(|s| !(s.is_finite() && *s > 0.0)) {
         return Err(PyValueError::new_err(format!("scale {s}: a factor above 0")));
     }
-    Ok(Options { model, max_disp, scale, device, threads: threads.unwrap_or(0), ..Options::default() })
+    Ok(Options { model, max_disp, scale, device, threads: threads.unwrap_or(0), precision, ..Options::default() })
 }
 
 fn open(options: &Options) -> PyResult<Loaded> {
@@ -98,7 +100,8 @@ pub fn run(py: Python<'_>, model: &Shared, pair: Pair, confidence: bool) -> PyRe
 ///
 /// `max_disp` and `scale` override the weights' range (the built-in model otherwise finds each
 /// pair's); `device` is "auto" (a real GPU, else the native CPU backend), "gpu", "cpu" or "ref";
-/// `threads` caps the native CPU backend's threads.
+/// `threads` caps the native CPU backend's threads; `precision` is its convolutions' ("f32", or
+/// "bf16": bfloat16 operands, f32 sums).
 #[pyclass(module = "gastereo", frozen)]
 pub struct Model {
     loaded: Shared,
@@ -113,7 +116,7 @@ pub struct Model {
 #[pymethods]
 impl Model {
     #[new]
-    #[pyo3(signature = (path=None, *, max_disp=None, scale=None, device="auto", threads=None))]
+    #[pyo3(signature = (path=None, *, max_disp=None, scale=None, device="auto", threads=None, precision="f32"))]
     fn new(
         py: Python<'_>,
         path: Option<PathBuf>,
@@ -121,8 +124,9 @@ impl Model {
         scale: Option<f32>,
         device: &str,
         threads: Option<usize>,
+        precision: &str,
     ) -> PyResult<Model> {
-        let options = options(path, max_disp, scale, device, threads)?;
+        let options = options(path, max_disp, scale, device, threads, precision)?;
         let loaded = py.detach(|| open(&options))?;
         Ok(Model {
             name: loaded.name.clone(),

@@ -164,3 +164,17 @@ def test_confidence_comes_with_the_same_map_and_matches_the_command(pair_files, 
     again, sure = model.infer(left, right, confidence=True)
     assert np.array_equal(again, disp) and np.array_equal(sure, conf)
     assert np.array_equal(model.infer(left, right), disp)
+
+
+def test_bf16_gives_the_commands_bf16_map_and_f32s_within_a_fraction_of_a_pixel(pair_files, cli, tmp_path):
+    left, right = pair_files
+    expected = cli(left, right, tmp_path / "d.npy", "--device", "cpu", "--precision", "bf16")
+    got = gastereo.infer(left, right, device="cpu", precision="bf16")
+    assert np.array_equal(got, expected)
+    model = gastereo.Model(device="cpu", precision="bf16")
+    assert "bf16" in model.device
+    assert np.array_equal(model.infer(left, right), expected)
+    f32 = gastereo.infer(left, right, device="cpu")
+    assert np.mean(np.abs(got - f32)) < 0.25
+    with pytest.raises(ValueError, match="precision"):
+        gastereo.infer(left, right, precision="f16")
