@@ -11,8 +11,7 @@ use gastereo_core::graph::Graph;
 use gastereo_core::interpreter;
 use gastereo_core::{Executor, Result, Tensor};
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// Evaluates `graph` with `feeds` holding its inputs and weights (already on the device) by name.
 pub fn run(gpu: &Gpu, graph: &Graph, feeds: &HashMap<String, GpuTensor>) -> Result<Vec<GpuTensor>> {
@@ -27,7 +26,7 @@ pub fn run_with_progress(
     feeds: &HashMap<String, GpuTensor>,
     progress: &mut Progress<'_>,
 ) -> Result<Vec<GpuTensor>> {
-    let mut parts = Parts { finished: Arc::new(AtomicU64::new(0)), told: 0.0, pending: Vec::new(), progress };
+    let mut parts = Parts { finished: Arc::default(), told: 0.0, pending: Vec::new(), progress };
     let out = record(gpu, graph, feeds, Some(&mut parts))?;
     for index in std::mem::take(&mut parts.pending) {
         gpu.wait_for(index)?;
@@ -37,10 +36,12 @@ pub fn run_with_progress(
 }
 
 /// The submissions of a run with progress. Some adapters run a submission before `submit`
-/// returns (lavapipe), others long after: the fraction is told when a part completes.
+/// returns (lavapipe), others long after (SwiftShader, real GPUs): each part's fraction is told
+/// once it has completed, every part's, however many complete between two looks.
 struct Parts<'a> {
-    /// Fraction done (f64 bits) of the last completed part, set by its completion callback.
-    finished: Arc<AtomicU64>,
+    /// Fractions done of the parts completed and not told yet, in order (their completion
+    /// callbacks push them).
+    finished: Arc<Mutex<Vec<f64>>>,
     told: f64,
     pending: Vec<wgpu::SubmissionIndex>,
     progress: &'a mut Progress<'a>,
@@ -50,7 +51,7 @@ impl Parts<'_> {
     fn submit(&mut self, gpu: &Gpu, fraction: f64) -> Result<()> {
         let Some(index) = gpu.submit() else { return Ok(()) };
         let finished = self.finished.clone();
-        gpu.when_done(move || finished.store(fraction.to_bits(), Ordering::Relaxed));
+        gpu.when_done(move || finished.lock().unwrap_or_else(|e| e.into_inner()).push(fraction));
         self.pending.push(index);
         gpu.poll_now()?;
         self.tell();
@@ -58,10 +59,12 @@ impl Parts<'_> {
     }
 
     fn tell(&mut self) {
-        let f = f64::from_bits(self.finished.load(Ordering::Relaxed));
-        if f > self.told {
-            self.told = f;
-            (self.progress)(f);
+        let done = std::mem::take(&mut *self.finished.lock().unwrap_or_else(|e| e.into_inner()));
+        for f in done {
+            if f > self.told {
+                self.told = f;
+                (self.progress)(f);
+            }
         }
     }
 }
