@@ -1,11 +1,9 @@
 """The GIL released while the engine computes, and no memory kept from call to call."""
 
-import os
 import threading
 import time
 
 import numpy as np
-import pytest
 
 import gastereo
 from conftest import textured_pair
@@ -37,42 +35,29 @@ def test_python_runs_while_the_engine_computes():
     assert during > 1000, f"{during} ticks in {took:.2f} s of inference"
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs two cores")
 def test_two_threads_run_two_models_at_once():
     pairs = [textured_pair(height=96, width=224, shift=s, seed=s) for s in (3, 6)]
     models = [gastereo.Model(device="cpu", threads=1) for _ in pairs]
-    for m, p in zip(models, pairs):
-        m.infer(*p)  # the first call builds the graph
-    results = [None, None]
+    alone = [m.infer(*p) for m, p in zip(models, pairs)]  # the first call builds the graph
+    results, spans = [None, None], [None, None]
+    start = threading.Barrier(2)
 
     def work(i):
+        start.wait()
+        began = time.perf_counter()
         results[i] = models[i].infer(*pairs[i])
+        spans[i] = (began, time.perf_counter())
 
-    def in_turn():
-        for i in range(2):
-            work(i)
-
-    def together():
-        threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-
-    def best_of_three(run):
-        times = []
-        for _ in range(3):
-            started = time.perf_counter()
-            run()
-            times.append(time.perf_counter() - started)
-        return min(times)
-
-    one_after_the_other = best_of_three(in_turn)
-    alone = list(results)
-    at_once = best_of_three(together)
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
     assert all(np.array_equal(a, b) for a, b in zip(alone, results))
-    # One thread each on two cores: together takes about as long as one of them.
-    assert at_once < 0.8 * one_after_the_other, f"{at_once:.2f} s together, {one_after_the_other:.2f} s in turn"
+    # Started together, the calls overlap: each began before the other returned, which a call
+    # holding the GIL throughout would not allow. (No speed ratio: that is the benchmarks' job.)
+    (a0, a1), (b0, b1) = spans
+    assert a0 < b1 and b0 < a1, f"the calls ran one after the other: {spans}"
 
 
 def resident_bytes():
