@@ -6,6 +6,7 @@ use gastereo_models::Arch;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod adapt;
 mod allocator;
 mod bench;
 mod colorize;
@@ -37,6 +38,8 @@ enum Command {
     Devices,
     /// Trains a model (from scratch, or from --init weights) on a list file or synthetic scenes.
     Train(training::TrainArgs),
+    /// Adapts the built-in model (or --model) to your own unlabeled pairs, self-supervised.
+    Adapt(Box<adapt::AdaptArgs>),
     /// A model's EPE, bad-1/2/3 and D1 over pairs with ground truth or held-out synthetic scenes.
     Eval(evaluate::EvalArgs),
     /// Writes synthetic stereo scenes: PNG pairs, PFM ground truth, colorized previews, a list file.
@@ -92,6 +95,7 @@ fn main() -> ExitCode {
         Command::Train(args) => training::run(args),
         Command::Synth(args) => training::synth_cmd(args),
         Command::Eval(args) => evaluate::run(args),
+        Command::Adapt(args) => adapt::run(*args),
         Command::Convert { checkpoint, output, arch, max_disp } => convert::run(&checkpoint, &output, arch, max_disp),
         Command::Colorize { disparity, output, picture, gt, threshold } => {
             colorize::run(&disparity, &output, &picture, gt.as_deref(), threshold)

@@ -231,7 +231,7 @@ fn new_state(args: &TrainArgs, writes: bool) -> Result<(State, PathBuf, Option<S
     if writes {
         std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, e))?;
     }
-    Ok((State { settings, weights, optimizer: Optimizer::new(optimizer) }, out, note))
+    Ok((State { settings, weights, optimizer: Optimizer::new(optimizer), meta: Default::default() }, out, note))
 }
 
 /// This process's place in a data-parallel run.

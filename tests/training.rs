@@ -298,7 +298,12 @@ mod runs {
 
     fn fresh(s: &Settings) -> State {
         let graph = ganet::build_training(s.arch, s.max_disp, 1, 16, 16).unwrap().graph;
-        State { settings: s.clone(), weights: fresh_weights(&graph, s.seed), optimizer: Optimizer::new(s.optimizer) }
+        State {
+            settings: s.clone(),
+            weights: fresh_weights(&graph, s.seed),
+            optimizer: Optimizer::new(s.optimizer),
+            meta: Default::default(),
+        }
     }
 
     fn run_to(state: &mut State, data: Arc<dyn Dataset>, dir: &Path, steps: u64) -> Vec<f64> {

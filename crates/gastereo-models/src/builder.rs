@@ -34,6 +34,9 @@ pub struct Builder {
     path: Vec<String>,
     params: HashMap<String, Value>,
     training: bool,
+    /// Training mode with every batch norm on its running statistics, which stay as they are
+    /// (fine-tuning on a few images, whose batch statistics are not the model's).
+    pub frozen_batch_norms: bool,
     /// Training mode: each running statistic's name and its value after the batch.
     pub running: Vec<(String, Value)>,
     /// The disparity regressions' window (`Op::DisparityRegression`); inference only.
@@ -58,6 +61,7 @@ impl Builder {
             path: Vec::new(),
             params: HashMap::new(),
             training,
+            frozen_batch_norms: false,
             running: Vec::new(),
             regression_window: None,
             probabilities: None,
@@ -105,8 +109,8 @@ impl Builder {
         self.graph.shape(x)[1]
     }
 
-    /// `BatchNorm2d/3d` of the current module: inference with running statistics, or training with
-    /// the batch's.
+    /// `BatchNorm2d/3d` of the current module: inference (or frozen) with running statistics, or
+    /// training with the batch's.
     pub fn batch_norm(&mut self, x: Value) -> Result<Value> {
         let c = self.channels(x);
         let stats = [
@@ -115,7 +119,7 @@ impl Builder {
             self.param("running_mean", &[c])?,
             self.param("running_var", &[c])?,
         ];
-        if !self.training {
+        if !self.training || self.frozen_batch_norms {
             return self.graph.batch_norm(x, stats, BatchNormParams::default());
         }
         let (mean_name, var_name) = (self.full_name("running_mean"), self.full_name("running_var"));

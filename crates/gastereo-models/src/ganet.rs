@@ -60,7 +60,21 @@ pub struct Training {
 
 /// [`build`] in training mode.
 pub fn build_training(arch: Arch, max_disp: usize, n: usize, height: usize, width: usize) -> Result<Training> {
+    build_training_with(arch, max_disp, n, height, width, false)
+}
+
+/// [`build_training`], with every batch norm on its running statistics if `frozen_batch_norms`
+/// (they and the batch norms' weights then take no gradient and no update).
+pub fn build_training_with(
+    arch: Arch,
+    max_disp: usize,
+    n: usize,
+    height: usize,
+    width: usize,
+    frozen_batch_norms: bool,
+) -> Result<Training> {
     let mut b = Builder::new(true);
+    b.frozen_batch_norms = frozen_batch_norms;
     let heads = assemble(&mut b, arch, max_disp, n, height, width)?;
     b.graph.set_outputs(&heads.iter().map(|h| h.0).collect::<Vec<_>>());
     Ok(Training { graph: b.graph, heads, running: b.running })

@@ -117,6 +117,9 @@ pub struct State {
     pub settings: Settings,
     pub weights: HashMap<String, Tensor>,
     pub optimizer: Optimizer,
+    /// Metadata besides the settings that both files carry (what a run started from records of
+    /// itself, as `gastereo adapt` keeps the starting model's).
+    pub meta: BTreeMap<String, String>,
 }
 
 const BUFFER: &str = "optimizer.";
@@ -130,7 +133,8 @@ impl State {
     pub fn save(&self, dir: &Path) -> Result<()> {
         let s = &self.settings;
         let weights: BTreeMap<String, Tensor> = self.weights.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-        let mut meta = s.to_meta();
+        let mut meta = self.meta.clone();
+        meta.extend(s.to_meta());
         meta.insert("train.step".into(), self.optimizer.step.to_string());
         // The settings go into the model too, so that exported weights say how they were made.
         let model = Checkpoint {
@@ -162,6 +166,8 @@ impl State {
         let settings = Settings::from_meta(&ckpt)?;
         let step =
             ckpt.meta.get("train.step").and_then(|s| s.parse().ok()).ok_or_else(|| Error::file(&path, "no step"))?;
+        let meta =
+            ckpt.meta.iter().filter(|(k, _)| !k.starts_with("train.")).map(|(k, v)| (k.clone(), v.clone())).collect();
         let mut weights = HashMap::new();
         let mut buffers: HashMap<String, Vec<(usize, Tensor)>> = HashMap::new();
         for (name, t) in ckpt.tensors {
@@ -183,6 +189,6 @@ impl State {
             })
             .collect();
         let optimizer = Optimizer { kind: settings.optimizer, step, buffers };
-        Ok(State { settings, weights, optimizer })
+        Ok(State { settings, weights, optimizer, meta })
     }
 }

@@ -68,7 +68,7 @@ pub fn batch_of(samples: &[Sample]) -> Batch {
 
 /// Keeps the lines of `log.jsonl` up to `step` (a run stopped between a log line and its
 /// checkpoint logged steps it will redo).
-fn trim_log(path: &Path, step: u64) -> Result<()> {
+pub fn trim_log(path: &Path, step: u64) -> Result<()> {
     let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
     let keep: String = text
         .lines()

@@ -45,3 +45,13 @@ pub(super) fn backward(g: &mut Graph, v: Value, p: BatchNormParams, gy: Value) -
     let inputs: Vec<Value> = ins.iter().copied().chain([gy]).collect();
     ins[..3].iter().copied().zip(g.gradient(Op::BatchNormTrainBackward(p), &inputs, shapes)).collect()
 }
+
+/// Frozen (inference-mode) batch norm in a training graph: `y = γ (x − μ) / √(σ² + ε) + β` with
+/// constant statistics, so `∂x = γ gy / √(σ² + ε)`: itself a batch norm of `gy`, with zero mean
+/// and bias (each 0 × its own). γ and β take no gradient: frozen batch norms stay as they are.
+pub(super) fn frozen_backward(g: &mut Graph, v: Value, p: BatchNormParams, gy: Value) -> Vec<(Value, Value)> {
+    let [x, weight, bias, mean, var] = g.node(v).inputs[..] else { unreachable!("a batch norm has five inputs") };
+    let (zero_bias, zero_mean) = (g.scale(bias, 0.0), g.scale(mean, 0.0));
+    let gx = g.batch_norm(gy, [weight, zero_bias, zero_mean, var], p).expect("the forward's shapes");
+    vec![(x, gx)]
+}

@@ -170,6 +170,7 @@ pub fn backward(g: &mut Graph, v: Value, gy: Value, needs: &[bool]) -> Result<Ve
         Op::Conv(p) => conv::backward(g, v, *p, gy, needs),
         Op::ConvTranspose(p) => conv_transpose::backward(g, v, *p, gy, needs),
         Op::BatchNormTrain(p) => batch_norm::backward(g, v, *p, gy),
+        Op::BatchNorm(p) => batch_norm::frozen_backward(g, v, *p, gy),
         Op::Relu => elementwise::relu_backward(g, v, gy),
         Op::Add => elementwise::add_backward(g, v, gy),
         Op::Scale(f) => elementwise::scale_backward(g, v, *f, gy),
@@ -185,9 +186,7 @@ pub fn backward(g: &mut Graph, v: Value, gy: Value, needs: &[bool]) -> Result<Ve
         Op::Warp => warp::backward(g, v, gy),
         // No inputs to differentiate; the loss's own gradient is seeded by the caller.
         Op::Input(_) | Op::Param(_) | Op::Output(_) | Op::SmoothL1 { .. } => vec![],
-        Op::BatchNorm(_) | Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => {
-            return refused("in inference mode")
-        }
+        Op::Sga | Op::DisparityRegression(Some(_)) | Op::Fused(_) => return refused("in inference mode"),
         Op::DisparityConfidence(_) => return refused("(inference only)"),
         Op::ConvBackwardInput(_)
         | Op::ConvBackwardWeight(_)
