@@ -219,3 +219,33 @@ fn adapt_never_reads_ground_truth() {
     ]);
     assert!(o.status.success() && disp.exists(), "{}", stderr(&o));
 }
+
+/// A run stopped and resumed (`--resume`) ends with the weights of one that ran through: the
+/// crops are drawn from the seed and the step, the optimizer's state is in the checkpoint.
+#[test]
+fn adapt_resumed_is_bit_identical_to_uninterrupted() {
+    let dir = scratch("resume");
+    scene(&dir, "96x192", "32");
+    let list = dir.join("list.txt");
+    let run = |out: &std::path::Path, steps: &str, resume: bool| {
+        let mut args = vec!["adapt", "-o", out.to_str().unwrap(), "--steps", steps, "--device", "cpu", "--lr", "1e-4"];
+        match resume {
+            true => args.push("--resume"),
+            false => args.extend(["--data", list.to_str().unwrap()]),
+        }
+        let o = gastereo(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        gastereo_models::weights::load_safetensors(out).unwrap()
+    };
+    let through = run(&dir.join("through.safetensors"), "3", false);
+    let first = run(&dir.join("stopped.safetensors"), "1", false);
+    let resumed = run(&dir.join("stopped.safetensors"), "3", true);
+    assert_eq!(resumed.meta.get("train.step").map(String::as_str), Some("3"));
+    let moved = through.tensors.iter().filter(|(k, v)| first.tensors[*k].data() != v.data()).count();
+    assert!(moved > 0, "the steps change the weights");
+    for (name, t) in &through.tensors {
+        assert!(t.data() == resumed.tensors[name].data(), "{name} differs after the resume");
+    }
+    let o = gastereo(&["adapt", "-o", dir.join("stopped.safetensors").to_str().unwrap(), "--steps", "3", "--resume"]);
+    assert!(!o.status.success() && stderr(&o).contains("at step 3 already"), "{}", stderr(&o));
+}

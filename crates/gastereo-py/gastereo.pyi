@@ -11,7 +11,7 @@ ValueError; the GPU failing RuntimeError. Each names the file, the image or the 
 """
 
 import os
-from typing import Literal, Optional, Tuple, Union, overload
+from typing import Callable, Literal, Optional, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -141,3 +141,29 @@ def colorize(disparity: npt.NDArray[np.floating], max_disp: Optional[float] = No
 def devices() -> list[dict[str, object]]:
     """Where models can run, best first: dicts with "device" ("gpu", "cpu" or "ref"), "name",
     "type", "backend", "driver" and "threads" (the CPU backends')."""
+
+def adapt(
+    pairs: Optional[Union[str, os.PathLike]],
+    output: Union[str, os.PathLike],
+    *,
+    model: Optional[Union[str, os.PathLike]] = None,
+    steps: Optional[int] = None,
+    minutes: Optional[float] = None,
+    lr: Optional[float] = None,
+    seed: int = 0,
+    device: str = "auto",
+    threads: Optional[int] = None,
+    precision: str = "f32",
+    resume: bool = False,
+    progress: Optional[Callable[[int, int, float], object]] = None,
+) -> Model:
+    """Adapts the built-in model (or `model`) to your own unlabeled pairs, self-supervised, as
+    `gastereo adapt` does, and returns the adapted Model (written to `output`, safetensors).
+
+    pairs: a list file of LEFT RIGHT lines, or a folder of Middlebury scenes (im0.png, im1.png),
+    KITTI's image_2 and image_3, or left/ and right/ folders of images with the same names; ground
+    truth is never read. None with resume=True, which continues the run kept beside `output`
+    (its folder named as it with `.run`). steps: the run's total (200); minutes: a time limit;
+    lr: the rate (3e-5). progress(step, steps, loss) is called after each step; Ctrl-C stops the
+    run after a checkpoint, then raises KeyboardInterrupt.
+    """

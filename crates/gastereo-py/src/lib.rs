@@ -1,6 +1,7 @@
 //! The `gastereo` Python module: GA-Net stereo matching on numpy arrays or image files, through
-//! the inference library's public API (`gastereo_infer`) and nothing else.
+//! the inference library's public API (`gastereo_infer`), and adaptation (`gastereo_adapt`).
 
+mod adapt;
 mod errors;
 mod files;
 mod geometry;
@@ -36,7 +37,7 @@ fn infer<'py>(
     let options = model::options(model, max_disp, scale, device, threads, precision)?;
     let pair = inputs::Pair::of(left, right)?;
     let shared = model::shared(py, options)?;
-    model::run(py, &shared, pair, confidence)?.to_python(py)
+    model::run(py, &shared, pair, confidence)?.into_python(py)
 }
 
 /// Where models can run: a dict per place, GPU adapters first (as `device="auto"` prefers
@@ -83,6 +84,7 @@ fn gastereo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("BUILTIN_MODEL", gastereo_infer::default_model::name().map_err(errors::to_py)?)?;
     m.add_function(wrap_pyfunction!(infer, m)?)?;
     m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(adapt::adapt, m)?)?;
     m.add_function(wrap_pyfunction!(files::read_disparity, m)?)?;
     m.add_function(wrap_pyfunction!(files::write_disparity, m)?)?;
     m.add_function(wrap_pyfunction!(files::colorize, m)?)?;

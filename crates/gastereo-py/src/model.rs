@@ -72,7 +72,7 @@ pub struct Run {
 
 impl Run {
     /// The disparity, or with `confidence` the tuple (disparity, confidence), as numpy arrays.
-    pub fn to_python(self, py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    pub fn into_python(self, py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
         let disp = to_numpy(py, self.disparity).into_any();
         match self.confidence {
             Some(conf) => Ok((disp, to_numpy(py, conf)).into_pyobject(py)?.into_any()),
@@ -117,7 +117,7 @@ pub struct Model {
 impl Model {
     #[new]
     #[pyo3(signature = (path=None, *, max_disp=None, scale=None, device="auto", threads=None, precision="f32"))]
-    fn new(
+    pub fn new(
         py: Python<'_>,
         path: Option<PathBuf>,
         max_disp: Option<usize>,
@@ -152,7 +152,7 @@ impl Model {
         let pair = Pair::of(left, right)?;
         let done = run(py, &self.loaded, pair, confidence)?;
         *lock(&self.last_run) = Some(done.how.clone());
-        done.to_python(py)
+        done.into_python(py)
     }
 
     /// The architecture's name: "ganet-1r2", "ganet-deep", "ganet11", "ganet-7", … (README's list).
