@@ -108,3 +108,54 @@ pub fn read(pair: &PairFiles) -> Result<(RgbImage, RgbImage)> {
     }
     Ok((l, r))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn touch(root: &Path, files: &[&str]) {
+        for f in files {
+            let p = root.join(f);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, b"").unwrap();
+        }
+    }
+
+    fn names(found: &[PairFiles], root: &Path) -> Vec<(String, String)> {
+        let rel = |p: &Path| p.strip_prefix(root).unwrap().display().to_string();
+        found.iter().map(|p| (rel(&p.left), rel(&p.right))).collect()
+    }
+
+    /// Each layout's pairs, found with no ground truth there, a level or two down too.
+    #[test]
+    fn pairs_are_found_in_every_layout_without_ground_truth() {
+        let root = std::env::temp_dir().join(format!("gastereo-pairs-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        touch(&root, &["kitti/training/image_2/000000_10.png", "kitti/training/image_2/000000_11.png"]);
+        touch(&root, &["kitti/training/image_3/000000_10.png", "kitti/training/image_3/000000_11.png"]);
+        let found = find(&root.join("kitti")).unwrap();
+        let kitti = root.join("kitti");
+        assert_eq!(
+            names(&found, &kitti),
+            [("training/image_2/000000_10.png".into(), "training/image_3/000000_10.png".into())]
+        );
+        touch(&root, &["rig/left/a.jpg", "rig/left/b.jpg", "rig/left/notes.txt", "rig/right/a.jpg"]);
+        let found = find(&root.join("rig")).unwrap();
+        assert_eq!(
+            names(&found, &root.join("rig")),
+            [("left/a.jpg".into(), "right/a.jpg".into())],
+            "b has no right view"
+        );
+        touch(
+            &root,
+            &["mb/Aloe/im0.png", "mb/Aloe/im1.png", "mb/Bike/im0.png", "mb/Bike/im1.png", "mb/Bike/disp0.pfm"],
+        );
+        let found = find(&root.join("mb")).unwrap();
+        assert_eq!(found.len(), 2);
+        assert!(found[0].name.ends_with("Aloe") && found[1].right.ends_with("Bike/im1.png"));
+        let err = find(&root.join("rig/left")).unwrap_err().to_string();
+        assert!(err.contains("holds no pairs"), "{err}");
+        assert!(find(&root.join("nowhere")).unwrap_err().to_string().contains("nowhere"));
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}
