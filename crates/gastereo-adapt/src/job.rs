@@ -184,14 +184,15 @@ fn fitted_crop(asked: Option<(usize, usize)>, pairs: &[Prepared], arch: Arch) ->
     Ok(crop)
 }
 
-/// A new run's state from the starting weights.
-fn new_state(req: &Request, rec: &Recorded, crop: (usize, usize), data: &Path) -> Result<State> {
+/// A new run's state from the starting weights, its crop fitted to the prepared pairs.
+fn new_state(req: &Request, rec: &Recorded, pairs: &[Prepared], data: &Path) -> Result<State> {
     let ckpt = starting_weights(rec.model.as_deref())?;
     let what = rec.model.as_ref().map_or("the built-in model".to_string(), |p| p.display().to_string());
     let arch = ckpt.arch.ok_or_else(|| {
         Error::weights(&ckpt.path, "records no architecture: `gastereo convert --arch` makes weights that do")
     })?;
     let max_disp = gastereo_infer::scale::model_planes(&ckpt);
+    let crop = fitted_crop(req.crop, pairs, arch)?;
     let graph = ganet::build_training(arch, max_disp, 1, arch.multiple(), arch.multiple())?.graph;
     let given = ckpt.tensors.clone().into_iter().collect();
     let (weights, _) = bind_for_training(given, &graph, arch.training_only(), req.seed, &what)?;
@@ -271,9 +272,7 @@ impl Job {
         let state = match resumed {
             Some(s) => s,
             None => {
-                let arch = starting_weights(rec.model.as_deref())?.arch.unwrap_or(Arch::GanetDeep);
-                let crop = fitted_crop(req.crop, &prepared, arch)?;
-                let state = new_state(req, &rec, crop, &data)?;
+                let state = new_state(req, &rec, &prepared, &data)?;
                 std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
                 state
             }

@@ -31,7 +31,7 @@ impl Prepared {
         self.trusted.iter().map(|&t| t as f64).sum::<f64>() / self.trusted.len().max(1) as f64
     }
 
-    /// "NAME: 641×555 at 1.19× (763×660), the starting model confident on 71 % of it".
+    /// "NAME: run at 1.75× (1122×971), the starting model confident on 94 % of it".
     pub fn describe(&self) -> String {
         format!(
             "{}: run at {:.2}× ({}×{}), the starting model confident on {:.0} % of it",
