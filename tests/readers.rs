@@ -130,6 +130,16 @@ fn an_exr_claiming_terabytes_is_an_error() {
     println!("{err}");
 }
 
+/// A `.pth` of 1.6 KB whose one tensor views a single float with strides of 0 as 40000 × 40000:
+/// reading it took 12.5 GB and a minute before the reader bounded what the tensors may take.
+#[test]
+fn a_pth_claiming_gigabytes_is_refused_before_reading() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/claims_6gb.pth");
+    let err = gastereo_models::weights::load_pth(&path).unwrap_err().to_string();
+    assert!(err.contains("6400000000 bytes, more than a file of"), "{err}");
+    println!("{err}");
+}
+
 /// `bytes` mutated: truncated, bytes flipped, or a header number made absurd.
 fn mutate(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
     let mut b = bytes.to_vec();
@@ -229,4 +239,31 @@ fn pixels_in_memory_are_read_as_their_png_file() {
     assert_eq!(fail(1, Pixels::F32(vec![1.5; w * h])), "right: the value 1.5 is outside [0, 1]");
     let empty = RgbImage::from_pixels("left", 0, h, 3, Pixels::U8(vec![])).unwrap_err().to_string();
     assert_eq!(empty, "left: an image of 0×5 pixels is empty");
+}
+
+#[path = "../fuzz/readers.rs"]
+mod fuzz_readers;
+
+/// Every file of the fuzz targets' committed corpora (`fuzz/corpus/<target>/`: the seeds, and each
+/// input that once made a reader fail) through the reader its target fuzzes: the inputs that
+/// libFuzzer found stay checked by the ordinary suite, on stable, in CI.
+#[test]
+fn fuzz_corpora_are_read_or_refused_without_panics() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus");
+    let mut targets = 0;
+    for dir in std::fs::read_dir(&root).unwrap() {
+        let dir = dir.unwrap().path();
+        let target = dir.file_name().unwrap().to_str().unwrap().to_string();
+        let mut files = 0;
+        for file in std::fs::read_dir(&dir).unwrap() {
+            let file = file.unwrap().path();
+            let bytes = std::fs::read(&file).unwrap();
+            let outcome = std::panic::catch_unwind(|| fuzz_readers::read(&target, &bytes));
+            assert!(outcome.is_ok(), "{target}: {} panicked its reader", file.display());
+            files += 1;
+        }
+        assert!(files > 0, "{target}: an empty corpus");
+        targets += 1;
+    }
+    assert_eq!(targets, 9, "a corpus folder for each fuzz target");
 }

@@ -70,7 +70,12 @@ impl Camera {
             return Err(Error::missing(path));
         }
         let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
-        let camera = if text.contains("P_rect_") { kitti(&text, cameras) } else { middlebury(&text) };
+        Camera::parse(&text, cameras, path)
+    }
+
+    /// [`Camera::from_file`] of a file's text already in memory; `path` names it in errors.
+    pub fn parse(text: &str, cameras: (usize, usize), path: &Path) -> Result<Camera> {
+        let camera = if text.contains("P_rect_") { kitti(text, cameras) } else { middlebury(text) };
         let camera = camera.map_err(|why| Error::file(path, why))?;
         if !(camera.focal > 0.0 && camera.focal.is_finite() && camera.baseline > 0.0 && camera.baseline.is_finite()) {
             return Err(Error::file(

@@ -145,23 +145,35 @@ fn npy_bytes(disp: &Tensor<f32>) -> Vec<u8> {
 
 /// Reads a disparity map written by [`write()`] (or any file of these formats with one channel).
 pub fn read(path: &Path) -> Result<Tensor<f32>> {
-    let bad = |why: &str| Error::file(path, why);
     let format = Format::of(path)?;
     if !path.exists() {
         return Err(Error::missing(path));
     }
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
+    decode(format, &bytes, path)
+}
+
+/// [`read()`] of a file's bytes already in memory; `path` names them in errors.
+pub fn decode(format: Format, bytes: &[u8], path: &Path) -> Result<Tensor<f32>> {
+    let bad = |why: &str| Error::file(path, why);
     match format {
         Format::Exr => {
-            use exr::prelude::read_first_flat_layer_from_file;
-            check_exr_size(path)?;
-            let image = read_first_flat_layer_from_file(path).map_err(|e| Error::file(path, e))?;
+            use exr::prelude::{ReadChannels, ReadLayers};
+            check_exr_size(bytes, path)?;
+            let image = exr::prelude::read()
+                .no_deep_data()
+                .largest_resolution_level()
+                .all_channels()
+                .first_valid_layer()
+                .all_attributes()
+                .from_buffered(std::io::Cursor::new(bytes))
+                .map_err(|e| Error::file(path, e))?;
             let size = image.layer_data.size;
             let channel = image.layer_data.channel_data.list.first().ok_or_else(|| bad("no channel"))?;
             let data = channel.sample_data.values_as_f32().collect();
             Ok(Tensor::from_vec(&[size.height(), size.width()], data))
         }
         Format::Pfm => {
-            let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
             let mut fields = Vec::new();
             let mut at = 0;
             while fields.len() < 4 {
@@ -195,12 +207,13 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
             Ok(Tensor::from_vec(&[h, w], data))
         }
         Format::Png => {
-            let img = image::open(path).map_err(|e| Error::file(path, e))?.to_luma16();
+            let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
+                .map_err(|e| Error::file(path, e))?
+                .to_luma16();
             let data = img.pixels().map(|p| p[0] as f32 / 256.0).collect();
             Ok(Tensor::from_vec(&[img.height() as usize, img.width() as usize], data))
         }
         Format::Npy => {
-            let bytes = std::fs::read(path).map_err(|e| Error::file(path, e))?;
             if !bytes.starts_with(b"\x93NUMPY") || bytes.len() < 10 {
                 return Err(bad("not an NPY file"));
             }
@@ -230,9 +243,10 @@ pub fn read(path: &Path) -> Result<Tensor<f32>> {
 /// The exr crate allocates every layer at the size its header states, so a corrupt header could ask
 /// for terabytes: refuse headers whose samples could not come from this file (uncompressed: 4 bytes
 /// a sample at least, half-floats 2; compressed: at most 1024 samples a byte of the file).
-fn check_exr_size(path: &Path) -> Result<()> {
-    let file_len = std::fs::metadata(path).map_err(|e| Error::file(path, e))?.len() as u128;
-    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| Error::file(path, e))?;
+fn check_exr_size(bytes: &[u8], path: &Path) -> Result<()> {
+    let file_len = bytes.len() as u128;
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+        .map_err(|e| Error::file(path, e))?;
     for h in &meta.headers {
         let samples = h.layer_size.width() as u128 * h.layer_size.height() as u128 * h.channels.list.len() as u128;
         let most = match h.compression {

@@ -96,27 +96,50 @@ pub fn load_pth(path: &Path) -> Result<Checkpoint> {
     if !path.exists() {
         return Err(Error::missing(path));
     }
-    let open = |top: Option<&str>| match top {
-        Some(k) => pytorch_reader::PytorchReader::with_top_level_key(path, k),
-        None => pytorch_reader::PytorchReader::new(path),
-    };
+    parse_pth(std::fs::read(path).map_err(|e| Error::file(path, e))?, path)
+}
+
+/// How many times its own size a `.pth` file's tensors may take once read, plus 64 MiB.
+pub const PTH_EXPANSION: u128 = 64;
+
+/// [`load_pth`] of bytes already in memory; `path` names them in errors.
+///
+/// A tensor may view its storage with strides of 0, so a file of a few bytes can claim tensors of
+/// gigabytes (reading one materializes it: a 1.6 KB file once took 12.5 GB): before any is read,
+/// the tensors together must fit in [`PTH_EXPANSION`] times the file (views that overlap, as the
+/// test fixtures' do, stay well within it; a saved state_dict's own tensors are 1×).
+pub fn parse_pth(bytes: Vec<u8>, path: &Path) -> Result<Checkpoint> {
+    let most = bytes.len() as u128 * PTH_EXPANSION + (64 << 20);
+    let open = |top: Option<&str>| pytorch_reader::PytorchReader::from_bytes(bytes.clone(), top);
     let reader = open(Some("state_dict"))
         .or_else(|_| open(None))
         .map_err(|e| Error::file(path, format!("not a readable PyTorch checkpoint ({e})")))?;
     let mut tensors = BTreeMap::new();
+    let mut claimed = 0u128;
     for (name, t) in reader.tensors() {
         let k = key(name);
         if k.ends_with("num_batches_tracked") {
             continue;
         }
-        let bytes = t.read().map_err(|e| Error::file(path, e))?;
-        let dtype = match t.dtype() {
-            pytorch_reader::DType::F32 => Dtype::F32,
-            pytorch_reader::DType::F64 => Dtype::F64,
-            pytorch_reader::DType::F16 => Dtype::F16,
-            pytorch_reader::DType::BF16 => Dtype::BF16,
+        let (dtype, width) = match t.dtype() {
+            pytorch_reader::DType::F32 => (Dtype::F32, 4),
+            pytorch_reader::DType::F64 => (Dtype::F64, 8),
+            pytorch_reader::DType::F16 => (Dtype::F16, 2),
+            pytorch_reader::DType::BF16 => (Dtype::BF16, 2),
             other => return Err(Error::weights(path, format!("tensor {name} is {other:?}, not a float type"))),
         };
+        claimed += t.shape().iter().map(|&d| d as u128).product::<u128>() * width;
+        if claimed > most {
+            return Err(Error::weights(
+                path,
+                format!(
+                    "tensor {name} {:?} brings the tensors to {claimed} bytes, more than a file of {} bytes can hold",
+                    t.shape(),
+                    bytes.len()
+                ),
+            ));
+        }
+        let bytes = t.read().map_err(|e| Error::file(path, e))?;
         tensors.insert(k, Tensor::from_vec(t.shape(), floats(dtype, &bytes).expect("float dtype")));
     }
     Ok(Checkpoint { path: path.to_path_buf(), tensors, arch: None, max_disp: None, meta: BTreeMap::new() })
