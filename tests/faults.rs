@@ -106,3 +106,40 @@ fn training_killed_at_random_moments_resumes_to_the_weights_of_an_uninterrupted_
     assert_eq!(steps, want, "one log line per step, in order");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A run whose folder fills up (a tmpfs of 8 MiB, mounted in a mount namespace of the test's own
+/// by `unshare`: one checkpoint fits, a second beside it does not) stops with one line naming the
+/// file, and the checkpoint before it still loads.
+#[test]
+fn training_on_a_full_disk_fails_in_one_line_and_keeps_the_previous_checkpoint() {
+    let dir = scratch("full");
+    let (disk, kept) = (dir.join("disk"), dir.join("kept"));
+    std::fs::create_dir_all(&disk).unwrap();
+    let bin = env!("CARGO_BIN_EXE_gastereo");
+    let run = disk.join("run");
+    let train = format!(
+        "{bin} train --arch ganet-1 --data synthetic --crop 32x64 --batch 2 --max-disp 16 --steps 3 \
+         --save-every 1 --device cpu --threads 2 --out {}",
+        run.display()
+    );
+    // The tmpfs lives as long as the namespace: what the run left is copied out before it ends.
+    let script = format!(
+        "mount -t tmpfs -o size=8m tmpfs {disk} && {{ {train} 2> {kept}.err; echo $? > {kept}.rc; cp -r {run} {kept}; }}",
+        disk = disk.display(),
+        kept = kept.display(),
+        run = run.display(),
+    );
+    let o = Command::new("unshare").args(["--user", "--map-root-user", "--mount", "sh", "-c", &script]).output();
+    let o = o.expect("unshare (util-linux) runs the test in a mount namespace of its own");
+    assert!(o.status.success(), "unshare: {}", String::from_utf8_lossy(&o.stderr));
+    let rc = std::fs::read_to_string(dir.join("kept.rc")).unwrap();
+    let err = std::fs::read_to_string(dir.join("kept.err")).unwrap();
+    assert_ne!(rc.trim(), "0", "a full disk is an error: {err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(last.starts_with("error: ") && last.contains("No space left"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let ckpt = load_safetensors(&kept.join("checkpoint.safetensors")).expect("the previous checkpoint loads");
+    assert_eq!(ckpt.meta.get("train.step").map(String::as_str), Some("1"), "{:?}", ckpt.meta);
+    println!("FAULTS: full disk: {last}");
+    let _ = std::fs::remove_dir_all(dir);
+}
