@@ -74,10 +74,6 @@ fn conv_cpu_3d_matches_ref() {
         // A row of 32: whole SIMD vectors, written in place rather than through a padded tile.
         ("conv3d W=32", &[1, 3, 2, 3, 32], &[5, 3, 3, 3, 3], ConvParams::conv3d(1, 1), 38),
         ("conv3d 150 ch panel chunks", &[1, 150, 2, 3, 100], &[4, 150, 3, 3, 3], ConvParams::conv3d(1, 1), 39),
-        // AVX-512's packed f32 GEMM: 17 outputs (two whole register blocks of 8 and one row), 61
-        // columns (a 48-wide tile and a masked one), 1080 rows of k (five passes of at most 256).
-        ("conv3d 17 outputs k 1080", &[1, 40, 3, 4, 61], &[17, 40, 3, 3, 3], ConvParams::conv3d(1, 1), 35),
-        ("conv3d 17 outputs stride 2", &[1, 40, 3, 5, 61], &[17, 40, 3, 3, 3], ConvParams::conv3d(2, 1), 34),
     ]);
 }
 

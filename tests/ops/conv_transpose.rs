@@ -60,13 +60,4 @@ fn conv_transpose_cpu_2d_matches_ref() {
 #[test]
 fn conv_transpose_cpu_3d_matches_ref() {
     CONV_TRANSPOSE.cpu_check(CASES_3D);
-    // Planes larger than the tiny-binding GPU's slab limit: 19 outputs (register blocks of 8 and a
-    // partial one), k of 120 per parity class, 50 columns per class.
-    CONV_TRANSPOSE.cpu_check(&[(
-        "conv_transpose3d 19 outputs",
-        &[1, 30, 2, 3, 50],
-        &[30, 19, 3, 4, 4],
-        ConvParams::conv3d(2, 1),
-        57,
-    )]);
 }

@@ -484,26 +484,6 @@ unsafe fn down_row(
             continue;
         }
         #[cfg(target_arch = "x86_64")]
-        if let Arith::F32Packed(packed) = arith {
-            // Every kernel column in one GEMM: its k rows are the panel's rows of each tap's phase,
-            // read at the tap's offset, and the weights packed in that order.
-            let rows = cs * kd_n * kh_n;
-            let lhs = packed[c0 / chunk].get_or_init(|| {
-                crate::f32_gemm::PackedLhs::from_fn((out_channels, kw_n * rows), |o, kk| {
-                    w[o * k + c0 * rel.taps() + (kk % rows) * kw_n + kk / rows]
-                })
-            });
-            let stretches: Vec<crate::f32_gemm::Rows> = (0..kw_n)
-                .map(|kw| crate::f32_gemm::Rows {
-                    start: panel.as_ptr().add((kw % s) * len + kw / s),
-                    stride: phases * len,
-                    depth: rows,
-                })
-                .collect();
-            crate::f32_gemm::gemm_packed(lhs, cols, (out, out_rs, 1), &stretches, c0 > 0);
-            continue;
-        }
-        #[cfg(target_arch = "x86_64")]
         if let Arith::Bf16Packed(packed) = arith {
             // The panel rounded and packed once per phase of the stride; each kernel column reads
             // it at its own column offset.
@@ -540,11 +520,7 @@ unsafe fn down_row(
 /// How [`down`] and [`up`] multiply their panels by the weights, as the precision of the thread
 /// that calls them says (the weight gradient, whose operands are both activations, stays f32).
 enum Arith {
-    /// The `gemm` crate.
     F32,
-    /// AVX-512F, each slot's weights packed by the first row that needs them ([`crate::f32_gemm`]).
-    #[cfg(target_arch = "x86_64")]
-    F32Packed(Vec<std::sync::OnceLock<crate::f32_gemm::PackedLhs>>),
     /// AVX-512 BF16, each slot's weights (a chunk of input channels and kernel column, a parity
     /// class) rounded and packed by the first row that needs them, not once per row.
     #[cfg(target_arch = "x86_64")]
@@ -557,10 +533,6 @@ impl Arith {
     #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
     fn of_this_thread(slots: usize) -> Arith {
         if crate::bf16::current() == crate::Precision::F32 {
-            #[cfg(target_arch = "x86_64")]
-            if crate::f32_gemm::native() {
-                return Arith::F32Packed((0..slots).map(|_| std::sync::OnceLock::new()).collect());
-            }
             return Arith::F32;
         }
         #[cfg(target_arch = "x86_64")]
@@ -589,21 +561,6 @@ impl Arith {
             Arith::F32 => {
                 let ((lhs, lhs_rs, lhs_cs), (rhs, rhs_rs, rhs_cs)) = (lhs, rhs);
                 gemm_rm(m, n, k, dst, dst_rs, dst_cs, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs, accumulate);
-            }
-            // Outputs strided along a row (a transposed convolution's parity classes): the crate's
-            // kernel writes them from its own tile faster than the micro-kernel's scalar stores.
-            #[cfg(target_arch = "x86_64")]
-            Arith::F32Packed(_) if dst_cs != 1 => {
-                let ((lhs, lhs_rs, lhs_cs), (rhs, rhs_rs, rhs_cs)) = (lhs, rhs);
-                gemm_rm(m, n, k, dst, dst_rs, dst_cs, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs, accumulate);
-            }
-            #[cfg(target_arch = "x86_64")]
-            Arith::F32Packed(packed) => {
-                let packed = packed[slot].get_or_init(|| crate::f32_gemm::PackedLhs::new((m, k), lhs));
-                let (start, stride, rhs_cs) = rhs;
-                assert_eq!(rhs_cs, 1, "every caller's panel has unit column stride");
-                let rows = [crate::f32_gemm::Rows { start, stride, depth: k }];
-                crate::f32_gemm::gemm_packed(packed, n, (dst, dst_rs, dst_cs), &rows, accumulate);
             }
             #[cfg(target_arch = "x86_64")]
             Arith::Bf16Packed(packed) => {

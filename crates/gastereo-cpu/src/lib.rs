@@ -16,7 +16,6 @@ pub mod disparity_confidence;
 pub mod disparity_regression;
 pub mod elementwise;
 pub mod executor;
-pub mod f32_gemm;
 pub mod im2col;
 pub mod kernels;
 pub mod l1_normalize;
