@@ -158,9 +158,10 @@ fn assert_within(what: &str, worst: &[(Kind, f64, String)], tolerances: [f64; 3]
     }
 }
 
-/// The weights training starts from (a step at rate 0).
-fn start() -> BTreeMap<String, Tensor> {
-    let dir = folder("start");
+/// The weights training starts from (a step at rate 0), in a folder of the test's own: tests run
+/// at once, and two runs into one folder race on its temporary files.
+fn start(test: &str) -> BTreeMap<String, Tensor> {
+    let dir = folder(&format!("start-{test}"));
     let _ = train(1, &dir, &["--steps", "1", "--lr", "0"]);
     let t = tensors(&dir);
     let _ = std::fs::remove_dir_all(dir);
@@ -177,7 +178,7 @@ const AFTER_THREE: [f64; 3] = [1e-2, 1e-5, 1e-2];
 
 #[test]
 fn two_ranks_train_as_one_process_and_resume_bit_for_bit() {
-    let start = start();
+    let start = start("two-ranks");
     let [alone1, pair1, alone, pair, again] = ["alone1", "pair1", "alone", "pair", "again"].map(folder);
     let _ = train(1, &alone1, &["--steps", "1"]);
     let _ = train(2, &pair1, &["--steps", "1"]);
@@ -219,7 +220,7 @@ fn two_ranks_train_as_one_process_and_resume_bit_for_bit() {
 
 #[test]
 fn a_cpu_rank_and_a_gpu_rank_train_as_one_process() {
-    let start = start();
+    let start = start("mixed");
     let (alone, mixed) = (folder("cpu-alone"), folder("mixed"));
     let _ = train(1, &alone, &["--steps", "1"]);
     // Rank 0 on the native CPU backend, rank 1 on the GPU (lavapipe here).
